@@ -1,0 +1,70 @@
+"""qftopt: automatic Quantitative Feedback Theory (QFT) robust-control design.
+
+The pipeline::
+
+    UncertainPlant -> TemplateSet -> specs -> compute_bounds -> BoundSet
+                                        \\-> synthesize -> SynthesisResult -> verify
+
+Examples
+--------
+>>> import qftopt as qft
+>>> plant = qft.UncertainPlant.from_expression(
+...     "k*a/(s*(s+a))", parameters={"k": (1, 10), "a": (1, 10)}, nominal={"k": 1, "a": 1})
+>>> templates = qft.TemplateSet.from_plant(plant, [0.1, 1.0, 10.0], points=5)
+>>> bounds = qft.compute_bounds(templates, [qft.RobustStability(1.2)])
+>>> bounds.feasible
+True
+"""
+
+from .exceptions import (
+    ExpressionError,
+    InfeasibleSpecError,
+    InputError,
+    ProblemFileError,
+    QFTError,
+    SimulationError,
+    SpecError,
+    SynthesisError,
+)
+from .plant import PlantSamples, RationalModels, UncertainPlant
+from .templates import TemplateSet
+from .specs import (
+    ControlEffort,
+    InputDisturbance,
+    NoiseRejection,
+    RobustStability,
+    Sensitivity,
+    Spec,
+    Tracking,
+    Weight,
+)
+from .bounds import BoundSet, FrequencyBound, compute_bounds
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "QFTError",
+    "InputError",
+    "ExpressionError",
+    "SpecError",
+    "ProblemFileError",
+    "InfeasibleSpecError",
+    "SynthesisError",
+    "SimulationError",
+    "UncertainPlant",
+    "PlantSamples",
+    "RationalModels",
+    "TemplateSet",
+    "Spec",
+    "Weight",
+    "RobustStability",
+    "Sensitivity",
+    "InputDisturbance",
+    "ControlEffort",
+    "NoiseRejection",
+    "Tracking",
+    "BoundSet",
+    "FrequencyBound",
+    "compute_bounds",
+    "__version__",
+]

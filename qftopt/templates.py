@@ -1,0 +1,586 @@
+"""Plant templates: the frequency responses of an uncertain plant family.
+
+A :class:`TemplateSet` is the single currency between plant models and
+everything downstream: an ``omega`` vector (rad/s), a complex array
+``values[n_omega, n_plants]``, the index of the nominal plant, continuous
+(unwrapped) phases, and, where known, the rational model of each plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Sequence
+
+import numpy as np
+
+from .exceptions import InputError
+
+__all__ = ["TemplateSet", "unwrap_family_phase", "tf_phase_deg", "loop_response"]
+
+
+def _as_design_omega(omega: Any) -> np.ndarray:
+    om = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
+    if om.size == 0:
+        raise InputError("omega is empty: give at least one design frequency")
+    bad = ~np.isfinite(om) | (om <= 0)
+    if np.any(bad):
+        raise InputError(f"omega must be positive finite frequencies in rad/s; got {om[bad][0]!r}")
+    if np.any(np.diff(om) <= 0):
+        raise InputError("omega must be strictly increasing (sorted, no repeats)")
+    return om
+
+
+def _rational_phase_deg(models: Any, omega: np.ndarray) -> np.ndarray | None:
+    """Continuous phase (deg) of every rational model, as a sum of factor angles.
+
+    ``arg P(j w) = arg(k) + sum arg(j w - z_i) - sum arg(j w - p_i) - tau w``: each
+    factor angle is continuous in ``w`` (except for roots on the imaginary
+    axis, where the phase is undefined), so the sum is the unwrapped phase
+    without any sampling assumption.  Returns None when roots cannot be
+    obtained.
+    """
+    num = np.asarray(models.num, dtype=float)
+    den = np.asarray(models.den, dtype=float)
+    delay = np.asarray(models.delay, dtype=float)
+    n = num.shape[0]
+    jw = 1j * omega[:, None]
+    out = np.empty((omega.size, n))
+
+    def factor_phase(coefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # strip leading zeros row-wise by grouping samples with equal effective degree
+        nz = coefs != 0
+        lead = np.where(nz.any(axis=1), nz.argmax(axis=1), coefs.shape[1] - 1)
+        ang = np.zeros((omega.size, n))
+        k = np.zeros(n)
+        for first in np.unique(lead):
+            idx = np.flatnonzero(lead == first)
+            c = coefs[idx, first:]
+            k[idx] = c[:, 0]
+            deg = c.shape[1] - 1
+            if deg == 0:
+                continue
+            comp = np.zeros((idx.size, deg, deg))
+            comp[:, 0, :] = -c[:, 1:] / c[:, :1]
+            if deg > 1:
+                comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
+            roots = np.linalg.eigvals(comp)  # (m, deg)
+            ang[:, idx] = np.sum(np.angle(jw[:, :, None] - roots[None, :, :]), axis=2)
+        return ang, k
+
+    try:
+        an, kn = factor_phase(num)
+        ad, kd = factor_phase(den)
+    except np.linalg.LinAlgError:
+        return None
+    if np.any(kn == 0) or np.any(kd == 0):
+        return None
+    gain_angle = np.where(kn / kd < 0, -np.pi, 0.0)
+    out = gain_angle[None, :] + an - ad - delay[None, :] * omega[:, None]
+    return np.degrees(out)
+
+
+def _tf_coefficients(system: Any) -> tuple[np.ndarray, np.ndarray, float]:
+    """(num, den, delay) of a SISO transfer function or a plain gain."""
+    import control
+
+    if isinstance(system, (int, float, np.floating, np.integer)):
+        return np.array([float(system)]), np.array([1.0]), 0.0
+    if isinstance(system, control.StateSpace):
+        system = control.ss2tf(system)
+    if not isinstance(system, control.TransferFunction):
+        raise InputError(f"expected a control.TransferFunction or a number, got {type(system).__name__}")
+    if system.ninputs != 1 or system.noutputs != 1:
+        raise InputError("expected a SISO transfer function")
+    if not system.isctime():
+        raise InputError("expected a continuous-time transfer function")
+    return (np.asarray(system.num[0][0], dtype=float), np.asarray(system.den[0][0], dtype=float), 0.0)
+
+
+class _Models:
+    """Minimal stand-in for RationalModels (num, den, delay arrays)."""
+
+    def __init__(self, num: np.ndarray, den: np.ndarray, delay: np.ndarray):
+        self.num, self.den, self.delay = num, den, delay
+
+
+def tf_phase_deg(system: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Frequency response and continuous phase of a SISO transfer function.
+
+    The phase is the sum of the angles of gain, zeros and poles, continuous
+    in ``omega`` whatever the damping (no sampling assumption), starting at
+    the principal phase of the low-frequency asymptote's sign.
+
+    Parameters
+    ----------
+    system : control.TransferFunction or float
+        The system.
+    omega : array_like
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    values : ndarray, complex
+    phase_deg : ndarray
+
+    Examples
+    --------
+    >>> import control
+    >>> _, ph = tf_phase_deg(control.tf([1], [1, 0.002, 1]), [0.5, 2.0])
+    >>> np.round(ph, 2).tolist()
+    [-0.08, -179.92]
+    """
+    om = np.atleast_1d(np.asarray(omega, dtype=float))
+    num, den, delay = _tf_coefficients(system)
+    vals = np.polyval(num, 1j * om) / np.polyval(den, 1j * om)
+    ph = _rational_phase_deg(_Models(num[None, :], den[None, :], np.array([delay])), om)
+    if ph is None:  # pragma: no cover - zero gain
+        ph = np.degrees(np.unwrap(np.angle(vals)))[:, None]
+    return vals, ph[:, 0]
+
+
+def loop_response(templates: "TemplateSet", controller: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Nominal loop ``L0 = G P0`` on any frequency grid, with a continuous phase.
+
+    The phase is consistent (modulo 360, and exactly at the design
+    frequencies) with the template phases, so the loop can be drawn against
+    the bounds.
+
+    Parameters
+    ----------
+    templates : TemplateSet
+        Supplies the nominal plant (its rational model, or the plant).
+    controller : control.TransferFunction or float
+        The controller ``G``.
+    omega : array_like
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    values : ndarray, complex
+    phase_deg : ndarray
+
+    Examples
+    --------
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("1/(s*(s+1))", {})
+    >>> ts = qft.TemplateSet.from_plant(p, [1.0])
+    >>> L, ph = loop_response(ts, 2.0, [1.0])
+    >>> round(float(ph[0]), 1)
+    -135.0
+    """
+    om = np.atleast_1d(np.asarray(omega, dtype=float))
+    p0, ph0 = templates.nominal_response(om)
+    g, phg = tf_phase_deg(controller, om)
+    L = g * p0
+    ph = phg + ph0
+    return L, ph
+
+
+def _dense_unwrapped_phase(evaluate, omega: np.ndarray, per_decade: int = 400) -> np.ndarray:
+    """Phase (deg) unwrapped along a dense log grid from omega[0]/100 to omega[-1]."""
+    lo, hi = np.log10(omega[0]) - 2.0, np.log10(omega[-1])
+    ndense = max(int(np.ceil((hi - lo) * per_decade)) + 1, 2)
+    dense = np.union1d(np.logspace(lo, hi, ndense), omega)
+    vals = evaluate(dense)
+    ph = np.unwrap(np.angle(vals), axis=0)
+    idx = np.searchsorted(dense, omega)
+    return np.degrees(ph[idx])
+
+
+def unwrap_family_phase(phase_deg: np.ndarray, nominal_index: int) -> np.ndarray:
+    """Normalize continuous family phases to the Nichols-chart convention.
+
+    Shifts every plant's (already frequency-continuous) phase by a multiple of
+    360 deg so that, at the first frequency, the nominal lies in
+    ``(-360, 0]`` and every other plant lies within 180 deg of the nominal.
+    Phases stay continuous along frequency for each plant, and each template
+    is a contiguous cloud around the nominal.
+
+    Parameters
+    ----------
+    phase_deg : ndarray, shape (n_omega, n_plants)
+        Phases continuous along axis 0.
+    nominal_index : int
+        Column of the nominal plant.
+
+    Returns
+    -------
+    ndarray
+        Shifted phases, same shape.
+
+    Examples
+    --------
+    >>> ph = np.array([[90.0, 450.0 - 5.0]])
+    >>> unwrap_family_phase(ph, 0)
+    array([[-270., -275.]])
+    """
+    ph = np.array(phase_deg, dtype=float, copy=True)
+    nom0 = ph[0, nominal_index]
+    shift_nom = -360.0 * np.ceil(nom0 / 360.0)  # nominal into (-360, 0]
+    ref = nom0 + shift_nom
+    rel = ph[0, :] - ref
+    shifts = -360.0 * np.round(rel / 360.0)
+    ph += shifts[None, :]
+    ph[:, nominal_index] = ph[:, nominal_index] - ph[0, nominal_index] + ref
+    return ph
+
+
+@dataclass(frozen=True, eq=False)
+class TemplateSet:
+    """Frequency responses of a plant family at the design frequencies.
+
+    Parameters
+    ----------
+    omega : ndarray, shape (n_omega,)
+        Design frequencies in rad/s, strictly increasing.
+    values : ndarray, shape (n_omega, n_plants)
+        Complex plant responses ``P_k(j omega_i)``.
+    nominal_index : int
+        Column of the nominal plant ``P_0``.
+    phase_deg : ndarray, optional
+        Continuous phases in degrees (same shape as ``values``); computed
+        from the values if omitted.  Consistent modulo 360 with ``values``.
+    models : RationalModels, optional
+        The rational model (numerator, denominator, delay) of every plant,
+        where known (see :mod:`qftopt.plant`); stability checks use them.
+    parameters : ndarray, optional
+        Parameter values of every plant, shape (n_plants, n_params).
+    parameter_names : tuple of str
+        Names of the parameter columns.
+    active : ndarray of bool, optional
+        Shape (n_omega, n_plants): the points that matter at each frequency
+        (set by :meth:`reduced`); ``None`` means all.
+    plant : UncertainPlant, optional
+        The plant the templates were computed from (for denser re-sampling).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ts = TemplateSet.from_frd([1.0, 10.0], np.array([[1 - 1j, 2 - 1j], [-0.1j, -0.2j]]))
+    >>> ts.n_plants, ts.nominal_index
+    (2, 0)
+    >>> ts.phase_deg[1].round(1).tolist()
+    [-90.0, -90.0]
+    """
+
+    omega: np.ndarray
+    values: np.ndarray
+    nominal_index: int = 0
+    phase_deg: np.ndarray | None = None
+    models: Any = None
+    parameters: np.ndarray | None = None
+    parameter_names: tuple[str, ...] = ()
+    active: np.ndarray | None = None
+    plant: Any = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        om = _as_design_omega(self.omega)
+        vals = np.asarray(self.values, dtype=complex)
+        if vals.ndim == 1:
+            vals = vals[:, None]
+        if vals.ndim != 2 or vals.shape[0] != om.size:
+            raise InputError(
+                f"values must have shape (n_omega, n_plants) = ({om.size}, n); got {np.shape(self.values)}")
+        if vals.shape[1] == 0:
+            raise InputError("the template set has no plants")
+        bad = ~np.isfinite(vals)
+        if np.any(bad):
+            i, k = np.argwhere(bad)[0]
+            raise InputError(f"plant {k} has a non-finite response at omega={om[i]:g} rad/s (pole on the jw axis?)")
+        zero = vals == 0
+        if np.any(zero):
+            i, k = np.argwhere(zero)[0]
+            raise InputError(f"plant {k} has a zero response at omega={om[i]:g} rad/s: its template point "
+                             "has no phase; move the design frequency")
+        nom = int(self.nominal_index)
+        if not 0 <= nom < vals.shape[1]:
+            raise InputError(f"nominal_index {nom} out of range for {vals.shape[1]} plants")
+        object.__setattr__(self, "omega", om)
+        object.__setattr__(self, "values", vals)
+        object.__setattr__(self, "nominal_index", nom)
+        if self.phase_deg is None:
+            ph = np.degrees(np.unwrap(np.angle(vals), axis=0))
+            ph = unwrap_family_phase(ph, nom)
+        else:
+            ph = np.asarray(self.phase_deg, dtype=float)
+            if ph.shape != vals.shape:
+                raise InputError(f"phase_deg has shape {ph.shape}, values {vals.shape}")
+            err = np.angle(np.exp(1j * np.radians(ph)) / np.exp(1j * np.angle(vals)))
+            if np.max(np.abs(err)) > 1e-6:
+                raise InputError("phase_deg is not consistent (modulo 360) with values")
+        object.__setattr__(self, "phase_deg", ph)
+        if self.active is not None:
+            act = np.asarray(self.active, dtype=bool)
+            if act.shape != vals.shape:
+                raise InputError(f"active mask has shape {act.shape}, values {vals.shape}")
+            act = act.copy()
+            act[:, nom] = True
+            object.__setattr__(self, "active", act)
+        if self.parameters is not None:
+            p = np.asarray(self.parameters, dtype=float)
+            if p.ndim != 2 or p.shape[0] != vals.shape[1]:
+                raise InputError(f"parameters must have shape (n_plants, n_params); got {p.shape}")
+            object.__setattr__(self, "parameters", p)
+        if self.models is not None and len(self.models) != vals.shape[1]:
+            raise InputError(f"models has {len(self.models)} entries for {vals.shape[1]} plants")
+
+    # ---------------------------------------------------------------- constructors
+    @classmethod
+    def from_plant(cls, plant: Any, omega: Any, *, sampling: str = "grid", points: Any = None,
+                   samples: int | None = None, seed: int | None = None) -> "TemplateSet":
+        """Templates of an :class:`~qftopt.plant.UncertainPlant` at ``omega``.
+
+        Parameters
+        ----------
+        plant : UncertainPlant
+            The uncertain plant.
+        omega : array_like
+            Design frequencies in rad/s (sorted, positive).
+        sampling : {"grid", "edges", "random", "list"}
+            How the parameter box is sampled (see
+            :meth:`UncertainPlant.sample`).
+        points, samples, seed
+            Passed to :meth:`UncertainPlant.sample`.
+
+        Returns
+        -------
+        TemplateSet
+
+        Notes
+        -----
+        Phases are continuous along frequency for every plant: from the sum
+        of the angles of the plant's poles, zeros, gain and delay when its
+        rational model is known (exact for any damping), otherwise by
+        unwrapping along a dense grid (400 points per decade, from two
+        decades below the first design frequency).
+
+        Examples
+        --------
+        >>> from qftopt.plant import UncertainPlant
+        >>> p = UncertainPlant.from_expression("k*a/(s*(s+a))", {"k": (1, 10), "a": (1, 10)},
+        ...                                    {"k": 1, "a": 1})
+        >>> ts = TemplateSet.from_plant(p, [0.1, 1, 10], points=5)
+        >>> ts.values.shape
+        (3, 25)
+        """
+        om = _as_design_omega(omega)
+        ps = plant.sample(sampling, points=points, samples=samples, seed=seed)
+        values = plant.frequency_response(om, ps)
+        ph = None
+        if ps.models is not None:
+            ph = _rational_phase_deg(ps.models, om)
+        if ph is None:
+            ph = _dense_unwrapped_phase(lambda w: plant.frequency_response(w, ps), om)
+        ph = unwrap_family_phase(ph, ps.nominal_index)
+        return cls(omega=om, values=values, nominal_index=ps.nominal_index, phase_deg=ph,
+                   models=ps.models, parameters=ps.values, parameter_names=tuple(ps.names), plant=plant)
+
+    @classmethod
+    def from_frd(cls, omega: Any, values: Any, nominal_index: int = 0, *, models: Any = None) -> "TemplateSet":
+        """Templates from frequency-response data.
+
+        Parameters
+        ----------
+        omega : array_like, shape (n_omega,)
+            Frequencies in rad/s.
+        values : array_like, shape (n_omega, n_plants)
+            Complex responses; phases are unwrapped along ``omega`` for each
+            plant, so the frequencies must be dense enough for that.
+        nominal_index : int
+            Column of the nominal plant.
+        models : RationalModels, optional
+            Rational models of the plants, if known.
+
+        Examples
+        --------
+        >>> ts = TemplateSet.from_frd([1.0], [[1j, 2j]], nominal_index=1)
+        >>> ts.nominal.tolist()
+        [2j]
+        """
+        return cls(omega=omega, values=values, nominal_index=nominal_index, models=models)
+
+    # ---------------------------------------------------------------- views
+    @property
+    def n_omega(self) -> int:
+        """Number of design frequencies."""
+        return self.omega.size
+
+    @property
+    def n_plants(self) -> int:
+        """Number of plants in the family."""
+        return self.values.shape[1]
+
+    @property
+    def nominal(self) -> np.ndarray:
+        """Nominal plant response ``P_0(j omega)``, shape (n_omega,)."""
+        return self.values[:, self.nominal_index]
+
+    @property
+    def nominal_phase_deg(self) -> np.ndarray:
+        """Continuous nominal phase in degrees, shape (n_omega,)."""
+        return self.phase_deg[:, self.nominal_index]
+
+    @property
+    def mag_db(self) -> np.ndarray:
+        """Magnitudes in dB, shape (n_omega, n_plants)."""
+        return 20.0 * np.log10(np.abs(self.values))
+
+    @property
+    def relative(self) -> np.ndarray:
+        """Template normalized by the nominal, ``P_k / P_0``, shape (n_omega, n_plants)."""
+        return self.values / self.nominal[:, None]
+
+    def nominal_response(self, omega: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Nominal plant response and continuous phase at any frequencies.
+
+        Uses the nominal's rational model when known (exact phase), else the
+        plant (dense unwrapping), else interpolates the template data (only
+        within the design band).  The phase is shifted by a multiple of 360
+        deg to agree with :attr:`nominal_phase_deg` at the design frequencies.
+
+        Examples
+        --------
+        >>> import qftopt as qft
+        >>> p = qft.UncertainPlant.from_expression("1/(s+1)", {})
+        >>> ts = qft.TemplateSet.from_plant(p, [1.0])
+        >>> v, ph = ts.nominal_response([1.0, 1000.0])
+        >>> np.round(ph, 1).tolist()
+        [-45.0, -89.9]
+        """
+        om = np.atleast_1d(np.asarray(omega, dtype=float))
+        k = self.nominal_index
+        if self.models is not None:
+            nm = _Models(self.models.num[k:k + 1], self.models.den[k:k + 1], self.models.delay[k:k + 1])
+            vals = (np.polyval(nm.num[0], 1j * om) / np.polyval(nm.den[0], 1j * om)
+                    * np.exp(-1j * om * nm.delay[0]))
+            ph = _rational_phase_deg(nm, om)[:, 0]
+            ref = _rational_phase_deg(nm, self.omega[:1])[0, 0]
+        elif self.plant is not None:
+            nominal_eval = lambda w: self.plant.evaluate(1j * np.asarray(w))  # noqa: E731
+            grid = np.union1d(om, self.omega)
+            vals_g = nominal_eval(grid)
+            ph_g = _dense_unwrapped_phase(nominal_eval, grid)
+            vals = vals_g[np.searchsorted(grid, om)]
+            ph = ph_g[np.searchsorted(grid, om)]
+            ref = ph_g[np.searchsorted(grid, self.omega[0])]
+        else:
+            if om.min() < self.omega[0] * (1 - 1e-9) or om.max() > self.omega[-1] * (1 + 1e-9):
+                raise InputError("the nominal response outside the design band needs a plant or a rational model")
+            lw = np.log(self.omega)
+            mag = np.interp(np.log(om), lw, np.log(np.abs(self.nominal)))
+            ph = np.interp(np.log(om), lw, self.nominal_phase_deg)
+            return np.exp(mag) * np.exp(1j * np.radians(ph)), ph
+        shift = 360.0 * np.round((self.nominal_phase_deg[0] - ref) / 360.0)
+        return vals, ph + shift
+
+    def active_indices(self, i: int) -> np.ndarray:
+        """Indices of the plants that matter at frequency index ``i``."""
+        if self.active is None:
+            return np.arange(self.n_plants)
+        return np.flatnonzero(self.active[i])
+
+    def index_of(self, omega: float) -> int:
+        """Index of the design frequency ``omega`` (relative tolerance 1e-9)."""
+        hit = np.flatnonzero(np.isclose(self.omega, float(omega), rtol=1e-9, atol=0.0))
+        if hit.size == 0:
+            raise InputError(f"omega={omega:g} rad/s is not a design frequency "
+                             f"({', '.join(f'{w:g}' for w in self.omega)})")
+        return int(hit[0])
+
+    def select(self, omega: Any) -> "TemplateSet":
+        """The templates at a subset of the design frequencies.
+
+        Examples
+        --------
+        >>> ts = TemplateSet.from_frd([1.0, 2.0], [[1j], [2j]])
+        >>> ts.select([2.0]).omega.tolist()
+        [2.0]
+        """
+        idx = [self.index_of(w) for w in np.atleast_1d(omega)]
+        return replace(self, omega=self.omega[idx], values=self.values[idx], phase_deg=self.phase_deg[idx],
+                       active=None if self.active is None else self.active[idx])
+
+    def subset(self, indices: Any) -> "TemplateSet":
+        """The templates of a subset of the plants (the nominal must be kept).
+
+        Examples
+        --------
+        >>> ts = TemplateSet.from_frd([1.0], [[1j, 2j, 3j]])
+        >>> ts.subset([0, 2]).n_plants
+        2
+        """
+        idx = np.asarray(indices, dtype=int).ravel()
+        hit = np.flatnonzero(idx == self.nominal_index)
+        if hit.size == 0:
+            raise InputError("subset must keep the nominal plant")
+        models = None if self.models is None else self.models.subset(idx)
+        return replace(self, values=self.values[:, idx], phase_deg=self.phase_deg[:, idx], nominal_index=int(hit[0]),
+                       models=models, parameters=None if self.parameters is None else self.parameters[idx],
+                       active=None if self.active is None else self.active[:, idx])
+
+    # ---------------------------------------------------------------- reduction
+    def reduced(self, *, factor: float = 1.0) -> "TemplateSet":
+        """The same templates, marked with the points that can matter for bounds.
+
+        Every QFT spec is the modulus of a holomorphic function of the template
+        point with its only pole at the critical point, and the worst plant
+        for a nominal loop ``L0`` is the point of ``1/q`` nearest to ``-L0``,
+        the point of ``q`` nearest to ``-1/L0``, or (for the smallest ``|T|``)
+        the point of ``1/q`` farthest from ``-L0`` (``q = P/P_0``; see
+        :mod:`qftopt.geometry`).  This keeps, at each frequency, the points
+        whose Voronoi cell (in the ``1/q`` or the ``q`` plane) leaves the
+        region the template samples, the convex-hull vertices and the nominal.
+
+        The reduction is exact (it gives the same bounds as the whole
+        template) for every nominal loop that keeps the critical point
+        outside the template region; a loop that puts it inside makes some
+        plant of the family reach ``L = -1`` and is forbidden by any robust
+        stability spec of a densely sampled family anyway.
+
+        The values are unchanged; :attr:`active` marks the kept points.
+
+        Parameters
+        ----------
+        factor : float
+            Scale of the region's alpha radius (smaller is more conservative).
+
+        Returns
+        -------
+        TemplateSet
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> k, a = np.meshgrid(np.linspace(1, 10, 8), np.linspace(1, 10, 8))
+        >>> w = np.array([1.0])
+        >>> vals = (k * a).ravel() / (1j * w[:, None] * (1j * w[:, None] + a.ravel()))
+        >>> ts = TemplateSet.from_frd(w, vals).reduced()
+        >>> int(ts.active.sum()) < ts.n_plants
+        True
+        """
+        from .geometry import cells_leaving_region, hull_indices
+
+        act = np.zeros(self.values.shape, dtype=bool)
+        q = self.relative
+        for i in range(self.n_omega):
+            keep = cells_leaving_region(q[i], factor=factor) | cells_leaving_region(1.0 / q[i], factor=factor)
+            keep[hull_indices(q[i])] = True
+            keep[hull_indices(1.0 / q[i])] = True
+            act[i] = keep
+        return replace(self, active=act)
+
+    # ---------------------------------------------------------------- misc
+    def to_dict(self) -> dict:
+        """JSON-ready summary (frequencies, magnitudes in dB, phases in degrees)."""
+        return {
+            "omega": self.omega.tolist(),
+            "nominal_index": self.nominal_index,
+            "mag_db": self.mag_db.tolist(),
+            "phase_deg": self.phase_deg.tolist(),
+        }
+
+    def plot(self, ax: Any = None, **kwargs: Any) -> Any:
+        """Templates on the Nichols chart (see :func:`qftopt.plotting.plot_templates`)."""
+        from .plotting import plot_templates
+
+        return plot_templates(self, ax=ax, **kwargs)
