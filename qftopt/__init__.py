@@ -39,6 +39,7 @@ from .specs import (
     Weight,
 )
 from .bounds import BoundSet, FrequencyBound, compute_bounds
+from .io import Problem, load_problem, to_jsonable, write_json
 
 __version__ = "0.1.0"
 
@@ -66,5 +67,9 @@ __all__ = [
     "BoundSet",
     "FrequencyBound",
     "compute_bounds",
+    "Problem",
+    "load_problem",
+    "to_jsonable",
+    "write_json",
     "__version__",
 ]

@@ -23,12 +23,15 @@ Each inequality forbids at most two intervals of ``g``; the allowed set at
 each phase is the complement of their union, a union of intervals, kept
 multi-valued.  Everything is vectorized over phases x template points.
 
-Tracking without all pairs: ``min_k |T_k|`` is attained at a vertex of the
-convex hull of the points ``1/q_k`` (``1/|T| = |1 + 1/L|`` is the distance of
-``-L0`` from ``1/q_k`` scaled by ``1/|L0|``, and the farthest point of a set
-from any point is a hull vertex), so only pairs ``(i, k)`` with ``k`` on that
-hull are needed: the bound is exact, with ``O(n h)`` pairs for ``h`` hull
-vertices instead of ``O(n^2)``.
+Only a few template points can be worst at each phase (see
+:mod:`qftopt.geometry`): every spec is a monotone function of the distance
+from ``-L0`` to the points ``1/q_k`` (or from ``-1/L0`` to ``q_k``), and at a
+fixed phase these query points run along a ray from the origin, so the points
+whose Voronoi cells the ray crosses are an exact candidate set.  ``min_k |T_k|``
+is attained at a vertex of the convex hull of the points ``1/q_k`` (the
+farthest point of a set from any point is a hull vertex), so tracking needs
+only the pairs (candidate, hull vertex): exact, with ``O(c h)`` pairs per
+phase instead of ``O(n^2)``.
 """
 
 from __future__ import annotations
@@ -114,87 +117,6 @@ def quadratic_forbidden_db(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> np.nd
     out[..., 0, 0] = np.where(m, -inf, out[..., 0, 0])
     out[..., 0, 1] = np.where(m, inf, out[..., 0, 1])
     return out
-
-
-def union_intervals(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Union of intervals along the last axis, row by row (vectorized).
-
-    Parameters
-    ----------
-    lo, hi : ndarray, shape (R, P)
-        Interval ends; an interval with ``lo >= hi`` or NaN ends is empty.
-
-    Returns
-    -------
-    starts, ends : ndarray, shape (R, K)
-        The disjoint components of each row's union, sorted, padded with NaN.
-
-    Examples
-    --------
-    >>> s, e = union_intervals(np.array([[0., 5., 1.]]), np.array([[2., 6., 3.]]))
-    >>> s.tolist(), e.tolist()
-    ([[0.0, 5.0]], [[3.0, 6.0]])
-    """
-    lo = np.asarray(lo, float)
-    hi = np.asarray(hi, float)
-    R, P = lo.shape
-    valid = (lo < hi)
-    lo = np.where(valid, lo, np.inf)
-    hi = np.where(valid, hi, -np.inf)
-    order = np.argsort(lo, axis=1, kind="stable")
-    ls = np.take_along_axis(lo, order, axis=1)
-    hs = np.take_along_axis(hi, order, axis=1)
-    vs = np.take_along_axis(valid, order, axis=1)
-    run = np.maximum.accumulate(hs, axis=1)
-    start = vs.copy()
-    start[:, 1:] &= ls[:, 1:] > run[:, :-1]
-    ncomp = start.sum(axis=1)
-    K = int(ncomp.max()) if R else 0
-    starts = np.full((R, max(K, 1)), np.nan)
-    ends = np.full((R, max(K, 1)), np.nan)
-    if K == 0:
-        return starts[:, :0], ends[:, :0]
-    rows, cols = np.nonzero(start)
-    comp = np.cumsum(start, axis=1) - 1
-    starts[rows, comp[rows, cols]] = ls[rows, cols]
-    # end of a component: running max at its last valid element
-    nvalid = vs.sum(axis=1)
-    last = np.zeros_like(start)
-    # element j is last of its component if j+1 starts a new one or j is the last valid one
-    last[:, :-1] = start[:, 1:]
-    last[np.arange(R), np.maximum(nvalid - 1, 0)] |= nvalid > 0
-    last &= vs
-    rr, cc = np.nonzero(last)
-    ends[rr, comp[rr, cc]] = run[rr, cc]
-    return starts, ends
-
-
-def complement_intervals(starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Complement on the extended real line of sorted disjoint intervals (NaN padded).
-
-    Examples
-    --------
-    >>> lo, hi = complement_intervals(np.array([[0., 5.]]), np.array([[3., 6.]]))
-    >>> lo.tolist(), hi.tolist()
-    ([[-inf, 3.0, 6.0]], [[0.0, 5.0, inf]])
-    """
-    R, K = starts.shape
-    lo = np.full((R, K + 1), np.nan)
-    hi = np.full((R, K + 1), np.nan)
-    n = np.sum(~np.isnan(starts), axis=1)
-    lo[:, 0] = -np.inf
-    lo[:, 1:] = ends
-    hi[:, :K] = starts
-    hi[np.arange(R), n] = np.inf
-    ok = lo < hi
-    lo = np.where(ok, lo, np.nan)
-    hi = np.where(ok, hi, np.nan)
-    # compact: move valid entries to the front
-    order = np.argsort(~ok, axis=1, kind="stable")
-    lo = np.take_along_axis(lo, order, axis=1)
-    hi = np.take_along_axis(hi, order, axis=1)
-    keep = max(int(ok.sum(axis=1).max()) if R else 0, 1)
-    return lo[:, :keep], hi[:, :keep]
 
 
 _SENTINEL = 1.0e5  # |dB| beyond this is treated as infinite
@@ -292,70 +214,38 @@ def complement_flat(n_rows: int, row: np.ndarray, start: np.ndarray, end: np.nda
     return lo_out, hi_out
 
 
-def _negative_quadratic_forbidden(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Fast path of :func:`quadratic_forbidden_db` when every ``A < 0``: one interval (r1, r2)."""
+def _negative_quadratic_forbidden(A: np.ndarray, B: np.ndarray, C: np.ndarray, row: np.ndarray
+                                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fast path of :func:`quadratic_forbidden_db` when every ``A < 0``: one interval (r1, r2).
+
+    Only inequalities with real roots forbid anything; they are selected
+    first so the roots are computed for those alone.
+    """
+    D = B * B - 4.0 * A * C
+    sel = np.flatnonzero(D > 0)
+    A, B, C, D, row = A[sel], B[sel], C[sel], D[sel], row[sel]
+    sq = np.sqrt(D)
+    qq = -0.5 * (B + np.copysign(sq, B))
     with np.errstate(invalid="ignore", divide="ignore"):
-        D = B * B - 4.0 * A * C
-        sq = np.sqrt(D)  # NaN where D < 0: empty interval
-        qq = -0.5 * (B + np.copysign(sq, B))
         ra = qq / A
         rb = C / qq
-        r1 = np.fmin(ra, rb)
-        r2 = np.fmax(ra, rb)
+    r1 = np.fmin(ra, rb)
+    r2 = np.fmax(ra, rb)
+    keep = r2 > 0
+    r1, r2, row = r1[keep], r2[keep], row[keep]
+    with np.errstate(divide="ignore"):
         lo = np.where(r1 > 0, 20.0 * np.log10(np.abs(r1)), -np.inf)
-        hi = np.where(r2 > 0, 20.0 * np.log10(np.abs(r2)), -np.inf)
-    bad = ~(D > 0)
-    lo[bad] = np.nan
-    hi[bad] = np.nan
-    return lo, hi
+        hi = 20.0 * np.log10(r2)
+    return row, lo, hi
 
 
 def _forbidden_intervals(A: np.ndarray, B: np.ndarray, C: np.ndarray, row: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat forbidden intervals (row, lo, hi) of ``A g^2 + B g + C <= 0`` (arrays are flat)."""
     if np.all(A < 0):
-        lo, hi = _negative_quadratic_forbidden(A, B, C)
-        return row, lo, hi
+        return _negative_quadratic_forbidden(A, B, C, row)
     iv = quadratic_forbidden_db(A, B, C)  # (n, 2, 2)
     return np.repeat(row, 2), iv[:, :, 0].ravel(), iv[:, :, 1].ravel()
-
-
-def _gather(cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-row candidate indices, padded: (idx, valid) of shape (n_row, c_max)."""
-    cnt = cand.sum(axis=1)
-    cmax = max(int(cnt.max()), 1)
-    order = np.argsort(~cand, axis=1, kind="stable")[:, :cmax]
-    valid = np.take_along_axis(cand, order, axis=1)
-    return order, valid
-
-
-def _closed_loop_forbidden(spec: ClosedLoopBound, W: float, r: np.ndarray, cos_a: np.ndarray,
-                           pmag: np.ndarray, p0mag: float) -> np.ndarray:
-    """Forbidden dB intervals of ``|N| <= W |1 + L|``, shape ``r.shape + (2, 2)``."""
-    W2 = W * W
-    kind = spec.numerator
-    if kind == "L":
-        n2, n0 = r * r, 0.0
-    elif kind == "G":
-        n2, n0 = 1.0 / p0mag ** 2, 0.0
-    elif kind == "1":
-        n2, n0 = 0.0, 1.0
-    else:  # "P"
-        n2, n0 = 0.0, pmag * pmag
-    A = n2 - W2 * r * r
-    B = -2.0 * W2 * r * cos_a
-    C = n0 - W2
-    return quadratic_forbidden_db(A, B, C)
-
-
-def _tracking_forbidden(delta_db: float, ri: np.ndarray, cai: np.ndarray, rk: np.ndarray,
-                        cak: np.ndarray) -> np.ndarray:
-    """Forbidden dB intervals of ``|T_i| <= delta |T_k|`` for broadcast pairs, shape ``(..., 2, 2)``."""
-    d2 = 10.0 ** (delta_db / 10.0)
-    A = ri * ri * rk * rk * (1.0 - d2)
-    B = 2.0 * ri * rk * (ri * cak - d2 * rk * cai)
-    C = ri * ri - d2 * rk * rk
-    return quadratic_forbidden_db(A, B, C)
 
 
 # ----------------------------------------------------------------------------- result
@@ -565,14 +455,15 @@ class _FrequencyGeometry:
             row, i, ri, cai = self.candidates("w")
             hk = self.hull_w()
             rk = self.r[hk]
-            cak = np.cos(self.phases[:, None] + self.psi[hk][None, :])[row]  # (n_cand, h)
-            keep = i[:, None] != hk[None, :]
-            ri_, cai_ = ri[:, None], cai[:, None]
-            A = (ri_ * ri_) * ((1.0 - d2) * rk * rk)
-            B = (2.0 * ri_ * rk) * (ri_ * cak - (d2 * rk) * cai_)
-            C = ri_ * ri_ - d2 * rk * rk
-            rows = np.broadcast_to(row[:, None], A.shape)
-            return _forbidden_intervals(A[keep], B[keep], np.broadcast_to(C, A.shape)[keep], rows[keep])
+            cak_rows = np.cos(self.phases[:, None] + self.psi[hk][None, :])  # (n_phase, h)
+            pairs = np.flatnonzero((i[:, None] != hk[None, :]).ravel())
+            m, h = np.divmod(pairs, hk.size)
+            ri_, rk_ = ri[m], rk[h]
+            rr = ri_ * rk_
+            A = rr * rr * (1.0 - d2)
+            B = 2.0 * rr * (ri_ * cak_rows[row[m], h] - d2 * rk_ * cai[m])
+            C = ri_ * ri_ - d2 * rk_ * rk_
+            return _forbidden_intervals(A, B, C, row[m])
         raise SpecError(f"compute_bounds: no bound computation for spec kind {spec.kind!r}")
 
 

@@ -73,6 +73,46 @@ class VoronoiCells:
     centers: np.ndarray
     radii: np.ndarray
     delaunay: object
+    center: complex = 0.0
+    scale: float = 1.0
+
+    def locate(self, z: np.ndarray, start: np.ndarray | None = None, *, max_steps: int = 64) -> np.ndarray:
+        """Index of the Delaunay triangle containing each complex point (-1 outside or not found).
+
+        A vectorized visibility walk from ``start`` (default: triangle 0)
+        across the edge with the most negative barycentric coordinate; points
+        not reached within ``max_steps`` report -1 (callers treat that as
+        "outside", the conservative answer).  scipy's ``find_simplex`` is not
+        used: its barycentric set-up costs seconds on loaded machines.
+        """
+        u = (np.asarray(z, dtype=complex).ravel() - self.center) / self.scale
+        verts = self.delaunay.points
+        simp = self.simplices
+        nb = self.delaunay.neighbors
+        cur = np.zeros(u.size, dtype=np.int64) if start is None else np.asarray(start, dtype=np.int64).copy()
+        out = np.full(u.size, -1, dtype=np.int64)
+        active = np.arange(u.size)
+        px, py = u.real, u.imag
+        for _ in range(max_steps):
+            if active.size == 0:
+                break
+            t = cur[active]
+            a, b, c = verts[simp[t, 0]], verts[simp[t, 1]], verts[simp[t, 2]]
+            x, y = px[active], py[active]
+            det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+            l1 = ((b[:, 0] - x) * (c[:, 1] - y) - (c[:, 0] - x) * (b[:, 1] - y)) / det
+            l2 = ((c[:, 0] - x) * (a[:, 1] - y) - (a[:, 0] - x) * (c[:, 1] - y)) / det
+            l3 = 1.0 - l1 - l2
+            lam = np.stack([l1, l2, l3], axis=1)
+            worst = np.argmin(lam, axis=1)
+            inside = lam[np.arange(t.size), worst] >= -1e-12
+            out[active[inside]] = t[inside]
+            nxt = nb[t[~inside], worst[~inside]]
+            moving = active[~inside]
+            gone = nxt < 0
+            cur[moving[~gone]] = nxt[~gone]
+            active = moving[~gone]
+        return out
 
     @property
     def n(self) -> int:
@@ -83,12 +123,21 @@ class VoronoiCells:
         """Mask of the triangles whose three vertices are real sites."""
         return np.all(self.simplices < self.n, axis=1)
 
+    def touches_dummy(self) -> np.ndarray:
+        """Sites with a dummy Delaunay neighbour: their cells may be clipped (hull and near-hull sites)."""
+        out = np.zeros(self.n, dtype=bool)
+        dummy_tri = ~self.real_triangles()
+        v = self.simplices[dummy_tri].ravel()
+        out[v[v < self.n]] = True
+        return out
+
 
 def voronoi_cells(z: np.ndarray) -> VoronoiCells | None:
     """Delaunay triangulation and Voronoi vertices of complex points.
 
-    Eight dummy sites far away (1e4 times the cloud's radius) make every real
-    cell bounded.  Returns ``None`` when fewer than two distinct points exist.
+    Eight dummy sites at ten times the cloud's radius make every real cell
+    bounded; sites whose cells they clip are reported by
+    :meth:`VoronoiCells.touches_dummy`.  Returns ``None`` when fewer than two distinct points exist.
 
     Examples
     --------
@@ -108,8 +157,12 @@ def voronoi_cells(z: np.ndarray) -> VoronoiCells | None:
         return None
     center = np.mean(pts)
     rad = max(float(np.max(np.abs(pts - center))), 1e-12 * scale)
-    dummies = center + 1e4 * rad * np.exp(2j * np.pi * np.arange(8) / 8)
-    allp = np.concatenate([pts, dummies])
+    # triangulate centred, unit-radius coordinates with dummies at 10 radii: far enough that only
+    # cells reaching beyond ~5 radii are clipped (those sites are flagged by `touches_dummy`),
+    # near enough that the paraboloid lifting keeps full precision for the real sites
+    unit = (pts - center) / rad
+    dummies = 10.0 * np.exp(2j * np.pi * (np.arange(8) + 0.5) / 8)
+    allp = np.concatenate([unit, dummies])
     xy = np.column_stack([allp.real, allp.imag])
     try:
         tri = Delaunay(xy)
@@ -127,8 +180,9 @@ def voronoi_cells(z: np.ndarray) -> VoronoiCells | None:
     cen = a + (ux + 1j * uy)
     bad = ~np.isfinite(cen)
     cen = np.where(bad, (a + b + c) / 3.0, cen)
-    radii = np.abs(cen - a)
-    return VoronoiCells(pts, inverse.ravel(), simp, cen, radii, tri)
+    radii = np.abs(cen - a) * rad
+    cen = center + rad * cen
+    return VoronoiCells(pts, inverse.ravel(), simp, cen, radii, tri, complex(center), rad)
 
 
 def ray_candidates(z: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -197,6 +251,7 @@ def ray_candidates(z: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.nda
     everywhere = np.zeros(n, dtype=bool)
     everywhere[int(np.argmin(np.abs(sites)))] = True  # its cell contains the origin
     everywhere[hull_indices(sites)] = True
+    everywhere |= cells.touches_dummy()  # cell clipped by a dummy: treat as unbounded
     everywhere |= ~np.isfinite(dmin) | ((dmax - dmin) >= np.pi - 1e-6)  # may contain the origin
     # angular intervals of the other cells, matched against the sorted ray angles
     tol = 1e-9
@@ -278,7 +333,8 @@ def cells_leaving_region(z: np.ndarray, *, factor: float = 1.0) -> np.ndarray:
         return np.ones(z.size, dtype=bool)
     alpha = factor * float(np.max(min_r[finite]))
     good = real_tri & (cells.radii <= alpha * (1 + 1e-9))
-    where = cells.delaunay.find_simplex(np.column_stack([cells.centers.real, cells.centers.imag]))
+    # each circumcenter lies in or near its own triangle: walk from there
+    where = cells.locate(cells.centers, start=np.arange(simp.shape[0]))
     center_inside = (where >= 0) & good[np.maximum(where, 0)]
     ok = good[inc_tri] & center_inside[inc_tri]
     interior = np.ones(n, dtype=bool)

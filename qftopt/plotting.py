@@ -1,0 +1,1127 @@
+"""Plots: templates, bounds and loops on the Nichols chart, closed-loop Bode and step plots.
+
+This is the only module of qftopt that imports matplotlib.  It never selects a
+backend: scripts and the CLI choose one (``matplotlib.use("Agg")`` for files).
+Every function draws on a given Axes (``ax=``) or on a new figure, and returns
+the Axes it drew on.
+
+Conventions (as in the QFT literature and toolboxes):
+
+* Nichols chart: x = phase in degrees (continuous, not wrapped), y = magnitude
+  in dB.
+* Bounds: a *lower* bound (allowed above it, forbidden below) is a **solid**
+  line, an *upper* bound (allowed below it, forbidden above) is **dashed**;
+  one colour per design frequency, the same colour as that frequency's
+  template and its marker on the nominal loop.
+* Closed forbidden regions (M-circle-like contours) and allowed islands are
+  drawn closed: where such a region ends on the phase grid, its lower and upper
+  edges are joined by a thin solid "closure" segment.
+
+Artists carry a ``gid`` so that they can be found again (tests, post-editing):
+``"qft-bound-lower:<omega>"``, ``"qft-bound-upper:<omega>"``,
+``"qft-bound-closure:<omega>"``, ``"qft-template:<omega>"``,
+``"qft-template-nominal:<omega>"``, ``"qft-loop"``, ``"qft-loop-marker:<omega>"``,
+``"qft-mcontour:<M dB>"``, ``"qft-critical"``, ``"qft-family"``,
+``"qft-tolerance-lower"``, ``"qft-tolerance-upper"`` (``<omega>`` formatted
+with ``:g``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import matplotlib.collections as mcoll
+import matplotlib.colors as mcolors
+import matplotlib.lines as mlines
+import numpy as np
+
+from .exceptions import InputError
+
+__all__ = [
+    "frequency_colors",
+    "bound_curves",
+    "plot_templates",
+    "plot_bounds",
+    "plot_nichols",
+    "plot_closed_loop_bode",
+    "plot_step_family",
+    "save_figure",
+    "DEFAULT_M_CONTOURS_DB",
+]
+
+DEFAULT_M_CONTOURS_DB: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 3.0, 6.0, 0.0, -1.0, -3.0, -6.0, -12.0, -20.0,
+                                             -40.0)
+"""Closed-loop magnitudes ``|L/(1+L)|`` (dB) of the default Nichols-chart M-contours."""
+
+_MAG_CAP_DB = 150.0  # automatic magnitude limits never go beyond +-this
+_M_GREY = "0.72"
+
+
+# ----------------------------------------------------------------------------- helpers
+def _new_axes(ax: Any, figsize: tuple[float, float] = (8.0, 6.0)) -> Any:
+    if ax is not None:
+        if not hasattr(ax, "add_collection"):
+            raise InputError(f"ax must be a matplotlib Axes, got {type(ax).__name__}")
+        return ax
+    import matplotlib.pyplot as plt  # lazily: never at import time
+
+    _, ax = plt.subplots(figsize=figsize)
+    return ax
+
+
+def _fmt_omega(w: float) -> str:
+    return f"{w:g}"
+
+
+def _omega_label(w: float) -> str:
+    return f"ω = {w:g} rad/s"
+
+
+def _select_omega(reference: np.ndarray, omega: Any, what: str) -> np.ndarray:
+    """Indices into ``reference`` of the requested design frequencies (all if None)."""
+    if omega is None:
+        return np.arange(reference.size)
+    req = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
+    idx = []
+    for w in req:
+        hit = np.flatnonzero(np.isclose(reference, w, rtol=1e-9, atol=0.0))
+        if hit.size == 0:
+            raise InputError(f"{what}: omega={w:g} rad/s is not one of the design frequencies "
+                             f"({', '.join(_fmt_omega(x) for x in reference)})")
+        idx.append(int(hit[0]))
+    return np.array(sorted(set(idx)), dtype=int)
+
+
+def frequency_colors(omega: Any, colors: Any = None) -> dict[float, tuple[float, float, float, float]]:
+    """One colour per design frequency, shared by templates, bounds and loop markers.
+
+    Parameters
+    ----------
+    omega : array_like
+        All design frequencies (rad/s): colours are assigned by position in
+        this list, so that plots of subsets stay consistent.
+    colors : None, str, Colormap, sequence or mapping, optional
+        ``None``: the qualitative ``tab10`` cycle for up to 10 frequencies,
+        else samples of the sequential ``viridis`` colormap (low to high
+        frequency).  A colormap (or its name) is sampled over the frequencies;
+        a sequence gives one colour per frequency of ``omega``; a mapping
+        ``{omega: colour}`` overrides the defaults of the frequencies it names.
+
+    Returns
+    -------
+    dict
+        ``{omega: RGBA tuple}``.
+
+    Examples
+    --------
+    >>> c = frequency_colors([0.1, 1.0, 10.0])
+    >>> len(c), c[1.0] != c[10.0]
+    (3, True)
+    """
+    om = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
+    n = om.size
+
+    def sample(cmap: Any) -> list:
+        if n == 1:
+            return [cmap(0.1)]
+        return [cmap(x) for x in np.linspace(0.0, 0.9, n)]
+
+    base: list
+    if colors is None or isinstance(colors, Mapping):
+        if n <= 10:
+            tab = matplotlib.colormaps["tab10"]
+            base = [tab(i) for i in range(n)]
+        else:
+            base = sample(matplotlib.colormaps["viridis"])
+    elif isinstance(colors, str) and colors in matplotlib.colormaps:
+        base = sample(matplotlib.colormaps[colors])
+    elif isinstance(colors, mcolors.Colormap):
+        base = sample(colors)
+    elif isinstance(colors, str):
+        try:
+            base = [mcolors.to_rgba(colors)] * n
+        except ValueError:
+            raise InputError(f"colors: {colors!r} is neither a colormap name nor a colour") from None
+    elif isinstance(colors, Sequence):
+        if len(colors) != n:
+            raise InputError(f"colors: got {len(colors)} colours for {n} design frequencies")
+        base = list(colors)
+    else:
+        raise InputError(f"colors must be None, a colormap, a sequence or a mapping; got {type(colors).__name__}")
+    try:
+        out = {float(w): mcolors.to_rgba(c) for w, c in zip(om, base)}
+        if isinstance(colors, Mapping):
+            for w, c in colors.items():
+                hit = np.flatnonzero(np.isclose(om, float(w), rtol=1e-9, atol=0.0))
+                if hit.size == 0:
+                    raise InputError(f"colors: omega={float(w):g} rad/s is not a design frequency")
+                out[float(om[hit[0]])] = mcolors.to_rgba(c)
+    except ValueError as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(f"colors: invalid colour ({exc})") from None
+    return out
+
+
+def _finite(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=float).ravel()
+    return x[np.isfinite(x)]
+
+
+# ----------------------------------------------------------------------------- bound geometry
+def _forbidden_columns(lo: np.ndarray, hi: np.ndarray) -> list[list[tuple[float, float]]]:
+    """Per phase, the sorted forbidden intervals ``(bottom, top)`` between the allowed ones.
+
+    ``bottom`` is the upper end (``hi``) of the allowed interval below (or
+    ``-inf``), ``top`` the lower end (``lo``) of the allowed interval above (or
+    ``+inf``).
+    """
+    cols = []
+    for lrow, hrow in zip(lo, hi):
+        ok = ~(np.isnan(lrow) | np.isnan(hrow))
+        lr, hr = lrow[ok], hrow[ok]
+        order = np.argsort(lr, kind="stable")
+        lr, hr = lr[order], hr[order]
+        f = []
+        prev = -np.inf
+        for a, b in zip(lr, hr):
+            if a > prev:
+                f.append((prev, float(a)))
+            prev = max(prev, float(b))
+        if prev < np.inf:
+            f.append((prev, np.inf))
+        cols.append(f)
+    return cols
+
+
+def _components(A: list[tuple[float, float]], B: list[tuple[float, float]]) -> list[tuple[list[int], list[int]]]:
+    """Connected components of the overlap graph between two columns' forbidden intervals."""
+    na, nb = len(A), len(B)
+    parent = list(range(na + nb))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a, (ab, at) in enumerate(A):
+        for b, (bb, bt) in enumerate(B):
+            if ab < bt and bb < at:
+                ra, rb = find(a), find(na + b)
+                if ra != rb:
+                    parent[rb] = ra
+    groups: dict[int, tuple[list[int], list[int]]] = {}
+    for x in range(na + nb):
+        g = groups.setdefault(find(x), ([], []))
+        (g[0] if x < na else g[1]).append(x if x < na else x - na)
+    comps = list(groups.values())
+    # Fallback for thin regions that move more than their own height in one phase step (no
+    # overlap): unmatched finite intervals lying in the same slot between matched groups are
+    # paired by rank when both columns have the same number of them and they are close.
+    matched = [g for g in comps if g[0] and g[1]]
+    lone_a = [g[0][0] for g in comps if not g[1]]
+    lone_b = [g[1][0] for g in comps if not g[0]]
+    if not lone_a or not lone_b:
+        return comps
+
+    def slot(idx: int, side: int) -> int:
+        return sum(1 for g in matched if max(g[side]) < idx)
+
+    paired_a: set[int] = set()
+    paired_b: set[int] = set()
+    extra = []
+    for sl in {slot(a, 0) for a in lone_a}:
+        sa = [a for a in lone_a if slot(a, 0) == sl and np.all(np.isfinite(A[a]))]
+        sb = [b for b in lone_b if slot(b, 1) == sl and np.all(np.isfinite(B[b]))]
+        if not sa or len(sa) != len(sb):
+            continue
+        for a, b in zip(sa, sb):
+            (ab, at), (bb, bt) = A[a], B[b]
+            gap = max(bb - at, ab - bt)
+            if gap <= max(6.0, 3.0 * max(at - ab, bt - bb)):
+                extra.append(([a], [b]))
+                paired_a.add(a)
+                paired_b.add(b)
+    if not extra:
+        return comps
+    keep = [g for g in comps if not ((not g[1] and g[0][0] in paired_a) or (not g[0] and g[1][0] in paired_b))]
+    return keep + extra
+
+
+def bound_curves(phases_deg: Any, lo_db: Any, hi_db: Any) -> dict[str, list[np.ndarray]]:
+    """The boundary curves of a multi-valued bound, as polylines on the Nichols chart.
+
+    At each phase the allowed set is a union of intervals; between them lie
+    forbidden intervals.  A forbidden interval at phase ``i`` and one at
+    phase ``i+1`` belong to the same forbidden region when they overlap in
+    magnitude (the 1-D analogue of marching squares: it is exact for the
+    connectivity of the piecewise-linear region, needs no threshold and
+    handles regions appearing, ending, splitting and merging).  For every
+    connected group of overlapping intervals, its lowest edge continues to
+    the lowest edge on the next phase and its highest edge to the highest;
+    the edges of allowed gaps inside a group, and of forbidden intervals
+    without a neighbour, are joined by vertical *closures* at the last phase
+    where they exist, so closed contours are drawn closed.  Nothing is
+    closed at the ends of the phase grid (the region may continue in the
+    next 360-degree period).
+
+    Parameters
+    ----------
+    phases_deg : array_like, shape (n_phase,)
+        Increasing phase grid (deg).
+    lo_db, hi_db : array_like, shape (n_phase, K)
+        Allowed intervals per phase (NaN padding, ``-inf``/``inf`` for
+        unbounded ends), as in :class:`~qftopt.bounds.FrequencyBound`.
+
+    Returns
+    -------
+    dict
+        ``"lower"``: polylines ``(n, 2)`` of (phase, dB) through finite
+        ``lo_db`` values (lower bounds: allowed above); ``"upper"``: through
+        finite ``hi_db`` values (upper bounds: allowed below); ``"closure"``:
+        two-point vertical segments ``[(phase, lo), (phase, hi)]`` joining a
+        ``lo_db`` value and a ``hi_db`` value at the same phase (the lo end
+        is above the hi end where a forbidden region ends, below it where an
+        allowed island ends).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ph = np.array([-200.0, -190.0, -180.0, -170.0])
+    >>> lo = np.array([[-np.inf, np.nan], [-np.inf, 6.0], [-np.inf, 8.0], [-np.inf, np.nan]])
+    >>> hi = np.array([[np.inf, np.nan], [-3.0, np.inf], [-4.0, np.inf], [np.inf, np.nan]])
+    >>> c = bound_curves(ph, lo, hi)          # a closed forbidden island from -190 to -180 deg
+    >>> [p.tolist() for p in c["lower"]], [p.tolist() for p in c["upper"]]
+    ([[[-190.0, 6.0], [-180.0, 8.0]]], [[[-190.0, -3.0], [-180.0, -4.0]]])
+    >>> sorted(s[:, 0].tolist() for s in c["closure"])
+    [[-190.0, -190.0], [-180.0, -180.0]]
+    """
+    ph = np.asarray(phases_deg, dtype=float).ravel()
+    lo = np.atleast_2d(np.asarray(lo_db, dtype=float))
+    hi = np.atleast_2d(np.asarray(hi_db, dtype=float))
+    if lo.shape != hi.shape or lo.shape[0] != ph.size:
+        raise InputError(f"bound arrays: lo_db {lo.shape} and hi_db {hi.shape} must both be (n_phase={ph.size}, K)")
+    if ph.size > 1 and np.any(np.diff(ph) <= 0):
+        order = np.argsort(ph, kind="stable")
+        ph, lo, hi = ph[order], lo[order], hi[order]
+    cols = _forbidden_columns(lo, hi)
+    n = ph.size
+    # edges: next_top[(i, a)] = b means top of interval a at phase i continues to top of b at i+1
+    next_top: dict[tuple[int, int], int] = {}
+    next_bot: dict[tuple[int, int], int] = {}
+    has_prev_top: set[tuple[int, int]] = set()
+    has_prev_bot: set[tuple[int, int]] = set()
+    closures: set[tuple[int, float, float]] = set()
+
+    def close(i: int, hi_value: float, lo_value: float) -> None:
+        # joins an upper-bound end (a hi_db value) and a lower-bound end (a lo_db value) at phase i
+        if np.isfinite(hi_value) and np.isfinite(lo_value):
+            closures.add((i, hi_value, lo_value))
+
+    for i in range(n - 1):
+        A, B = cols[i], cols[i + 1]
+        for ga, gb in _components(A, B):
+            if ga and gb:
+                a0, b0 = ga[0], gb[0]
+                if np.isfinite(A[a0][0]) and np.isfinite(B[b0][0]):
+                    next_bot[(i, a0)] = b0
+                    has_prev_bot.add((i + 1, b0))
+                a1, b1 = ga[-1], gb[-1]
+                if np.isfinite(A[a1][1]) and np.isfinite(B[b1][1]):
+                    next_top[(i, a1)] = b1
+                    has_prev_top.add((i + 1, b1))
+                # allowed gaps inside the group end (left column) or start (right column) here
+                for j in range(len(ga) - 1):
+                    close(i, A[ga[j + 1]][0], A[ga[j]][1])
+                for j in range(len(gb) - 1):
+                    close(i + 1, B[gb[j + 1]][0], B[gb[j]][1])
+            elif ga:  # forbidden region ends at phase i
+                close(i, A[ga[0]][0], A[ga[0]][1])
+            else:  # forbidden region starts at phase i + 1
+                close(i + 1, B[gb[0]][0], B[gb[0]][1])
+
+    def chains(nxt: dict[tuple[int, int], int], has_prev: set[tuple[int, int]], side: int) -> list[np.ndarray]:
+        out = []
+        for i in range(n):
+            for a, iv in enumerate(cols[i]):
+                if not np.isfinite(iv[side]) or (i, a) in has_prev or (i, a) not in nxt:
+                    continue
+                pts = [(ph[i], iv[side])]
+                k, b = i, a
+                while (k, b) in nxt:
+                    b = nxt[(k, b)]
+                    k += 1
+                    pts.append((ph[k], cols[k][b][side]))
+                out.append(np.array(pts, dtype=float))
+        return out
+
+    return {
+        "lower": chains(next_top, has_prev_top, 1),
+        "upper": chains(next_bot, has_prev_bot, 0),
+        "closure": [np.array([[ph[i], lo_value], [ph[i], hi_value]], dtype=float)
+                    for i, hi_value, lo_value in sorted(closures)],
+    }
+
+
+def _period_shifts(ph: np.ndarray, phase_range: tuple[float, float] | None) -> list[float]:
+    """Multiples of 360 deg by which to repeat data on ``ph`` to cover ``phase_range``."""
+    if phase_range is None:
+        return [0.0]
+    a, b = phase_range
+    lo, hi = float(ph.min()), float(ph.max())
+    kmin = math.floor((a - hi) / 360.0)
+    kmax = math.ceil((b - lo) / 360.0)
+    return [360.0 * k for k in range(kmin, kmax + 1) if lo + 360.0 * k < b and hi + 360.0 * k > a]
+
+
+def _check_phase_range(phase_range: Any, what: str) -> tuple[float, float] | None:
+    if phase_range is None:
+        return None
+    try:
+        a, b = (float(x) for x in phase_range)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: phase_range must be a pair (min, max) of phases in degrees, "
+                         f"got {phase_range!r}") from None
+    if not (np.isfinite(a) and np.isfinite(b)) or a >= b:
+        raise InputError(f"{what}: phase_range must be finite with min < max, got {phase_range!r}")
+    return a, b
+
+
+def _check_mag_range(mag_range: Any, what: str) -> tuple[float, float] | None:
+    if mag_range is None:
+        return None
+    try:
+        a, b = (float(x) for x in mag_range)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: mag_range must be a pair (min, max) in dB, got {mag_range!r}") from None
+    if not (np.isfinite(a) and np.isfinite(b)) or a >= b:
+        raise InputError(f"{what}: mag_range must be finite with min < max, got {mag_range!r}")
+    return a, b
+
+
+# ----------------------------------------------------------------------------- templates
+def plot_templates(templates: Any, ax: Any = None, *, omega: Any = None, colors: Any = None,
+                   annotate: bool = True, **kw: Any) -> Any:
+    """Plant templates on the Nichols chart, one colour per design frequency.
+
+    Parameters
+    ----------
+    templates : TemplateSet
+        The templates; plotted at ``(templates.phase_deg, templates.mag_db)``
+        (continuous phase, magnitude in dB).
+    ax : matplotlib Axes, optional
+        Where to draw (default: a new figure).
+    omega : array_like, optional
+        The design frequencies to draw (default: all).
+    colors : optional
+        See :func:`frequency_colors`.
+    annotate : bool
+        Label each template with its frequency (rad/s).
+    **kw
+        Passed to :meth:`~matplotlib.axes.Axes.scatter` for the template
+        points (for example ``s=`` or ``marker=``).
+
+    Returns
+    -------
+    matplotlib Axes
+
+    Notes
+    -----
+    The nominal plant is drawn as a larger black-edged square.  When the
+    templates carry a reduction mask (:attr:`TemplateSet.active`, set by
+    :meth:`TemplateSet.reduced`), the active points are drawn solid and the
+    others small and faint.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 10)}, {"k": 1})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.5, 2.0], points=5)
+    >>> ax = plot_templates(ts)
+    >>> ax.get_xlabel()
+    'Phase (deg)'
+    """
+    from .templates import TemplateSet
+
+    if not isinstance(templates, TemplateSet):
+        raise InputError(f"plot_templates: templates must be a TemplateSet, got {type(templates).__name__}")
+    ax = _new_axes(ax)
+    cmap = frequency_colors(templates.omega, colors)
+    idx = _select_omega(templates.omega, omega, "plot_templates")
+    ph_all, mg_all = templates.phase_deg, templates.mag_db
+    nom = templates.nominal_index
+    size = kw.pop("s", 14.0)
+    marker = kw.pop("marker", "o")
+    for i in idx:
+        w = float(templates.omega[i])
+        c = cmap[w]
+        ph, mg = ph_all[i], mg_all[i]
+        if templates.active is not None:
+            act = templates.active[i].copy()
+            act[nom] = False
+            other = ~templates.active[i]
+            if np.any(other):
+                ax.scatter(ph[other], mg[other], s=size * 0.35, color=c, alpha=0.3, marker=marker,
+                           linewidths=0, gid=f"qft-template-inactive:{_fmt_omega(w)}", zorder=3)
+            sel = act
+        else:
+            sel = np.ones(ph.size, dtype=bool)
+            sel[nom] = False
+        ax.scatter(ph[sel], mg[sel], s=size, color=c, marker=marker, linewidths=0,
+                   gid=f"qft-template:{_fmt_omega(w)}", zorder=3, **kw)
+        ax.scatter([ph[nom]], [mg[nom]], s=size * 3.0, color=c, marker="s", edgecolors="k",
+                   linewidths=1.0, gid=f"qft-template-nominal:{_fmt_omega(w)}", zorder=4)
+        if annotate:
+            top = int(np.argmax(mg))
+            ax.annotate(_fmt_omega(w), (ph[top], mg[top]), xytext=(0, 4), textcoords="offset points",
+                        ha="center", va="bottom", fontsize=8, color=c, zorder=5,
+                        gid=f"qft-template-label:{_fmt_omega(w)}",
+                        bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.7))
+    ax.set_xlabel("Phase (deg)")
+    ax.set_ylabel("Magnitude (dB)")
+    ax.autoscale_view()
+    return ax
+
+
+# ----------------------------------------------------------------------------- bounds
+def _spec_selection(bounds: Any, per_spec: Any) -> list[int]:
+    nspec = len(bounds.specs)
+    if per_spec is True:
+        return list(range(nspec))
+    items = per_spec if isinstance(per_spec, (list, tuple)) else [per_spec]
+    out = []
+    for it in items:
+        if isinstance(it, (int, np.integer)) and not isinstance(it, bool):
+            if not -nspec <= int(it) < nspec:
+                raise InputError(f"plot_bounds: per_spec index {int(it)} out of range for {nspec} specs")
+            out.append(int(it) % nspec)
+        elif isinstance(it, str):
+            hit = [j for j, s in enumerate(bounds.specs) if s.kind == it]
+            if not hit:
+                raise InputError(f"plot_bounds: no spec of kind {it!r} (kinds: "
+                                 f"{', '.join(s.kind for s in bounds.specs)})")
+            out.extend(hit)
+        else:
+            hit = [j for j, s in enumerate(bounds.specs) if s is it]
+            if not hit:
+                raise InputError(f"plot_bounds: per_spec={it!r} is not a spec of these bounds")
+            out.extend(hit)
+    return sorted(set(out))
+
+
+def plot_bounds(bounds: Any, ax: Any = None, *, omega: Any = None, colors: Any = None, per_spec: Any = False,
+                legend: bool = True, phase_range: Any = None, **kw: Any) -> Any:
+    """QFT bounds on the Nichols chart.
+
+    Lower bounds (allowed above, forbidden below: finite ``lo_db`` values)
+    are solid lines, upper bounds (allowed below, forbidden above: finite
+    ``hi_db`` values) are dashed, one colour per design frequency.
+    Multi-valued bounds are traced curve by curve (see :func:`bound_curves`),
+    and closed forbidden regions are drawn closed.
+
+    Parameters
+    ----------
+    bounds : BoundSet
+        From :func:`~qftopt.bounds.compute_bounds`.
+    ax : matplotlib Axes, optional
+        Where to draw (default: a new figure).
+    omega : array_like, optional
+        Design frequencies to draw (default: all that carry bounds).
+    colors : optional
+        See :func:`frequency_colors` (colours follow the templates' design
+        frequencies, as in :func:`plot_templates`).
+    per_spec : bool, int, str, Spec or list of them
+        ``False``: the combined bound of all specs (default).  ``True``: each
+        spec's own bound, every spec with its own line width; or select specs
+        by index, kind (``"tracking"``) or object.
+    legend : bool
+        Add a legend (one entry per frequency, "ω = 0.1 rad/s", and the
+        line-style key).
+    phase_range : (float, float), optional
+        Phase window in degrees.  Default: the bounds' own phase grid
+        (usually [-360, 0]).  The bounds are 360-degree periodic and are
+        repeated to cover the window (for example (-540, 0)).
+    **kw
+        Passed to the :class:`~matplotlib.collections.LineCollection` of
+        every curve (for example ``linewidths=`` or ``alpha=``).
+
+    Returns
+    -------
+    matplotlib Axes
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 10)}, {"k": 1})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.5, 2.0], points=5)
+    >>> bs = qft.compute_bounds(ts, [qft.RobustStability(1.2)])
+    >>> ax = plot_bounds(bs, phase_range=(-540, 0))
+    >>> [float(x) for x in ax.get_xlim()]
+    [-540.0, 0.0]
+    """
+    from .bounds import BoundSet
+
+    if not isinstance(bounds, BoundSet):
+        raise InputError(f"plot_bounds: bounds must be a BoundSet, got {type(bounds).__name__}")
+    window = _check_phase_range(phase_range, "plot_bounds")
+    ax = _new_axes(ax)
+    ref = bounds.templates.omega if bounds.templates is not None else bounds.omega
+    cmap = frequency_colors(ref, colors)
+    idx = _select_omega(bounds.omega, omega, "plot_bounds")
+    ph = np.asarray(bounds.phases_deg, dtype=float)
+    if window is None:
+        window = (float(ph.min()), float(ph.max()))
+        shifts = [0.0]
+    else:
+        shifts = _period_shifts(ph, window)
+    if per_spec is False or per_spec is None:
+        layers = [(None, [bounds.bounds[i] for i in idx])]
+    else:
+        layers = [(j, [bounds.per_spec[j][i] for i in idx]) for j in _spec_selection(bounds, per_spec)]
+    base_lw = float(kw.pop("linewidths", kw.pop("linewidth", kw.pop("lw", 1.5))))
+    nlay = len(layers)
+    drawn: list[float] = []
+    for li, (j, fbs) in enumerate(layers):
+        lw = base_lw * (1.0 + 0.9 * (nlay - 1 - li)) if nlay > 1 else base_lw
+        tag = "" if j is None else f":spec{j}"
+        for i, fb in zip(idx, fbs):
+            if fb is None:
+                continue
+            w = float(bounds.omega[i])
+            c = cmap[w]
+            curves = bound_curves(fb.phases_deg, fb.lo_db, fb.hi_db)
+            for kind, style, width in (("lower", "solid", lw), ("upper", "dashed", lw),
+                                       ("closure", "solid", 0.6 * lw)):
+                segs = [p + np.array([s, 0.0]) for s in shifts for p in curves[kind]]
+                lc = mcoll.LineCollection(segs, colors=[c], linestyles=style, linewidths=width,
+                                          gid=f"qft-bound-{kind}:{_fmt_omega(w)}{tag}", zorder=2, **kw)
+                ax.add_collection(lc, autolim=bool(segs))
+            if w not in drawn:
+                drawn.append(w)
+    ax.set_xlim(*window)
+    ax.autoscale_view(scalex=False)
+    ax.set_xlabel("Phase (deg)")
+    ax.set_ylabel("Magnitude (dB)")
+    if legend and drawn:
+        handles = [mlines.Line2D([], [], color=cmap[w], lw=base_lw, label=_omega_label(w)) for w in drawn]
+        handles.append(mlines.Line2D([], [], color="k", lw=base_lw, ls="-", label="lower bound (allowed above)"))
+        handles.append(mlines.Line2D([], [], color="k", lw=base_lw, ls="--", label="upper bound (allowed below)"))
+        if nlay > 1:
+            for li, (j, _) in enumerate(layers):
+                handles.append(mlines.Line2D([], [], color="0.4", lw=base_lw * (1.0 + 0.9 * (nlay - 1 - li)),
+                                             label=bounds.specs[j].describe()))
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9,
+                  borderaxespad=0.0)
+    return ax
+
+
+# ----------------------------------------------------------------------------- Nichols chart
+def _m_contour_curves(m_db: float, window: tuple[float, float]) -> list[np.ndarray]:
+    """Polylines (phase deg, mag dB) of ``|L/(1+L)| = M`` covering the phase window."""
+    a, b = window
+    M = 10.0 ** (m_db / 20.0)
+    out = []
+    if abs(M - 1.0) < 1e-12:
+        # Re L = -1/2: |L| = -1 / (2 cos phi), phase in (-270, -90) + 360 k
+        # parametrized by |L| (0.5 .. 1e10) so that both branches reach far up their asymptotes
+        g = np.logspace(np.log10(0.5), 10.0, 400)
+        half = -np.degrees(np.arccos(-1.0 / (2.0 * g)))      # (-180, -90)
+        phi0 = np.concatenate([-360.0 - half[::-1], half])      # -270 .. -90
+        mag = 20.0 * np.log10(np.concatenate([g[::-1], g]))
+        for k in range(math.floor((a + 90.0) / 360.0), math.ceil((b + 270.0) / 360.0) + 1):
+            phi = phi0 + 360.0 * k
+            if phi[-1] < a or phi[0] > b:
+                continue
+            out.append(np.column_stack([phi, mag]))
+        return out
+    if M > 1.0:
+        c = -M * M / (M * M - 1.0)
+        r = M / (M * M - 1.0)
+        th = np.linspace(0.0, 2.0 * np.pi, 721)
+        L = c + r * np.exp(1j * th)
+        phi0 = np.degrees(np.angle(-L)) - 180.0
+        mag = 20.0 * np.log10(np.abs(L))
+        for k in range(math.floor((a - 180.0) / 360.0), math.ceil((b + 180.0) / 360.0) + 1):
+            phi = phi0 + 360.0 * k
+            if phi.max() < a or phi.min() > b:
+                continue
+            out.append(np.column_stack([phi, mag]))
+        return out
+    phi = np.arange(a, b + 0.25, 0.5)
+    cphi = np.cos(np.radians(phi))
+    g = (M * M * cphi + np.sqrt(M ** 4 * cphi ** 2 + M * M * (1.0 - M * M))) / (1.0 - M * M)
+    out.append(np.column_stack([phi, 20.0 * np.log10(g)]))
+    return out
+
+
+def _draw_m_contours(ax: Any, levels: Sequence[float], window: tuple[float, float],
+                     mag_window: tuple[float, float]) -> None:
+    a, b = window
+    lo, hi = mag_window
+    for m in levels:
+        curves = _m_contour_curves(float(m), window)
+        lc = mcoll.LineCollection(curves, colors=_M_GREY, linewidths=0.7, zorder=1,
+                                  gid=f"qft-mcontour:{float(m):g}")
+        ax.add_collection(lc, autolim=False)
+        # label: closed contours at their top near the critical point, open ones near the left edge
+        M = 10.0 ** (m / 20.0)
+        if M > 1.0 + 1e-12:
+            ks = [k for k in range(math.floor((a - 180.0) / 360.0), math.ceil((b + 180.0) / 360.0) + 1)
+                  if a <= -180.0 + 360.0 * k <= b]
+            if not ks:
+                continue
+            k = min(ks, key=lambda k: abs(-180.0 + 360.0 * k - 0.5 * (a + b)))
+            x, y = -180.0 + 360.0 * k, 20.0 * np.log10(M / (M - 1.0))
+            va = "bottom"
+        elif abs(M - 1.0) <= 1e-12:
+            ks = [k for k in range(math.floor((a + 90.0) / 360.0), math.ceil((b + 270.0) / 360.0) + 1)
+                  if a <= -110.0 + 360.0 * k <= b]
+            if not ks:
+                continue
+            x = -110.0 + 360.0 * max(ks)
+            y = 20.0 * np.log10(-1.0 / (2.0 * np.cos(np.radians(x))))
+            va = "center"
+        else:
+            x = a + 0.02 * (b - a)
+            c = np.cos(np.radians(x))
+            y = 20.0 * np.log10((M * M * c + np.sqrt(M ** 4 * c * c + M * M * (1 - M * M))) / (1 - M * M))
+            va = "bottom"
+        if lo <= y <= hi and a <= x <= b:
+            ax.text(x, y, f"{m:g} dB", fontsize=6.5, color="0.45", ha="center" if M > 1 else "left", va=va,
+                    zorder=1, clip_on=True, gid=f"qft-mcontour-label:{float(m):g}")
+
+
+def _round_out(a: float, b: float, step: float) -> tuple[float, float]:
+    return step * math.floor(a / step + 1e-9), step * math.ceil(b / step - 1e-9)
+
+
+def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = None, ax: Any = None, *,
+                 omega: Any = None, m_contours: Any = True, phase_range: Any = None, mag_range: Any = None,
+                 title: str | None = None) -> Any:
+    """The full QFT Nichols chart: M-contours, bounds, templates and the nominal loop.
+
+    Parameters
+    ----------
+    templates : TemplateSet, optional
+        Templates to draw (and the nominal plant for the loop).  If omitted,
+        the loop uses ``bounds.templates`` and no templates are drawn.
+    bounds : BoundSet, optional
+        Bounds to draw (see :func:`plot_bounds`).
+    controller : control.TransferFunction or float, optional
+        The controller ``G``: the nominal loop ``L0(jw) = G(jw) P0(jw)`` is
+        drawn over a dense log grid from a decade below the lowest to a decade
+        above the highest design frequency (continuous phase, from
+        :func:`qftopt.templates.loop_response`), with the design frequencies
+        marked in their colours.
+    ax : matplotlib Axes, optional
+        Where to draw (default: a new figure).
+    omega : array_like, optional
+        Design frequencies whose templates, bounds and loop markers are drawn
+        (default: all).
+    m_contours : bool or sequence of float
+        Closed-loop ``|L/(1+L)|`` iso-lines: ``True`` for
+        :data:`DEFAULT_M_CONTOURS_DB`, a sequence of levels in dB, or ``False``.
+    phase_range : (float, float), optional
+        Phase window (deg).  Default: [-360, 0], widened in steps of 90
+        degrees to hold the templates and the loop's design band.
+    mag_range : (float, float), optional
+        Magnitude window (dB).  Default: from the finite content (bound
+        endpoints, templates, the loop over the design band), padded, never
+        beyond +-150 dB.
+    title : str, optional
+        Axes title.
+
+    Returns
+    -------
+    matplotlib Axes
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import control, qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 10)}, {"k": 1})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.5, 2.0], points=5)
+    >>> bs = qft.compute_bounds(ts, [qft.RobustStability(1.2)])
+    >>> ax = plot_nichols(ts, bs, control.tf([2.0, 1.0], [0.1, 1.0]))
+    >>> ax.get_xlabel()
+    'Open-loop phase (deg)'
+    """
+    from .bounds import BoundSet
+    from .templates import TemplateSet, loop_response
+
+    if templates is not None and not isinstance(templates, TemplateSet):
+        raise InputError(f"plot_nichols: templates must be a TemplateSet, got {type(templates).__name__}")
+    if bounds is not None and not isinstance(bounds, BoundSet):
+        raise InputError(f"plot_nichols: bounds must be a BoundSet, got {type(bounds).__name__}")
+    window = _check_phase_range(phase_range, "plot_nichols")
+    mwin = _check_mag_range(mag_range, "plot_nichols")
+    base = templates if templates is not None else (bounds.templates if bounds is not None else None)
+    if controller is not None and base is None:
+        raise InputError("plot_nichols: drawing the loop needs the templates (or bounds computed from them)")
+    ax = _new_axes(ax, figsize=(9.0, 7.0))
+    ref = base.omega if base is not None else np.zeros(0)
+    cmap = frequency_colors(ref) if ref.size else {}
+    sel = _select_omega(ref, omega, "plot_nichols") if ref.size else np.zeros(0, int)
+    sel_omega = ref[sel]
+
+    # ---- content for default limits
+    mags: list[np.ndarray] = []
+    phs: list[np.ndarray] = []
+    if bounds is not None:
+        for i in _select_omega(bounds.omega, None, "plot_nichols"):
+            if sel_omega.size and not np.any(np.isclose(sel_omega, bounds.omega[i], rtol=1e-9, atol=0)):
+                continue
+            fb = bounds.bounds[i]
+            mags.append(_finite(fb.lo_db))
+            mags.append(_finite(fb.hi_db))
+    if templates is not None:
+        mags.append(_finite(templates.mag_db[sel]))
+        phs.append(_finite(templates.phase_deg[sel]))
+    loop = None
+    if controller is not None:
+        lo_w, hi_w = float(base.omega.min()) / 10.0, float(base.omega.max()) * 10.0
+        ndec = math.log10(hi_w / lo_w)
+        dense = np.union1d(np.logspace(math.log10(lo_w), math.log10(hi_w), int(ndec * 300) + 1), base.omega)
+        try:
+            Lv, Lph = loop_response(base, controller, dense)
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - report as an input problem
+            raise InputError(f"plot_nichols: cannot evaluate the loop for this controller ({exc})") from None
+        with np.errstate(divide="ignore"):
+            Lmag = 20.0 * np.log10(np.abs(Lv))
+        loop = (dense, Lph, Lmag)
+        band = (dense >= base.omega.min() * (1 - 1e-9)) & (dense <= base.omega.max() * (1 + 1e-9))
+        mags.append(_finite(Lmag[band]))
+    allm = np.concatenate(mags) if mags else np.zeros(0)
+    allm = allm[np.abs(allm) <= _MAG_CAP_DB] if allm.size else allm
+    if mwin is None:
+        if allm.size:
+            lo, hi = float(allm.min()), float(allm.max())
+            lo, hi = min(lo, -30.0), max(hi, 30.0)
+            pad = 0.06 * (hi - lo)
+            lo, hi = _round_out(lo - pad, hi + pad, 10.0)
+            mwin = (max(lo, -_MAG_CAP_DB), min(hi, _MAG_CAP_DB))
+        else:
+            mwin = (-60.0, 40.0)
+    if loop is not None:
+        vis = (loop[2] >= mwin[0]) & (loop[2] <= mwin[1]) & np.isfinite(loop[1])
+        phs.append(loop[1][vis])
+    if window is None:
+        allp = np.concatenate(phs) if phs else np.zeros(0)
+        a, b = -360.0, 0.0
+        if allp.size:
+            pa, pb = _round_out(float(allp.min()) - 5.0, float(allp.max()) + 5.0, 90.0)
+            a, b = min(a, pa), max(b, pb)
+        window = (a, b)
+
+    # ---- drawing
+    if m_contours is not False and m_contours is not None:
+        levels = DEFAULT_M_CONTOURS_DB if m_contours is True else tuple(float(x) for x in m_contours)
+        _draw_m_contours(ax, levels, window, mwin)
+    ks = range(math.floor((window[0] + 180.0) / 360.0), math.ceil((window[1] + 180.0) / 360.0) + 1)
+    crit = [-180.0 + 360.0 * k for k in ks if window[0] <= -180.0 + 360.0 * k <= window[1]]
+    if crit:
+        ax.plot(crit, np.zeros(len(crit)), linestyle="none", marker="P", markersize=9, color="crimson",
+                markeredgecolor="k", markeredgewidth=0.6, zorder=6, gid="qft-critical", label="critical point")
+    handles = []
+    if bounds is not None:
+        bsel = [w for w in bounds.omega if not sel_omega.size
+                or np.any(np.isclose(sel_omega, w, rtol=1e-9, atol=0))]
+        if bsel:
+            plot_bounds(bounds, ax=ax, omega=bsel, phase_range=window, legend=False)
+    if templates is not None:
+        plot_templates(templates, ax=ax, omega=sel_omega)
+    if loop is not None:
+        dense, Lph, Lmag = loop
+        ax.plot(Lph, np.clip(Lmag, -1e3, 1e3), color="k", lw=1.6, zorder=5, gid="qft-loop",
+                label="nominal loop $L_0$")
+        Lw, Lwph = loop_response(base, controller, sel_omega)
+        for w, x, L in zip(sel_omega, Lwph, Lw):
+            y = 20.0 * np.log10(abs(L))
+            c = cmap[float(w)]
+            ax.plot([x], [y], linestyle="none", marker="o", markersize=7, color=c, markeredgecolor="k",
+                    markeredgewidth=0.8, zorder=7, gid=f"qft-loop-marker:{_fmt_omega(float(w))}")
+            if mwin[0] <= y <= mwin[1]:
+                ax.annotate(_fmt_omega(float(w)), (x, y), xytext=(6, 4), textcoords="offset points", fontsize=8,
+                            color="k", zorder=8, gid=f"qft-loop-label:{_fmt_omega(float(w))}",
+                            bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=c, lw=0.8, alpha=0.85))
+        handles.append(mlines.Line2D([], [], color="k", lw=1.6, label="nominal loop $L_0(j\\omega)$"))
+    # ---- legend, limits, cosmetics
+    for w in sel_omega:
+        handles.append(mlines.Line2D([], [], color=cmap[float(w)], lw=1.5, marker="o", markersize=5,
+                                     label=_omega_label(float(w))))
+    if bounds is not None:
+        handles.append(mlines.Line2D([], [], color="k", lw=1.2, ls="-", label="lower bound (allowed above)"))
+        handles.append(mlines.Line2D([], [], color="k", lw=1.2, ls="--", label="upper bound (allowed below)"))
+    if handles:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9,
+                  borderaxespad=0.0)
+    ax.set_xlim(*window)
+    ax.set_ylim(*mwin)
+    span = window[1] - window[0]
+    step = 45.0 if span <= 450 else 90.0
+    ax.set_xticks(np.arange(math.ceil(window[0] / step) * step, window[1] + 1e-9, step))
+    ax.grid(True, color="0.9", lw=0.5, zorder=0)
+    ax.set_xlabel("Open-loop phase (deg)")
+    ax.set_ylabel("Open-loop magnitude (dB)")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+# ----------------------------------------------------------------------------- Bode / step
+def _tf_response(sys: Any, omega: np.ndarray, what: str) -> np.ndarray:
+    from .templates import tf_phase_deg
+
+    try:
+        vals, _ = tf_phase_deg(sys, omega)
+    except InputError as exc:
+        raise InputError(f"{what}: {exc}") from None
+    return np.asarray(vals, dtype=complex)
+
+
+def _family_response(templates: Any, omega: np.ndarray, plant: Any) -> np.ndarray | None:
+    """Plant family responses ``(n_omega, n_plants)`` on a dense grid, or None if unknown."""
+    if templates.models is not None:
+        return np.asarray(templates.models.freqresp(omega), dtype=complex)
+    pl = plant if plant is not None else templates.plant
+    if pl is None:
+        return None
+    from .plant import PlantSamples
+
+    samples = None
+    if templates.parameters is not None and tuple(templates.parameter_names) == tuple(pl.parameter_names):
+        samples = PlantSamples(tuple(templates.parameter_names), templates.parameters, templates.nominal_index)
+    if samples is None:
+        samples = pl.sample("grid")
+    return np.asarray(pl.frequency_response(omega, samples), dtype=complex)
+
+
+def plot_closed_loop_bode(templates: Any, controller: Any, tracking: Any, prefilter: Any = None, ax: Any = None, *,
+                          omega: Any = None, plant: Any = None) -> Any:
+    """Closed-loop magnitudes of the plant family against the tracking tolerances.
+
+    Draws ``|F G P_k / (1 + G P_k)|`` in dB for every plant of the family,
+    with the tolerances ``|T_l|`` (solid) and ``|T_u|`` (dashed) of the
+    tracking spec.
+
+    Parameters
+    ----------
+    templates : TemplateSet
+        The plant family.  On a dense grid, its rational models
+        (``templates.models``) are used; else ``plant`` (or
+        ``templates.plant``) at the templates' parameter points; else only
+        the design frequencies are shown (markers).
+    controller : control.TransferFunction or float
+        The controller ``G``.
+    tracking : Tracking
+        The tracking spec (its ``tolerances(omega)`` gives linear magnitudes).
+    prefilter : control.TransferFunction or float, optional
+        The prefilter ``F`` (default 1).
+    ax : matplotlib Axes, optional
+        Where to draw (default: a new figure).
+    omega : array_like, optional
+        Frequency grid (rad/s).  Default: 600 log-spaced points from a decade
+        below the lowest to a decade above the highest design frequency.
+    plant : UncertainPlant, optional
+        Used when the templates carry no rational models.
+
+    Returns
+    -------
+    matplotlib Axes
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import control, qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 10)}, {"k": 1})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.5, 2.0], points=5)
+    >>> tr = qft.Tracking(control.tf([1], [1, 2, 1]), control.tf([1.2], [0.5, 1]))
+    >>> ax = plot_closed_loop_bode(ts, control.tf([5.0], [0.05, 1.0]), tr)
+    >>> ax.get_xscale()
+    'log'
+    """
+    from .specs import Tracking
+    from .templates import TemplateSet
+
+    if not isinstance(templates, TemplateSet):
+        raise InputError(f"plot_closed_loop_bode: templates must be a TemplateSet, got {type(templates).__name__}")
+    if not isinstance(tracking, Tracking):
+        raise InputError(f"plot_closed_loop_bode: tracking must be a qftopt.Tracking spec, "
+                         f"got {type(tracking).__name__}")
+    if omega is None:
+        lo_w, hi_w = float(templates.omega.min()) / 10.0, float(templates.omega.max()) * 10.0
+        om = np.logspace(math.log10(lo_w), math.log10(hi_w), 600)
+    else:
+        om = np.atleast_1d(np.asarray(omega, dtype=float)).ravel()
+        if om.size == 0 or not np.all(np.isfinite(om)) or np.any(om <= 0):
+            raise InputError("plot_closed_loop_bode: omega must be positive finite frequencies in rad/s")
+        om = np.sort(om)
+    ax = _new_axes(ax)
+    P = _family_response(templates, om, plant)
+    dense = P is not None
+    if not dense:
+        om_f = templates.omega
+        P = templates.values
+    else:
+        om_f = om
+    G = _tf_response(controller, om_f, "controller")
+    F = np.ones(om_f.size, complex) if prefilter is None else _tf_response(prefilter, om_f, "prefilter")
+    L = G[:, None] * P
+    with np.errstate(divide="ignore", invalid="ignore"):
+        T = F[:, None] * L / (1.0 + L)
+        Tdb = 20.0 * np.log10(np.abs(T))
+    nom = templates.nominal_index
+    n = P.shape[1]
+    if dense:
+        segs = [np.column_stack([om_f, Tdb[:, k]]) for k in range(n)]
+        lc = mcoll.LineCollection(segs, colors="tab:blue", linewidths=0.7, alpha=0.45, zorder=2, gid="qft-family")
+        ax.add_collection(lc, autolim=True)
+        ax.plot(om_f, Tdb[:, nom], color="navy", lw=1.4, zorder=3, gid="qft-family-nominal")
+    else:
+        ax.plot(np.repeat(om_f, n), Tdb.ravel(), linestyle="none", marker="o", markersize=3, color="tab:blue",
+                alpha=0.6, zorder=2, gid="qft-family")
+        ax.plot(om_f, Tdb[:, nom], linestyle="none", marker="s", markersize=5, color="navy", zorder=3,
+                gid="qft-family-nominal")
+    tl, tu = tracking.tolerances(om)
+    with np.errstate(divide="ignore"):
+        ax.plot(om, 20.0 * np.log10(tl), color="k", lw=1.8, zorder=4, gid="qft-tolerance-lower")
+        ax.plot(om, 20.0 * np.log10(tu), color="k", lw=1.8, ls="--", zorder=4, gid="qft-tolerance-upper")
+    if tracking.omega is not None:
+        ax.axvspan(float(tracking.omega.min()), float(tracking.omega.max()), color="0.93", zorder=0,
+                   gid="qft-tracking-band")
+    for w in templates.omega:
+        ax.axvline(float(w), color="0.75", lw=0.6, ls=":", zorder=1)
+    ax.set_xscale("log")
+    ax.set_xlim(float(om.min()), float(om.max()))
+    # limits: the family everywhere, the tolerances only over the tracking band (they often roll off
+    # steeply beyond it and would squash the picture)
+    band = np.ones(om.size, bool) if tracking.omega is None else tracking.applies(om, design=False)
+    if not np.any(band):
+        band[:] = True
+    fin = np.concatenate([_finite(Tdb), _finite(20 * np.log10(np.maximum(tl[band], 1e-300))),
+                          _finite(20 * np.log10(np.maximum(tu[band], 1e-300)))])
+    fin = fin[np.abs(fin) <= _MAG_CAP_DB]
+    if fin.size:
+        lo, hi = _round_out(float(fin.min()) - 3.0, float(fin.max()) + 3.0, 10.0)
+        ax.set_ylim(lo, hi)
+    ax.grid(True, which="both", color="0.9", lw=0.5)
+    ax.set_xlabel("Frequency (rad/s)")
+    ax.set_ylabel("Magnitude (dB)")
+    what = "$|T_k| = |L_k/(1+L_k)|$" if prefilter is None else "$|F L_k/(1+L_k)|$"
+    handles = [mlines.Line2D([], [], color="tab:blue", lw=0.8, alpha=0.7, label=f"{what}, {n} plants"),
+               mlines.Line2D([], [], color="navy", lw=1.4, label="nominal plant"),
+               mlines.Line2D([], [], color="k", lw=1.8, label="$|T_l|$ (lower tolerance)"),
+               mlines.Line2D([], [], color="k", lw=1.8, ls="--", label="$|T_u|$ (upper tolerance)")]
+    ax.legend(handles=handles, loc="lower left", fontsize=8, framealpha=0.9)
+    return ax
+
+
+def plot_step_family(t: Any, y_family: Any, lower: Any = None, upper: Any = None, ax: Any = None) -> Any:
+    """Step responses of the plant family against tolerance step responses.
+
+    No simulation is done here: pass arrays.
+
+    Parameters
+    ----------
+    t : array_like, shape (n_t,)
+        Time (s).
+    y_family : array_like, shape (n_t, n_plants) or (n_plants, n_t) or (n_t,)
+        One response per plant.
+    lower, upper : array_like, shape (n_t,), optional
+        Step responses of the lower and upper tolerance models.
+    ax : matplotlib Axes, optional
+        Where to draw (default: a new figure).
+
+    Returns
+    -------
+    matplotlib Axes
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> t = np.linspace(0, 5, 50)
+    >>> y = 1 - np.exp(-np.outer(t, [1.0, 2.0]))
+    >>> ax = plot_step_family(t, y, lower=1 - np.exp(-0.5 * t), upper=1 - np.exp(-3 * t))
+    >>> len(ax.collections[0].get_segments())
+    2
+    """
+    tt = np.asarray(t, dtype=float).ravel()
+    y = np.asarray(y_family, dtype=float)
+    if tt.size < 2 or not np.all(np.isfinite(tt)):
+        raise InputError("plot_step_family: t must hold at least two finite times")
+    if y.ndim == 1:
+        y = y[:, None]
+    if y.ndim != 2:
+        raise InputError(f"plot_step_family: y_family must be 1-D or 2-D, got shape {y.shape}")
+    if y.shape[0] != tt.size:
+        if y.shape[1] == tt.size:
+            y = y.T
+        else:
+            raise InputError(f"plot_step_family: y_family has shape {y.shape}, but t has {tt.size} samples")
+    ax = _new_axes(ax)
+    segs = [np.column_stack([tt, y[:, k]]) for k in range(y.shape[1])]
+    ax.add_collection(mcoll.LineCollection(segs, colors="tab:blue", linewidths=0.8, alpha=0.6, gid="qft-family"),
+                      autolim=True)
+    handles = [mlines.Line2D([], [], color="tab:blue", lw=0.8, label=f"family ({y.shape[1]} plants)")]
+    for arr, ls, name, gid in ((lower, "-", "lower tolerance", "qft-tolerance-lower"),
+                               (upper, "--", "upper tolerance", "qft-tolerance-upper")):
+        if arr is None:
+            continue
+        a = np.asarray(arr, dtype=float).ravel()
+        if a.size != tt.size:
+            raise InputError(f"plot_step_family: {name} has {a.size} samples, t has {tt.size}")
+        ax.plot(tt, a, color="k", lw=1.6, ls=ls, gid=gid)
+        handles.append(mlines.Line2D([], [], color="k", lw=1.6, ls=ls, label=name))
+    ax.autoscale_view()
+    ax.set_xlim(float(tt.min()), float(tt.max()))
+    ax.grid(True, color="0.9", lw=0.5)
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel("Output")
+    ax.legend(handles=handles, loc="lower right", fontsize=8)
+    return ax
+
+
+def save_figure(fig: Any, path: Any, *, dpi: int = 150) -> Path:
+    """Save a figure (or the figure of an Axes) with a tight bounding box.
+
+    Parent directories are created.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure or Axes
+    path : str or Path
+        The output file; the format follows the suffix (``.png``, ``.pdf``,
+        ``.svg``...).
+    dpi : int
+        Resolution for raster formats.
+
+    Returns
+    -------
+    Path
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import tempfile, os
+    >>> ax = plot_step_family([0, 1], [0, 1])
+    >>> p = save_figure(ax, os.path.join(tempfile.mkdtemp(), "step.png"))
+    >>> p.suffix
+    '.png'
+    """
+    figure = fig.get_figure() if hasattr(fig, "get_figure") and not hasattr(fig, "savefig") else fig
+    if not hasattr(figure, "savefig"):
+        raise InputError(f"save_figure: expected a matplotlib Figure or Axes, got {type(fig).__name__}")
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(p, dpi=dpi, bbox_inches="tight")
+    return p
