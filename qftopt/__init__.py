@@ -40,8 +40,21 @@ from .specs import (
 )
 from .bounds import BoundSet, FrequencyBound, compute_bounds
 from .io import Problem, load_problem, to_jsonable, write_json
+from .verify import NominalMargins, SpecCheck, Verification, verify
 
 __version__ = "0.1.0"
+
+_LAZY_SUBMODULES = ("fjr", "ltie", "plotting", "cli")
+
+
+def __getattr__(name: str):
+    """Import the heavier submodules (``qft.fjr``, ``qft.ltie``, ...) on first use."""
+    if name in _LAZY_SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "QFTError",
@@ -71,5 +84,11 @@ __all__ = [
     "load_problem",
     "to_jsonable",
     "write_json",
+    "verify",
+    "Verification",
+    "SpecCheck",
+    "NominalMargins",
+    "fjr",
+    "ltie",
     "__version__",
 ]

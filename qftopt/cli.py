@@ -8,6 +8,7 @@ computation fails.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -69,8 +70,31 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- fjr
+def _cmd_fjr(args: argparse.Namespace) -> int:
+    from .fjr.report import run_case_study
+    from .io import write_json
+
+    _use_agg()
+    cs = run_case_study(args.out, n_random=args.random, progress=lambda m: print(m, flush=True))
+    if args.json:
+        write_json(args.json, json.loads((Path(args.out) / "report.json").read_text()))
+        print(f"wrote {args.json}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
-_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {"bounds": _cmd_bounds}
+_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {"bounds": _cmd_bounds, "fjr": _cmd_fjr}
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {n}")
+    return n
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -88,6 +112,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("problem", help="TOML problem file")
     b.add_argument("--plot", metavar="FILE.png", help="write the Nichols chart (templates, bounds, M-contours)")
     b.add_argument("--json", metavar="PATH", help="write the bounds as JSON")
+    f = sub.add_parser("fjr", help="the flexible-joint-robot case study end to end (the main job)")
+    f.add_argument("--out", default="fjr-report", metavar="DIR", help="output folder (default: fjr-report)")
+    f.add_argument("--random", type=_non_negative_int, default=8, metavar="N",
+                   help="random parameter sets in the Monte Carlo besides the 32 box corners (default 8)")
+    f.add_argument("--json", metavar="PATH", help="also write the report's JSON here")
     return parser
 
 

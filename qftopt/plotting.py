@@ -714,9 +714,9 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
         the loop uses ``bounds.templates`` and no templates are drawn.
     bounds : BoundSet, optional
         Bounds to draw (see :func:`plot_bounds`).
-    controller : control.TransferFunction or float, optional
-        The controller ``G``: the nominal loop ``L0(jw) = G(jw) P0(jw)`` is
-        drawn over a dense log grid from a decade below the lowest to a decade
+    controller : control.TransferFunction, float or dict, optional
+        The controller ``G`` (or several, as ``{label: G}``): the nominal loop
+        ``L0(jw) = G(jw) P0(jw)`` is drawn over a dense log grid from a decade below the lowest to a decade
         above the highest design frequency (continuous phase, from
         :func:`qftopt.templates.loop_response`), with the design frequencies
         marked in their colours.
@@ -784,22 +784,24 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
     if templates is not None:
         mags.append(_finite(templates.mag_db[sel]))
         phs.append(_finite(templates.phase_deg[sel]))
-    loop = None
+    loops = []
     if controller is not None:
+        controllers = controller if isinstance(controller, dict) else {"nominal loop $L_0(j\\omega)$": controller}
         lo_w, hi_w = float(base.omega.min()) / 10.0, float(base.omega.max()) * 10.0
         ndec = math.log10(hi_w / lo_w)
         dense = np.union1d(np.logspace(math.log10(lo_w), math.log10(hi_w), int(ndec * 300) + 1), base.omega)
-        try:
-            Lv, Lph = loop_response(base, controller, dense)
-        except InputError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - report as an input problem
-            raise InputError(f"plot_nichols: cannot evaluate the loop for this controller ({exc})") from None
-        with np.errstate(divide="ignore"):
-            Lmag = 20.0 * np.log10(np.abs(Lv))
-        loop = (dense, Lph, Lmag)
         band = (dense >= base.omega.min() * (1 - 1e-9)) & (dense <= base.omega.max() * (1 + 1e-9))
-        mags.append(_finite(Lmag[band]))
+        for label, ctrl in controllers.items():
+            try:
+                Lv, Lph = loop_response(base, ctrl, dense)
+            except InputError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - report as an input problem
+                raise InputError(f"plot_nichols: cannot evaluate the loop for this controller ({exc})") from None
+            with np.errstate(divide="ignore"):
+                Lmag = 20.0 * np.log10(np.abs(Lv))
+            loops.append((label, ctrl, dense, Lph, Lmag))
+            mags.append(_finite(Lmag[band]))
     allm = np.concatenate(mags) if mags else np.zeros(0)
     allm = allm[np.abs(allm) <= _MAG_CAP_DB] if allm.size else allm
     if mwin is None:
@@ -811,9 +813,9 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
             mwin = (max(lo, -_MAG_CAP_DB), min(hi, _MAG_CAP_DB))
         else:
             mwin = (-60.0, 40.0)
-    if loop is not None:
-        vis = (loop[2] >= mwin[0]) & (loop[2] <= mwin[1]) & np.isfinite(loop[1])
-        phs.append(loop[1][vis])
+    for _, _, _, Lph, Lmag in loops:
+        vis = (Lmag >= mwin[0]) & (Lmag <= mwin[1]) & np.isfinite(Lph)
+        phs.append(Lph[vis])
     if window is None:
         allp = np.concatenate(phs) if phs else np.zeros(0)
         a, b = -360.0, 0.0
@@ -839,21 +841,23 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
             plot_bounds(bounds, ax=ax, omega=bsel, phase_range=window, legend=False)
     if templates is not None:
         plot_templates(templates, ax=ax, omega=sel_omega)
-    if loop is not None:
-        dense, Lph, Lmag = loop
-        ax.plot(Lph, np.clip(Lmag, -1e3, 1e3), color="k", lw=1.6, zorder=5, gid="qft-loop",
-                label="nominal loop $L_0$")
-        Lw, Lwph = loop_response(base, controller, sel_omega)
+    loop_styles = [("k", "-"), ("tab:blue", "-"), ("tab:green", "--"), ("tab:red", "-."), ("tab:purple", ":")]
+    for n_loop, (label, ctrl, dense, Lph, Lmag) in enumerate(loops):
+        lc, ls = loop_styles[n_loop % len(loop_styles)]
+        ax.plot(Lph, np.clip(Lmag, -1e3, 1e3), color=lc, ls=ls, lw=1.6, zorder=5,
+                gid="qft-loop" if n_loop == 0 else f"qft-loop:{n_loop}", label=label)
+        Lw, Lwph = loop_response(base, ctrl, sel_omega)
         for w, x, L in zip(sel_omega, Lwph, Lw):
             y = 20.0 * np.log10(abs(L))
             c = cmap[float(w)]
-            ax.plot([x], [y], linestyle="none", marker="o", markersize=7, color=c, markeredgecolor="k",
-                    markeredgewidth=0.8, zorder=7, gid=f"qft-loop-marker:{_fmt_omega(float(w))}")
+            suffix = "" if n_loop == 0 else f"@{n_loop}"
+            ax.plot([x], [y], linestyle="none", marker="o", markersize=7, color=c, markeredgecolor=lc,
+                    markeredgewidth=0.8, zorder=7, gid=f"qft-loop-marker:{_fmt_omega(float(w))}{suffix}")
             if mwin[0] <= y <= mwin[1]:
                 ax.annotate(_fmt_omega(float(w)), (x, y), xytext=(6, 4), textcoords="offset points", fontsize=8,
-                            color="k", zorder=8, gid=f"qft-loop-label:{_fmt_omega(float(w))}",
+                            color="k", zorder=8, gid=f"qft-loop-label:{_fmt_omega(float(w))}{suffix}",
                             bbox=dict(boxstyle="round,pad=0.15", fc="white", ec=c, lw=0.8, alpha=0.85))
-        handles.append(mlines.Line2D([], [], color="k", lw=1.6, label="nominal loop $L_0(j\\omega)$"))
+        handles.append(mlines.Line2D([], [], color=lc, ls=ls, lw=1.6, label=label))
     # ---- legend, limits, cosmetics
     for w in sel_omega:
         handles.append(mlines.Line2D([], [], color=cmap[float(w)], lw=1.5, marker="o", markersize=5,
@@ -1088,6 +1092,103 @@ def plot_step_family(t: Any, y_family: Any, lower: Any = None, upper: Any = None
     ax.set_xlabel("Time (s)")
     ax.set_ylabel("Output")
     ax.legend(handles=handles, loc="lower right", fontsize=8)
+    return ax
+
+
+def plot_time_series(t: Any, series: dict, ax: Any = None, *, ylabel: str = "", logy: bool = False,
+                     title: str | None = None) -> Any:
+    """Several time signals on one axes, one line each (``{label: values}``).
+
+    Parameters
+    ----------
+    t : array_like or dict
+        Time (s), shared, or ``{label: t}`` per series.
+    series : dict
+        ``{label: values}``.
+    ax : matplotlib Axes, optional
+    ylabel : str
+    logy : bool
+        Plot ``|values|`` on a logarithmic axis (for control efforts spanning decades).
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib Axes
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> t = np.linspace(0, 1, 11)
+    >>> ax = plot_time_series(t, {"a": t, "b": t ** 2}, ylabel="y")
+    >>> len(ax.get_lines())
+    2
+    """
+    if not isinstance(series, dict) or not series:
+        raise InputError("plot_time_series: series must be a non-empty dict {label: values}")
+    ax = _new_axes(ax, figsize=(8.0, 4.0))
+    for label, y in series.items():
+        tt = np.asarray(t[label] if isinstance(t, dict) else t, dtype=float).ravel()
+        yy = np.asarray(y, dtype=float).ravel()
+        if tt.size != yy.size:
+            raise InputError(f"plot_time_series: series {label!r} has {yy.size} samples, t has {tt.size}")
+        if logy:
+            ax.semilogy(tt, np.maximum(np.abs(yy), 1e-300), lw=1.0, label=str(label))
+        else:
+            ax.plot(tt, yy, lw=1.0, label=str(label))
+    ax.grid(True, color="0.9", lw=0.5)
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    ax.legend(fontsize=8)
+    return ax
+
+
+def plot_verification(verification: Any, ax: Any = None, *, title: str | None = None) -> Any:
+    """Worst margin over plants of every spec against frequency (dense verification grid).
+
+    Parameters
+    ----------
+    verification : Verification
+        From :func:`qftopt.verify`.
+    ax : matplotlib Axes, optional
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib Axes
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+    >>> ts = qft.TemplateSet.from_plant(p, [1.0, 10.0], points=3)
+    >>> v = qft.verify(ts, [qft.RobustStability(1.5)], 2.0)
+    >>> ax = plot_verification(v)
+    >>> ax.get_xscale()
+    'log'
+    """
+    ax = _new_axes(ax, figsize=(8.0, 4.0))
+    for row in verification.specs:
+        om = np.asarray(row.omega, dtype=float)
+        m = np.asarray(row.margin_db, dtype=float)
+        if om.size == 0:
+            continue
+        line, = ax.semilogx(om, np.clip(m, -200.0, 200.0), lw=1.2, label=f"{row.kind} (worst {row.worst_margin_db:+.2f} dB)")
+        dm = row.design_margins_db
+        if dm:
+            ax.plot(list(dm.keys()), np.clip(list(dm.values()), -200.0, 200.0), ls="none", marker="o",
+                    color=line.get_color(), markersize=5)
+    ax.axhline(0.0, color="crimson", lw=1.0, ls="--", label="margin 0 (violated above)")
+    ax.grid(True, which="both", color="0.9", lw=0.5)
+    ax.set_xlabel("Frequency (rad/s)")
+    ax.set_ylabel("Worst margin over plants (dB)")
+    stable = verification.stable
+    st = "stable" if stable else ("UNSTABLE" if stable is False else "stability unproven")
+    ax.set_title(title or f"Verification: {'success' if verification.success else 'FAILED'}, {st}")
+    ax.legend(fontsize=8)
     return ax
 
 

@@ -252,6 +252,13 @@ class TemplateSet:
         (set by :meth:`reduced`); ``None`` means all.
     plant : UncertainPlant, optional
         The plant the templates were computed from (for denser re-sampling).
+    samples : PlantSamples, optional
+        The parameter samples of ``plant`` behind the columns.
+    response_fn : callable, optional
+        ``response_fn(omega) -> (n_omega, n_plants)`` complex responses of the
+        same plants at any frequencies (for families that are neither an
+        :class:`UncertainPlant` nor rational, e.g. LTI equivalents of a
+        nonlinear plant).
 
     Examples
     --------
@@ -272,6 +279,8 @@ class TemplateSet:
     parameter_names: tuple[str, ...] = ()
     active: np.ndarray | None = None
     plant: Any = field(default=None, repr=False)
+    samples: Any = field(default=None, repr=False)
+    response_fn: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         om = _as_design_omega(self.omega)
@@ -373,7 +382,8 @@ class TemplateSet:
             ph = _dense_unwrapped_phase(lambda w: plant.frequency_response(w, ps), om)
         ph = unwrap_family_phase(ph, ps.nominal_index)
         return cls(omega=om, values=values, nominal_index=ps.nominal_index, phase_deg=ph,
-                   models=ps.models, parameters=ps.values, parameter_names=tuple(ps.names), plant=plant)
+                   models=ps.models, parameters=ps.values, parameter_names=tuple(ps.names), plant=plant,
+                   samples=ps)
 
     @classmethod
     def from_frd(cls, omega: Any, values: Any, nominal_index: int = 0, *, models: Any = None) -> "TemplateSet":
@@ -429,6 +439,39 @@ class TemplateSet:
     def relative(self) -> np.ndarray:
         """Template normalized by the nominal, ``P_k / P_0``, shape (n_omega, n_plants)."""
         return self.values / self.nominal[:, None]
+
+    def response(self, omega: Any) -> np.ndarray:
+        """Responses of every plant of the family at any frequencies, shape (n_omega, n_plants).
+
+        From, in order of preference: ``response_fn``, the plant and its
+        samples, the rational models.  Raises :class:`InputError` when the
+        family is known only at its design frequencies (FRD data).
+
+        Examples
+        --------
+        >>> import qftopt as qft
+        >>> p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+        >>> ts = qft.TemplateSet.from_plant(p, [1.0], points=2)
+        >>> ts.response([1.0]).shape == ts.values.shape
+        True
+        """
+        om = np.atleast_1d(np.asarray(omega, dtype=float))
+        if self.response_fn is not None:
+            vals = np.asarray(self.response_fn(om), dtype=complex)
+        elif self.plant is not None and self.samples is not None:
+            vals = self.plant.frequency_response(om, self.samples)
+        elif self.models is not None:
+            vals = self.models.freqresp(om)
+        else:
+            hit = np.isclose(om[:, None], self.omega[None, :], rtol=1e-12, atol=0).any(axis=1)
+            if np.all(hit):
+                return self.values[[self.index_of(w) for w in om]]
+            raise InputError("this template set is frequency-response data known only at its design "
+                             "frequencies; give a plant, rational models or a response function to evaluate it "
+                             "elsewhere")
+        if vals.shape != (om.size, self.n_plants):
+            raise InputError(f"response has shape {vals.shape}, expected {(om.size, self.n_plants)}")
+        return vals
 
     def nominal_response(self, omega: Any) -> tuple[np.ndarray, np.ndarray]:
         """Nominal plant response and continuous phase at any frequencies.
@@ -514,9 +557,15 @@ class TemplateSet:
         if hit.size == 0:
             raise InputError("subset must keep the nominal plant")
         models = None if self.models is None else self.models.subset(idx)
+        samples = None if self.samples is None else self.samples.subset(idx)
+        fn = None
+        if self.response_fn is not None:
+            base = self.response_fn
+            fn = lambda w: np.asarray(base(w))[:, idx]  # noqa: E731
         return replace(self, values=self.values[:, idx], phase_deg=self.phase_deg[:, idx], nominal_index=int(hit[0]),
                        models=models, parameters=None if self.parameters is None else self.parameters[idx],
-                       active=None if self.active is None else self.active[:, idx])
+                       active=None if self.active is None else self.active[:, idx], samples=samples,
+                       response_fn=fn)
 
     # ---------------------------------------------------------------- reduction
     def reduced(self, *, factor: float = 1.0) -> "TemplateSet":

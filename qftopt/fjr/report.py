@@ -1,0 +1,483 @@
+"""The flexible-joint-robot case study end to end: ``qftopt fjr``.
+
+LTIE templates and the paper's specs -> bounds -> verification of every design
+(the paper's hand design, and automatic designs when given) on a dense grid
+and every template plant -> nonlinear validation (step family against the
+tolerances, Table 1 with sin(8t), Monte Carlo over the ±10 % box) ->
+``report.md``, ``report.json`` and figures.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import control
+import numpy as np
+
+from ..bounds import compute_bounds
+from ..exceptions import SimulationError
+from ..io import write_json
+from ..verify import verify
+from .equivalent import fit_quality
+from .model import FJRParameters, composite_slow_plant
+from .paper import TABLE1, paper_design, paper_problem, tolerance_lower, tolerance_upper
+from .simulate import simulate
+
+__all__ = ["Design", "CaseStudy", "run_case_study", "paper_designs"]
+
+STEP_T_FINAL = 3.0
+SINE_T_FINAL = 5.0
+# Parameter sets away from the nominal excite the fast (boundary-layer) modes
+# and cost 10-70x more integrator steps; the families run at 1e-9, where the
+# worst-case metrics agree with 1e-10 to better than 1e-4 (tests).
+MC_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Design:
+    """A slow controller with the prefilters used for the step and the sin(8t) tests.
+
+    Attributes
+    ----------
+    name : str
+    controller : control.TransferFunction
+    step_prefilter : control.TransferFunction
+        Prefilter for the unit-step tests (the paper's F1 role).
+    sine_prefilters : dict
+        ``{label: prefilter}`` for the sin(8t) tests (the paper's F2, F3 roles).
+    source : str
+        Where the design comes from (``"paper"``, ``"qftopt ipopt 2/2"``...).
+    """
+
+    name: str
+    controller: control.TransferFunction
+    step_prefilter: Any
+    sine_prefilters: dict
+    source: str = "paper"
+    info: dict = field(default_factory=dict)
+
+
+def paper_designs() -> list[Design]:
+    """The paper's design: G with F1 (step) and F2, F3 (sin 8t).
+
+    Examples
+    --------
+    >>> [d.name for d in paper_designs()]
+    ['paper G']
+    """
+    d = paper_design()
+    return [Design("paper G", d["G"], d["F1"], {"F2": d["F2"], "F3": d["F3"]}, "paper")]
+
+
+def hf_gain(G: control.TransferFunction) -> tuple[float, int]:
+    """``(k_hf, r)``: ``k_hf = lim s^r G(s)``, ``r`` the relative degree.
+
+    Examples
+    --------
+    >>> hf_gain(control.tf([2.0, 1.0], [1.0, 3.0, 0.0]))
+    (2.0, 1)
+    """
+    num = np.trim_zeros(np.asarray(G.num[0][0], float), "f")
+    den = np.trim_zeros(np.asarray(G.den[0][0], float), "f")
+    return float(num[0] / den[0]), int(den.size - num.size)
+
+
+@dataclass
+class CaseStudy:
+    """Everything ``qftopt fjr`` computed (also written to ``report.json``)."""
+
+    out: Path
+    timings: dict = field(default_factory=dict)
+    problem: dict = field(default_factory=dict)
+    designs: list = field(default_factory=list)
+    table1: list = field(default_factory=list)
+    figures: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"timings_s": self.timings, "problem": self.problem, "designs": self.designs,
+                "table1": self.table1, "figures": {k: str(v) for k, v in self.figures.items()},
+                "notes": self.notes}
+
+
+def _tol_steps(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact step responses of T_l and T_u on any time grid."""
+    from ..ltie import AcceptableOutput
+
+    lo = AcceptableOutput.step(tolerance_lower()).derivatives(t, 0)[0]
+    hi = AcceptableOutput.step(tolerance_upper()).derivatives(t, 0)[0]
+    return lo, hi
+
+
+def _envelope_violation(y: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """Largest excursion (rad) of a step response outside [min(lo, hi), max(lo, hi)]."""
+    a, b = np.minimum(lo, hi), np.maximum(lo, hi)
+    return float(np.max(np.maximum(np.maximum(y - b, a - y), 0.0)))
+
+
+def _param_sets(n_random: int, seed: int) -> list[FJRParameters]:
+    nominal = FJRParameters()
+    return [nominal] + list(nominal.monte_carlo(n_random, rel=0.1, seed=seed))
+
+
+def _verify_design(templates, specs, design: Design) -> dict:
+    v = verify(templates, specs, design.controller)
+    vf = verify(templates, specs, design.controller, prefilter=design.step_prefilter)
+    k, r = hf_gain(design.controller)
+    return {
+        "name": design.name, "source": design.source,
+        "controller": {"num": np.asarray(design.controller.num[0][0], float).tolist(),
+                       "den": np.asarray(design.controller.den[0][0], float).tolist(),
+                       "zeros": np.sort_complex(design.controller.zeros()).tolist(),
+                       "poles": np.sort_complex(design.controller.poles()).tolist()},
+        "hf_gain": k, "hf_gain_db": 20 * math.log10(abs(k)), "relative_degree": r,
+        "crossover": v.nominal_margins.crossover,
+        "verification": v.to_dict(), "verification_with_step_prefilter": vf.to_dict(),
+        "_v": v, "_vf": vf, **design.info,
+    }
+
+
+def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callable[[str], None]) -> dict:
+    out: dict[str, Any] = {}
+    # step family with the step prefilter
+    t_step, family, viol, failures = None, [], [], []
+    for p in sets:
+        try:
+            sim = simulate(design.controller, design.step_prefilter, "step", params=p, t_final=STEP_T_FINAL,
+                           rtol=MC_TOL, atol=MC_TOL)
+        except SimulationError as exc:
+            failures.append({"params": p.to_dict(), "error": str(exc)})
+            continue
+        if t_step is None:
+            t_step = sim.t
+            lo, hi = _tol_steps(t_step)
+            info = sim.step_info()
+            out["step_nominal"] = {"rise_time": info.rise_time, "settling_time": info.settling_time,
+                                   "overshoot_pct": info.overshoot, "final_value": float(sim.q1[-1]),
+                                   "u_inf": float(np.max(np.abs(sim.u)))}
+        y = np.interp(t_step, sim.t, sim.q1)
+        family.append(y)
+        viol.append(_envelope_violation(y, lo, hi))
+    out["step_family"] = {"n": len(family), "failures": failures,
+                          "worst_envelope_violation_rad": float(max(viol)) if viol else math.inf,
+                          "nominal_envelope_violation_rad": float(viol[0]) if viol else math.inf}
+    out["_step"] = (t_step, np.array(family), lo, hi) if family else None
+    progress(f"    step family: {len(family)} parameter sets, worst excursion outside the tolerance envelope "
+             f"{out['step_family']['worst_envelope_violation_rad']:.4f} rad")
+    # sin(8t): nominal rows for every sine prefilter, Monte Carlo on the last one (the paper's F3 role)
+    rows, traces = [], {}
+    for label, F in design.sine_prefilters.items():
+        for initial in (("rest", "manifold") if _is_static(F) else ("rest",)):
+            sim = simulate(design.controller, F, "sin8", t_final=SINE_T_FINAL, initial=initial)
+            m = sim.metrics()
+            rows.append({"design": design.name, "prefilter": label, "initial": initial, **m})
+            traces[f"{label} ({initial})"] = sim
+    out["sine_nominal"] = rows
+    out["_sine"] = traces
+    label, F = list(design.sine_prefilters.items())[-1]
+    mc, fails = [], 0
+    for p in sets[1:]:
+        try:
+            mc.append(simulate(design.controller, F, "sin8", params=p, t_final=SINE_T_FINAL,
+                               rtol=MC_TOL, atol=MC_TOL).metrics())
+        except SimulationError:
+            fails += 1
+    out["sine_monte_carlo"] = {
+        "prefilter": label, "n": len(sets) - 1, "diverged": fails,
+        "worst": {k: (max(m[k] for m in mc) if mc and not fails else math.inf)
+                  for k in ("e2", "e_inf", "u_inf")},
+        "worst_among_converged": {k: (max(m[k] for m in mc) if mc else math.inf)
+                                  for k in ("e2", "e_inf", "u_inf")}}
+    out["model_acceleration"] = _model_acceleration_stability(design.controller, sets)
+    ma = out["model_acceleration"]
+    progress(f"    sin(8t) with {label}: Monte Carlo over {len(sets) - 1} sets, {fails} diverged; "
+             f"with a model-based acceleration in the corrective term {ma['unstable']} of {ma['n']} "
+             f"linearized loops would be unstable")
+    return out
+
+
+def _model_acceleration_stability(G: control.TransferFunction, sets: list[FJRParameters]) -> dict:
+    """Linearized closed-loop stability if ``u0''`` used the model acceleration.
+
+    The composite law as the paper writes it needs ``u0''``; computed from
+    the model acceleration instead of the true one, the controller's
+    feedthrough multiplies the model error (see
+    :func:`qftopt.fjr.model.composite_slow_plant`). This checks, for every
+    parameter set, the poles of the linearized loop ``G P_model/(1 + G P_model)``.
+    """
+    num, den = (np.atleast_1d(np.asarray(c[0][0], float)) for c in (G.num, G.den))
+    D = float(num[0] / den[0]) if num.size == den.size else 0.0
+    worst, unstable = -math.inf, 0
+    for p in sets:
+        P = composite_slow_plant(p, FJRParameters(), controller_feedthrough=D, acceleration="model")
+        pn, pd = (np.atleast_1d(np.asarray(c[0][0], float)) for c in (P.num, P.den))
+        char = np.polyadd(np.polymul(den, pd), np.polymul(num, pn))
+        re_max = float(np.max(np.roots(char).real))
+        worst = max(worst, re_max)
+        unstable += re_max >= 0
+    return {"n": len(sets), "unstable": int(unstable), "max_real_pole": worst,
+            "controller_feedthrough": D}
+
+
+def _is_static(F: Any) -> bool:
+    if isinstance(F, (int, float)):
+        return True
+    return np.asarray(F.den[0][0]).size == 1 and np.asarray(F.num[0][0]).size == 1
+
+
+def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plotting import plot_nichols, plot_step_family, plot_time_series, plot_verification, save_figure
+
+    ax = plot_nichols(templates, bounds, {d.name: d.controller for d in designs},
+                      title="FJR: LTIE templates, QFT bounds and nominal loops")
+    cs.figures["nichols"] = save_figure(ax.figure, cs.out / "nichols.png")
+    plt.close(ax.figure)
+    for d, s in zip(designs, sims):
+        tag = d.name.replace(" ", "_").replace("/", "-")
+        if s.get("_step") is not None:
+            t, fam, lo, hi = s["_step"]
+            ax = plot_step_family(t, fam.T, lower=lo, upper=hi)
+            ax.set_title(f"{d.name}: nonlinear step responses ({fam.shape[0]} parameter sets) and tolerances")
+            ax.set_ylabel("Link angle q1 (rad)")
+            cs.figures[f"step_{tag}"] = save_figure(ax.figure, cs.out / f"step_{tag}.png")
+            plt.close(ax.figure)
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(8.0, 7.0), sharex=True)
+        traces = s["_sine"]
+        plot_time_series({k: v.t for k, v in traces.items()}, {k: v.e for k, v in traces.items()}, ax=a1,
+                         ylabel="Tracking error r - q1 (rad)", title=f"{d.name}: sin(8t) tracking")
+        plot_time_series({k: v.t for k, v in traces.items()}, {k: v.u for k, v in traces.items()}, ax=a2,
+                         ylabel="|u| (N m)", logy=True)
+        cs.figures[f"sin8_{tag}"] = save_figure(fig, cs.out / f"sin8_{tag}.png")
+        plt.close(fig)
+    for d in cs.designs:
+        ax = plot_verification(d["_v"], title=f"{d['name']}: worst margins on the dense grid")
+        tag = d["name"].replace(" ", "_").replace("/", "-")
+        cs.figures[f"margins_{tag}"] = save_figure(ax.figure, cs.out / f"margins_{tag}.png")
+        plt.close(ax.figure)
+
+
+def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | None = None, n_random: int = 8,
+                   seed: int = 0, progress: Callable[[str], None] = print,
+                   design_hook: Callable[..., list[Design]] | None = None) -> CaseStudy:
+    """Run the whole case study and write ``report.md``, ``report.json`` and figures to ``out``.
+
+    Parameters
+    ----------
+    out : path
+        Output folder (created).
+    designs : list of Design, optional
+        Designs to evaluate; default: the paper's (:func:`paper_designs`).
+    n_random : int
+        Random parameter sets in the ±10 % box besides the 32 corners and the
+        nominal (nonlinear Monte Carlo).
+    seed : int
+        Seed of the random parameter sets.
+    progress : callable
+        Receives one line per step (the CLI prints them).
+    design_hook : callable, optional
+        ``design_hook(templates, specs, progress) -> list[Design]``: extra
+        (automatic) designs computed from the problem, placed beside the
+        paper's.
+
+    Returns
+    -------
+    CaseStudy
+    """
+    t0 = time.perf_counter()
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    cs = CaseStudy(out=outp)
+
+    def step(msg: str) -> None:
+        progress(f"[{time.perf_counter() - t0:6.1f} s] {msg}")
+
+    step("LTIE templates of the robot (acceptable outputs x ±10 % parameter box) ...")
+    t = time.perf_counter()
+    templates, specs = paper_problem()
+    fq = fit_quality(templates)
+    cs.timings["templates"] = time.perf_counter() - t
+    cs.problem = {
+        "n_plants": templates.n_plants, "omega": templates.omega.tolist(),
+        "nominal_index": templates.nominal_index,
+        "nominal_plant": dict(zip(templates.parameter_names, templates.parameters[templates.nominal_index].tolist())),
+        "fit": fq.to_dict(), "specs": [s.describe() for s in specs],
+        "template_height_db": (templates.mag_db.max(1) - templates.mag_db.min(1)).tolist(),
+        "template_width_deg": (templates.phase_deg.max(1) - templates.phase_deg.min(1)).tolist(),
+    }
+    step(f"  {templates.n_plants} LTIE plants at {templates.n_omega} design frequencies; rational fits "
+         f"({fq.zeros}/{fq.poles}) max relative error {fq.max_rel_error:.2e}")
+    step("QFT bounds ...")
+    t = time.perf_counter()
+    bounds = compute_bounds(templates, specs)
+    cs.timings["bounds"] = time.perf_counter() - t
+    all_designs = list(designs if designs is not None else paper_designs())
+    if design_hook is not None:
+        step("automatic designs ...")
+        t = time.perf_counter()
+        all_designs += list(design_hook(templates, specs, step))
+        cs.timings["automatic_designs"] = time.perf_counter() - t
+    step("verification of every design on the dense grid and every template plant ...")
+    t = time.perf_counter()
+    for d in all_designs:
+        row = _verify_design(templates, specs, d)
+        cs.designs.append(row)
+        v = row["_v"]
+        step(f"  {d.name}: k_hf = {row['hf_gain']:.4g} ({row['hf_gain_db']:.1f} dB), worst margin "
+             f"{v.worst_margin_db:+.3f} dB, closed loops {'stable' if v.stable else 'NOT all stable'}")
+    cs.timings["verification"] = time.perf_counter() - t
+    step("nonlinear simulations (step family, sin 8t, Monte Carlo) ...")
+    t = time.perf_counter()
+    sets = _param_sets(n_random, seed)
+    sims = []
+    for d in all_designs:
+        step(f"  {d.name}")
+        sims.append(_simulate_design(d, sets, step))
+    cs.timings["simulation"] = time.perf_counter() - t
+    for d, s, row in zip(all_designs, sims, cs.designs):
+        row["nonlinear"] = {k: v for k, v in s.items() if not k.startswith("_")}
+        for r in s["sine_nominal"]:
+            cs.table1.append(r)
+    step("figures and report ...")
+    t = time.perf_counter()
+    _figures(cs, templates, bounds, all_designs, sims)
+    cs.timings["figures"] = time.perf_counter() - t
+    cs.timings["total"] = time.perf_counter() - t0
+    _write_report(cs, templates, specs)
+    write_json(outp / "report.json", _strip_private(cs.to_dict()))
+    step(f"done: {outp / 'report.md'}, {outp / 'report.json'}")
+    return cs
+
+
+def _strip_private(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _strip_private(v) for k, v in obj.items() if not str(k).startswith("_")}
+    if isinstance(obj, list):
+        return [_strip_private(v) for v in obj]
+    return obj
+
+
+def _fmt(x: float, digits: int = 4) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "diverged" if x == math.inf else "n/a"
+    return f"{x:.{digits}g}"
+
+
+def _write_report(cs: CaseStudy, templates, specs) -> None:
+    p = cs.problem
+    L: list[str] = []
+    L += ["# Flexible-joint robot: QFT case study (Taghirad & Rahimi, 2005)", "",
+          f"Generated by `qftopt fjr` in {cs.timings['total']:.1f} s.", ""]
+    L += ["## Problem", "",
+          f"* LTI-equivalent templates: {p['n_plants']} plants = 9 acceptable outputs Y_a "
+          "(a log-spaced in [10, 200]) x 33 parameter sets (nominal and the 32 corners of the ±10 % box in "
+          "I, J, m, L, eps), at the design frequencies " + ", ".join(f"{w:g}" for w in p["omega"]) + " rad/s.",
+          f"* Nominal plant: {', '.join(f'{k} = {v:.4g}' for k, v in p['nominal_plant'].items())}.",
+          f"* Golubev-style rational fits ({p['fit']['zeros']} zeros / {p['fit']['poles']} poles) of every "
+          f"plant: max relative error {p['fit']['max_rel_error']:.2e}, median {p['fit']['median_rel_error']:.2e} "
+          f"over {p['fit']['omega_range'][0]:g}–{p['fit']['omega_range'][1]:g} rad/s.",
+          "* Specs: " + "; ".join(p["specs"]) + ".",
+          "* Template height (dB) per design frequency: " + ", ".join(f"{x:.2f}" for x in p["template_height_db"]),
+          ""]
+    L += ["## Designs", "",
+          "| design | source | k_hf | k_hf (dB) | crossover (rad/s) | worst margin, dense grid (dB) | "
+          "closed loops stable | verdict |", "|---|---|---:|---:|---:|---:|---|---|"]
+    for d in cs.designs:
+        v = d["_v"]
+        L.append(f"| {d['name']} | {d['source']} | {d['hf_gain']:.4g} | {d['hf_gain_db']:.1f} | "
+                 f"{_fmt(d['crossover'])} | {v.worst_margin_db:+.3f} | "
+                 f"{'yes' if v.stable else 'no'} ({v.n_plants} plants) | {'meets' if v.feasible else 'violates'} "
+                 "the specs |")
+    L += [""]
+    for d in cs.designs:
+        v, vf = d["_v"], d["_vf"]
+        L += [f"### {d['name']}: margins per spec", "",
+              "Feedback specs (robust stability, tracking spread), worst over plants, dB "
+              "(negative = met with that much room):", "", v.summary(), "",
+              f"With the step prefilter (absolute tracking tolerances |Tl| <= |F T| <= |Tu|): "
+              f"{vf.message}", ""]
+    L += ["## Nonlinear validation", "",
+          "Simulator: the 4-state robot with the composite law (fast PD, integral-manifold corrective term "
+          "with the true derivatives, slow controller and prefilter in state space), CVODES (rtol = atol = 1e-10 for the "
+          "nominal runs, 1e-9 for the parameter families; tenfold tighter changes the metrics by < 1e-5 / 1e-4 relative). Step tests: 3 s; sin(8t) tests: 5 s. Monte Carlo: the nominal, the 32 box corners and "
+          "random sets of the ±10 % box (seed 0).", ""]
+    for d in cs.designs:
+        nl = d["nonlinear"]
+        sn = nl.get("step_nominal", {})
+        sf = nl["step_family"]
+        L += [f"### {d['name']}", "",
+              f"* Step (nominal robot): rise time {_fmt(sn.get('rise_time'))} s, overshoot "
+              f"{_fmt(sn.get('overshoot_pct'))} %, final value {_fmt(sn.get('final_value'), 5)}, "
+              f"max |u| {_fmt(sn.get('u_inf'))} N m.",
+              f"* Step family ({sf['n']} parameter sets, {len(sf['failures'])} diverged): largest excursion "
+              f"outside the envelope of the step responses of Tl and Tu: {sf['worst_envelope_violation_rad']:.4f} rad "
+              f"(nominal {sf['nominal_envelope_violation_rad']:.4f} rad).",
+              ]
+        m = nl["sine_monte_carlo"]
+        L.append(f"* sin(8t), prefilter {m['prefilter']}, Monte Carlo over {m['n']} sets: {m['diverged']} diverged; "
+                 f"worst ||e||2 {_fmt(m['worst_among_converged']['e2'])}, ||e||inf "
+                 f"{_fmt(m['worst_among_converged']['e_inf'])}, ||u||inf {_fmt(m['worst_among_converged']['u_inf'])}.")
+        ma = nl["model_acceleration"]
+        L.append(f"* With a model-based acceleration in u0'' instead of the true one: {ma['unstable']} of "
+                 f"{ma['n']} linearized loops unstable (largest closed-loop real part {ma['max_real_pole']:.4g}).")
+        L += [""]
+    L += ["## Table 1 (sin 8t, nominal robot, T = 5 s)", "",
+          "||e||2 = sqrt(int_0^T e^2 dt), ||e||inf = max |e|, ||u||inf = max |u|, e = sin(8t) - q1.", "",
+          "| method | start | ||e||2 | ||e||inf | ||u||inf | paper ||e||2 | paper ||e||inf | paper ||u||inf |",
+          "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for name in ("Robust PID", "Composite H-infinity"):
+        ref = TABLE1[name]
+        L.append(f"| {name} (paper only) | | | | | {ref['e2']:g} | {ref['e_inf']:g} | {ref['u_inf']:.3g} |")
+    for r in cs.table1:
+        key = f"QFT ({r['prefilter']})"
+        ref = TABLE1.get(key) if r["design"] == "paper G" else None
+        refs = (f"{ref['e2']:g} | {ref['e_inf']:g} | {ref['u_inf']:.3g}" if ref else " | | ")
+        L.append(f"| {r['design']} with {r['prefilter']} | {r['initial']} | {r['e2']:.4g} | {r['e_inf']:.4g} | "
+                 f"{r['u_inf']:.3g} | {refs} |")
+    L += ["", _TABLE1_NOTES, ""]
+    L += ["## Conventions", "", _CONVENTIONS, ""]
+    L += ["## Figures", ""] + [f"* `{Path(v).name}`" for v in cs.figures.values()] + [""]
+    L += ["## Timings (s)", "", "| step | s |", "|---|---:|"] + [f"| {k} | {v:.2f} |" for k, v in cs.timings.items()]
+    (cs.out / "report.md").write_text("\n".join(L) + "\n")
+
+
+_TABLE1_NOTES = """Where ours differ from the paper by more than 20 %:
+
+* **QFT (F2), ||e||2 and ||e||inf.** With a pure-gain prefilter, r_f' = 0.9803 * 8 cos(8t) jumps to 7.84 at
+  t = 0; the corrective term eps*u1 contains u0'' and hence that jump. Started at rest, the robot is thrown
+  off the integral manifold (eta reaches ~1e5 N m) and the error only decays through the slow fast-PD mode
+  (-3.1 rad/s): ||e||2 ~ 13, ||e||inf ~ 28. Started on the manifold (the state an ideal impulsive torque
+  would create, which is what the transfer-function analysis assumes), the errors match the paper
+  (0.0137 vs 0.014, 0.042 vs 0.041). The paper does not state its initial state; the manifold start is the
+  one consistent with its numbers.
+* **QFT (F2), ||u||inf.** The peak is the corrective term at t = 0+, eps*|C_G B_G| * 7.84/2 = 2.64e8 N m
+  (C_G B_G the first Markov parameter of G); it is gone within a few milliseconds (3.3e7 after 1 ms). The
+  paper's 1.99e7 depends on how its simulation resolved the first milliseconds (its integrator or derivative
+  blocks), which it does not state; we resolve them (a logarithmic output grid on (0, 10 ms]).
+* **QFT (F3)** matches (0.507, 0.323; ||u||inf 9.2e3 vs the paper's 1e4, which it prints as 0.001 x 1e7,
+  i.e. one significant digit).
+* The paper's horizon is not printed; T = 5 s is implied by the F3 row (a steady sinusoidal error of
+  amplitude A gives ||e||2 = A sqrt(T/2))."""
+
+_CONVENTIONS = """* Signs of the integral manifold and corrective term derived from the paper's eqs. (3), (10), (12):
+  h0 = -(G(q) + B u0)/(A + B) = -4.9 sin q - u0/2 and u1 = -h0''/B (the paper prints +u0/2 and u1 = +h0'';
+  with those the slow plant is non-minimum phase and the loop is unstable). With the derived signs the
+  slow model is exactly the rigid robot (I+J) q'' + mgL sin q = u0 (`docs/fjr.md`).
+* The corrective term uses the true derivatives of u0 (ideal differentiation / measured acceleration):
+  the LTI equivalents, and so the QFT design, assume that law. With a model-based acceleration estimate
+  the paper's biproper G multiplies the estimation error by eps*D_G/(A+B) ~ 1.4e4, and the ±10 % box
+  is not robustly stable (the linearized check reported above).
+* LTIE: P(jw) = Y(jw)/U0(jw) with U0 from the exact Laplace-domain inverse dynamics; the only
+  non-rational term L[sin y] is computed by quadrature with its final value split off
+  (`qftopt.fjr.equivalent`, `qftopt.ltie`).
+* Tracking is imposed at the design frequencies (0.1 to 1000 rad/s) and verified on that band of the
+  dense grid; robust stability at every frequency of the dense grid (0.01 to 1e4 rad/s).
+* ||e||2 is the continuous L2 norm over [0, 5 s]; e is measured against the raw reference sin(8t)."""
