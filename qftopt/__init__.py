@@ -41,6 +41,9 @@ from .specs import (
 from .bounds import BoundSet, FrequencyBound, compute_bounds
 from .io import Problem, load_problem, to_jsonable, write_json
 from .verify import NominalMargins, SpecCheck, Verification, verify
+from .controllers import ControllerStructure, PrefilterStructure, lead_lag, pid
+from .problem import DesignProblem
+from .synthesis import Status, SynthesisResult, synthesize
 
 __version__ = "0.1.0"
 
@@ -57,6 +60,14 @@ def __getattr__(name: str):
 
 
 __all__ = [
+    "ControllerStructure",
+    "PrefilterStructure",
+    "lead_lag",
+    "pid",
+    "DesignProblem",
+    "Status",
+    "SynthesisResult",
+    "synthesize",
     "QFTError",
     "InputError",
     "ExpressionError",

@@ -76,15 +76,140 @@ def _cmd_fjr(args: argparse.Namespace) -> int:
     from .io import write_json
 
     _use_agg()
-    cs = run_case_study(args.out, n_random=args.random, progress=lambda m: print(m, flush=True))
+    from .fjr.report import automatic_designs
+
+    hook = automatic_designs if args.synthesis else None
+    cs = run_case_study(args.out, n_random=args.random, progress=lambda m: print(m, flush=True), design_hook=hook)
     if args.json:
         write_json(args.json, json.loads((Path(args.out) / "report.json").read_text()))
         print(f"wrote {args.json}")
     return 0
 
 
+# ----------------------------------------------------------------------------- design
+def _structure_from(problem: Any, args: argparse.Namespace) -> Any:
+    from .controllers import ControllerStructure
+
+    table = problem.controller
+    zeros = args.zeros if args.zeros is not None else (table.zeros if table else None)
+    poles = args.poles if args.poles is not None else (table.poles if table else None)
+    if zeros is None or poles is None:
+        raise QFTError("no controller structure: give --zeros and --poles or a [controller] table")
+    return ControllerStructure(zeros, poles, integrators=table.integrators if table else 0,
+                               complex_pairs=table.complex_pairs if table else True)
+
+
+def _print_result(res: Any) -> None:
+    print(f"status: {res.status.value}  ({res.message})")
+    if res.controller is not None:
+        G = res.controller
+        print(f"controller {res.structure.label}: num {np.asarray(G.num[0][0]).tolist()}")
+        print(f"{'':>15}den {np.asarray(G.den[0][0]).tolist()}")
+        print(f"k_hf = {res.hf_gain:.6g} ({res.hf_gain_db:.2f} dB), crossover {res.crossover:.4g} rad/s")
+    if res.verification is not None:
+        print(res.verification.summary())
+    print(f"time: {res.timings.get('total_s', float('nan')):.2f} s "
+          f"(build {res.timings.get('build_s', 0):.2f}, solve {res.timings.get('solve_s', 0):.2f}, "
+          f"verify {res.timings.get('verify_s', 0):.2f})")
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from .io import load_problem, write_json
+    from .synthesis import synthesize
+
+    problem = load_problem(args.problem)
+    structure = _structure_from(problem, args)
+    syn = dict(problem.synthesis or {})
+    backend = args.backend or syn.get("backend", "ipopt")
+    objective = args.objective or syn.get("objective", "hf_gain")
+    res = synthesize(problem.templates, problem.specs, structure, backend=backend, objective=objective,
+                     options=syn.get("options") or None, raise_on_failure=False,
+                     progress=lambda m: print(m, flush=True))
+    _print_result(res)
+    if args.json:
+        write_json(args.json, res.to_dict())
+        print(f"wrote {args.json}")
+    if args.plot and res.controller is not None:
+        _use_agg()
+        from .bounds import compute_bounds
+        from .plotting import plot_nichols, save_figure
+
+        bounds = compute_bounds(problem.templates, problem.specs, raise_on_infeasible=False)
+        ax = plot_nichols(problem.templates, bounds, res.controller, title=f"{Path(args.problem).name}: "
+                          f"{structure.label} design")
+        save_figure(ax.figure, args.plot)
+        print(f"wrote {args.plot}")
+    if not res.success:
+        raise QFTError(res.message)
+    return 0
+
+
+def _parse_coefficients(text: str, what: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise QFTError(f"--{what}: expected numbers separated by spaces, got {text!r}") from None
+    if not vals:
+        raise QFTError(f"--{what}: no coefficients")
+    return vals
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    import control
+
+    from .io import load_problem, to_jsonable, write_json
+    from .verify import verify
+
+    problem = load_problem(args.problem)
+    G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"))
+    v = verify(problem.plant, problem.specs, G, design_omega=problem.omega)
+    print(v.summary())
+    if args.json:
+        write_json(args.json, to_jsonable(v.to_dict()))
+        print(f"wrote {args.json}")
+    return 0 if v.success else 1
+
+
+def _parse_orders(text: str) -> list[tuple[int, int]]:
+    out = []
+    for item in text.split(","):
+        try:
+            z, p = item.strip().split("/")
+            out.append((int(z), int(p)))
+        except ValueError:
+            raise QFTError(f"--orders: expected Z/P pairs like 0/1,1/2, got {item!r}") from None
+    return out
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .controllers import ControllerStructure
+    from .io import load_problem, write_json
+    from .synthesis import synthesize
+
+    problem = load_problem(args.problem)
+    points = []
+    t0 = time.perf_counter()
+    for z, p in _parse_orders(args.orders):
+        res = synthesize(problem.templates, problem.specs, ControllerStructure(z, p), raise_on_failure=False)
+        G = res.controller
+        points.append({"zeros": z, "poles": p, "success": res.success, "hf_gain": res.hf_gain,
+                       "hf_gain_db": res.hf_gain_db, "crossover": res.crossover,
+                       "controller": None if G is None else {"num": np.asarray(G.num[0][0], float).tolist(),
+                                                             "den": np.asarray(G.den[0][0], float).tolist()},
+                       "prefilter": None,
+                       "worst_margin_db": None if res.verification is None else res.verification.worst_margin_db,
+                       "time_s": res.timings.get("total_s")})
+        print(f"{z}/{p}: {res.status.value:>20}  k_hf {res.hf_gain_db:8.2f} dB  crossover {res.crossover:9.4g} rad/s"
+              f"  {res.timings.get('total_s', 0):6.1f} s", flush=True)
+    if args.json:
+        write_json(args.json, {"points": points, "total_s": time.perf_counter() - t0})
+        print(f"wrote {args.json}")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
-_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {"bounds": _cmd_bounds, "fjr": _cmd_fjr}
+_COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
+    "bounds": _cmd_bounds, "fjr": _cmd_fjr, "design": _cmd_design, "verify": _cmd_verify, "sweep": _cmd_sweep}
 
 
 def _non_negative_int(text: str) -> int:
@@ -112,11 +237,30 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("problem", help="TOML problem file")
     b.add_argument("--plot", metavar="FILE.png", help="write the Nichols chart (templates, bounds, M-contours)")
     b.add_argument("--json", metavar="PATH", help="write the bounds as JSON")
+    d = sub.add_parser("design", help="synthesize a controller for a problem file (verified)")
+    d.add_argument("problem", help="TOML problem file")
+    d.add_argument("--backend", choices=["ipopt"], default=None, help="synthesis backend (default ipopt)")
+    d.add_argument("--objective", choices=["hf_gain", "crossover", "noise"], default=None)
+    d.add_argument("--zeros", type=_non_negative_int, default=None, help="controller zeros (overrides the file)")
+    d.add_argument("--poles", type=_non_negative_int, default=None, help="controller poles (overrides the file)")
+    d.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    d.add_argument("--plot", metavar="FILE.png", help="Nichols chart with the designed loop")
+    v = sub.add_parser("verify", help="verify a controller against a problem file on a dense grid")
+    v.add_argument("problem", help="TOML problem file")
+    v.add_argument("--num", required=True, help='numerator coefficients, highest power first ("c0 c1 ...")')
+    v.add_argument("--den", required=True, help='denominator coefficients, highest power first ("d0 d1 ...")')
+    v.add_argument("--json", metavar="PATH", help="write the verification as JSON")
+    w = sub.add_parser("sweep", help="synthesize several controller orders (order vs cost of feedback)")
+    w.add_argument("problem", help="TOML problem file")
+    w.add_argument("--orders", required=True, help="Z/P pairs, e.g. 0/1,1/1,1/2,2/2")
+    w.add_argument("--json", metavar="PATH", help="write the sweep as JSON")
     f = sub.add_parser("fjr", help="the flexible-joint-robot case study end to end (the main job)")
     f.add_argument("--out", default="fjr-report", metavar="DIR", help="output folder (default: fjr-report)")
     f.add_argument("--random", type=_non_negative_int, default=8, metavar="N",
                    help="random parameter sets in the Monte Carlo besides the 32 box corners (default 8)")
     f.add_argument("--json", metavar="PATH", help="also write the report's JSON here")
+    f.add_argument("--synthesis", action="store_true",
+                   help="also synthesize the automatic 2/2 design and put it beside the paper's (adds minutes)")
     return parser
 
 

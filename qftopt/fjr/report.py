@@ -27,7 +27,7 @@ from .model import FJRParameters, composite_slow_plant
 from .paper import TABLE1, paper_design, paper_problem, tolerance_lower, tolerance_upper
 from .simulate import simulate
 
-__all__ = ["Design", "CaseStudy", "run_case_study", "paper_designs"]
+__all__ = ["Design", "CaseStudy", "run_case_study", "paper_designs", "automatic_designs"]
 
 STEP_T_FINAL = 3.0
 SINE_T_FINAL = 5.0
@@ -71,6 +71,34 @@ def paper_designs() -> list[Design]:
     """
     d = paper_design()
     return [Design("paper G", d["G"], d["F1"], {"F2": d["F2"], "F3": d["F3"]}, "paper")]
+
+
+def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None] = print,
+                      structures: tuple = ((2, 2),)) -> list[Design]:
+    """Automatic (qftopt, IPOPT) controllers for the paper's problem, warm-started at the paper's G.
+
+    The prefilters are the paper's F1 (step), F2 and F3 (sin 8t): prefilter
+    synthesis is not part of this design step, so the step tests of an
+    automatic design measure its feedback with the paper's step prefilter.
+
+    Failures are reported (a design that is not verified is not returned).
+    """
+    from ..controllers import ControllerStructure
+    from ..synthesis import synthesize
+
+    d = paper_design()
+    out = []
+    for z, p in structures:
+        res = synthesize(templates, specs, ControllerStructure(z, p), warm_start=d["G"], raise_on_failure=False,
+                         progress=lambda m: progress("  " + m))
+        if not res.success:
+            progress(f"  qftopt {z}/{p}: {res.status.value}: {res.message}")
+            continue
+        progress(f"  qftopt {z}/{p}: k_hf = {res.hf_gain:.4g} ({res.hf_gain_db:.1f} dB) in {res.timings['total_s']:.1f} s")
+        out.append(Design(f"qftopt {z}/{p}", res.controller, d["F1"], {"F2": d["F2"], "F3": d["F3"]},
+                          f"qftopt ipopt {res.structure.label}",
+                          {"synthesis": {k: v for k, v in res.to_dict().items() if k != "verification"}}))
+    return out
 
 
 def hf_gain(G: control.TransferFunction) -> tuple[float, int]:

@@ -1,0 +1,610 @@
+"""The synthesis problem, backend-neutral: constraints on the complex loop values.
+
+A :class:`DesignProblem` turns templates, specs and a controller structure
+into smooth inequalities on the controller parameters, written directly on the
+loop values ``L_k(j w) = G(j w) P_k(j w)`` (no bound discretization):
+
+* closed-loop bounds ``|N_k / (1 + L_k)| <= W`` (``N`` = ``L``, ``1``, ``P``
+  or ``G``) as ``20 log10 |N_k| - 10 log10 |1 + L_k|^2 - 20 log10 W <= 0``
+  with ``|1 + L|^2 = 1 + 2 |L| cos(arg L) + |L|^2``: the constraint value is the
+  spec's margin in dB, so constraints are scaled alike;
+* tracking as ``t_k <= t_max``, ``t_k >= t_min``, ``t_max - t_min <= delta``
+  with ``t_k = 20 log10 |T_k|`` and two auxiliary variables per frequency
+  (``O(n)`` constraints, not ``O(n^2)`` pairs);
+* closed-loop stability of every plant with a rational model (delays by a
+  Padé approximant): the first column of the fraction-free Routh array of the
+  characteristic polynomial ``den_G den_P + num_G num_P`` is positive, after
+  the shift ``s -> s - sigma`` (poles left of ``-sigma``) and a frequency
+  scaling.
+
+Specs are imposed on a *constraint pool*: the design frequencies and a dense
+log grid over each spec's band (robust stability everywhere), times every
+template plant. Backends solve over an *active subset* of the pool that
+:func:`qftopt.synthesis.synthesize` grows (cutting planes) until the whole pool
+is satisfied; :meth:`DesignProblem.margins` evaluates the whole pool with
+numpy.
+
+The formulas take an ``ops`` namespace so that numpy and CasADi share them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .controllers import ControllerStructure
+from .exceptions import InputError, SpecError
+from .specs import ClosedLoopBound, Spec, Tracking
+from .templates import TemplateSet
+
+__all__ = ["ConstraintPool", "DesignProblem", "OBJECTIVES", "routh_first_column", "shift_scale_matrix"]
+
+OBJECTIVES = ("hf_gain", "crossover", "noise")
+DB = 20.0 / math.log(10.0)
+_NUMERATOR = {"L": (1.0, 0.0, 0.0), "1": (0.0, 0.0, 0.0), "P": (0.0, 1.0, 0.0), "G": (0.0, 0.0, 1.0)}
+
+
+# ----------------------------------------------------------------------------- pool
+@dataclass(frozen=True, eq=False)
+class ConstraintPool:
+    """Frequencies x plants on which the specs are imposed.
+
+    Attributes
+    ----------
+    omega : ndarray, shape (n_w,)
+        Sorted frequencies (rad/s): the design frequencies and the dense grid.
+    is_design : ndarray of bool, shape (n_w,)
+    log_mag, phase : ndarray, shape (n_w, n_p)
+        ``ln |P|`` and a phase of ``P`` (radians) of every plant.
+    applies : list of ndarray of bool, shape (n_w,)
+        Where each spec is imposed.
+    weight_log : list of ndarray or None
+        ``ln W`` of each closed-loop spec on ``omega`` (``None`` for tracking).
+    delta_db : list of ndarray or None
+        Allowed tracking spread (dB) on ``omega`` (``None`` for other specs).
+    """
+
+    omega: np.ndarray
+    is_design: np.ndarray
+    log_mag: np.ndarray
+    phase: np.ndarray
+    applies: list
+    weight_log: list
+    delta_db: list
+
+    @property
+    def n_omega(self) -> int:
+        return self.omega.size
+
+    @property
+    def n_plants(self) -> int:
+        return self.log_mag.shape[1]
+
+
+def _dense_grid(design: np.ndarray, per_decade: float) -> np.ndarray:
+    lo, hi = math.log10(design.min()) - 1.0, math.log10(design.max()) + 1.0
+    n = max(2, int(math.ceil(per_decade * (hi - lo))) + 1)
+    return np.logspace(lo, hi, n)
+
+
+def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: float = 40.0,
+               extra_omega: Any = None) -> ConstraintPool:
+    """Constraint pool of a problem (design frequencies + dense grid, all plants).
+
+    Examples
+    --------
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 2)})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.1, 1.0, 10.0], points=3)
+    >>> pool = build_pool(ts, [qft.RobustStability(1.2)], per_decade=10)
+    >>> pool.n_plants, bool(pool.is_design.sum() == 3)
+    (3, True)
+    """
+    design = np.asarray(templates.omega, dtype=float)
+    try:
+        dense = _dense_grid(design, per_decade)
+        templates.response(dense[:1])
+    except InputError:
+        dense = np.zeros(0)  # frequency-response data: design frequencies only
+    if extra_omega is not None:
+        dense = np.union1d(dense, np.asarray(extra_omega, dtype=float))
+    omega = np.union1d(design, dense)
+    is_design = np.isin(omega, design)
+    vals = np.empty((omega.size, templates.n_plants), dtype=complex)
+    vals[is_design] = templates.values[[templates.index_of(w) for w in omega[is_design]]]
+    if np.any(~is_design):
+        vals[~is_design] = templates.response(omega[~is_design])
+    if not np.all(np.isfinite(vals)) or np.any(vals == 0):
+        k = np.argwhere(~np.isfinite(vals) | (vals == 0))[0]
+        raise InputError(f"plant {k[1]} has a zero or infinite response at omega = {omega[k[0]]:g} rad/s")
+    # continuous phases along omega, consistent with the template phases at the design frequencies
+    ph = np.unwrap(np.angle(vals), axis=0)
+    i0 = int(np.flatnonzero(is_design)[0])
+    ref = np.radians(templates.phase_deg[templates.index_of(omega[i0])])
+    ph += 2 * np.pi * np.round((ref - ph[i0]) / (2 * np.pi))[None, :]
+    applies, wlog, delta = [], [], []
+    for spec in specs:
+        if spec.omega is None:
+            m = np.ones(omega.size, dtype=bool)
+        else:
+            m = spec.applies(omega, design=False) | spec.applies(omega, design=True)
+        applies.append(m)
+        if isinstance(spec, Tracking):
+            d = np.full(omega.size, np.nan)
+            d[m] = spec.delta_db(omega[m])
+            delta.append(d)
+            wlog.append(None)
+        elif isinstance(spec, ClosedLoopBound):
+            w = np.full(omega.size, np.nan)
+            w[m] = np.log(spec.weight(omega[m]))
+            wlog.append(w)
+            delta.append(None)
+        else:
+            raise SpecError(f"synthesis does not support spec kind {spec.kind!r}")
+    return ConstraintPool(omega, is_design, np.log(np.abs(vals)), ph, applies, wlog, delta)
+
+
+# ------------------------------------------------------------------ loop formulas
+def closed_loop_db(ops: Any, lg: Any, pg: Any, lp: Any, pp: Any, coef: tuple) -> Any:
+    """``20 log10 |N / (1 + L)|`` from ``ln|G|, arg G, ln|P|, arg P`` (vectorized).
+
+    ``coef = (cL, cP, cG)`` selects ``ln|N| = cL ln|L| + cP ln|P| + cG ln|G|``.
+    """
+    l = lg + lp
+    ph = pg + pp
+    u = ops.exp(l)
+    c = ops.cos(ph)
+    sn = ops.sin(ph)
+    d = (u + c) * (u + c) + sn * sn   # |1 + L|^2, never negative by rounding
+    ln_n = coef[0] * l + coef[1] * lp + coef[2] * lg
+    return DB * (ln_n - 0.5 * ops.log(d))
+
+
+# -------------------------------------------------------------------- stability
+def shift_scale_matrix(n: int, sigma: float, scale: float) -> np.ndarray:
+    """Matrix ``M`` with ``c' = c @ M``: coefficients (highest first) of ``p(scale * s - sigma)``.
+
+    Examples
+    --------
+    >>> M = shift_scale_matrix(1, 1.0, 2.0)      # p(s) = s + 3 -> p(2s - 1) = 2s + 2
+    >>> (np.array([1.0, 3.0]) @ M).tolist()
+    [2.0, 2.0]
+    """
+    # p(s) = sum_i c_i s^(n-i); (scale s - sigma)^(n-i) = sum_j C(n-i, j) scale^j s^j (-sigma)^(n-i-j)
+    M = np.zeros((n + 1, n + 1))
+    for i in range(n + 1):
+        d = n - i
+        for j in range(d + 1):
+            M[i, n - j] = math.comb(d, j) * scale ** j * (-sigma) ** (d - j)
+    return M
+
+
+def routh_first_column(coef: Sequence[Any]) -> list:
+    """First column of the Routh array (highest power first).
+
+    All entries positive if and only if the polynomial is Hurwitz (for a
+    positive leading coefficient and no zero entry). Works on numpy arrays
+    (vectorized over polynomials) and on CasADi expressions.
+
+    Examples
+    --------
+    >>> [round(float(v), 6) for v in routh_first_column([1.0, 3.0, 3.0, 1.0])]   # (s+1)^3
+    [1.0, 3.0, 2.666667, 1.0]
+    >>> min(float(v) for v in routh_first_column([1.0, 1.0, 1.0, 5.0])) < 0
+    True
+    """
+    n = len(coef) - 1
+    r0 = list(coef[0::2])
+    r1 = list(coef[1::2])
+    zero = 0 * coef[0]
+    while len(r1) < len(r0):
+        r1.append(zero)
+    first = [r0[0], r1[0]]
+    for _ in range(n - 1):
+        a, c = r1[0], r0[0]
+        nxt = [(a * r0[j + 1] - c * (r1[j + 1] if j + 1 < len(r1) else zero)) / a for j in range(len(r0) - 1)]
+        while len(nxt) < len(r1):
+            nxt.append(zero)
+        r0, r1 = r1, nxt
+        first.append(r1[0])
+    return first[: n + 1]
+
+
+@dataclass(frozen=True, eq=False)
+class StabilityGroup:
+    """Plants whose characteristic polynomials have the same shape."""
+
+    plants: np.ndarray            # indices into the pool plants
+    num: np.ndarray               # (n, dn+1) plant numerators (Padé included)
+    den: np.ndarray               # (n, dd+1)
+
+
+def stability_groups(templates: TemplateSet, pade_order: int = 3) -> list[StabilityGroup]:
+    """Group the template plants with rational models by numerator/denominator degree."""
+    from .verify import pade_coefficients
+
+    models = templates.models
+    if models is None:
+        return []
+    rows = []
+    for k in range(len(models)):
+        num = np.trim_zeros(np.asarray(models.num[k], float), "f")
+        den = np.trim_zeros(np.asarray(models.den[k], float), "f")
+        tau = float(models.delay[k])
+        if tau > 0:
+            pn, pd = pade_coefficients(tau, pade_order)
+            num, den = np.polymul(num, pn), np.polymul(den, pd)
+        num, den = num / den[0], den / den[0]
+        rows.append((k, num, den))
+    groups: dict[tuple, list] = {}
+    for k, num, den in rows:
+        groups.setdefault((num.size, den.size), []).append((k, num, den))
+    return [StabilityGroup(np.array([r[0] for r in g]), np.array([r[1] for r in g]), np.array([r[2] for r in g]))
+            for g in groups.values()]
+
+
+# ------------------------------------------------------------------ the problem
+@dataclass(frozen=True, eq=False)
+class ActiveSet:
+    """Active pool points of every spec: boolean masks ``(n_w, n_p)`` (tracking: per frequency rows)."""
+
+    masks: tuple
+
+    def count(self) -> int:
+        return int(sum(int(m.sum()) for m in self.masks))
+
+    def union(self, other: "ActiveSet") -> "ActiveSet":
+        return ActiveSet(tuple(a | b for a, b in zip(self.masks, other.masks)))
+
+
+@dataclass(eq=False)
+class DesignProblem:
+    """Constraint and objective math shared by the synthesis backends.
+
+    Parameters
+    ----------
+    templates : TemplateSet
+    specs : sequence of Spec
+    structure : ControllerStructure
+    objective : {"hf_gain", "crossover", "noise"}
+    pool : ConstraintPool, optional
+        Shared between structures of one synthesis (default: built here).
+    stability : bool
+        Impose closed-loop stability of every plant with a rational model.
+    stability_margin : float, optional
+        ``sigma``: closed-loop poles left of ``-sigma`` (default: 1e-3 times
+        the lowest design frequency).
+    pade_order : int
+        Padé order for delays in the stability conditions.
+
+    Examples
+    --------
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 2)})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.1, 1.0, 10.0], points=3)
+    >>> prob = DesignProblem(ts, [qft.RobustStability(1.2)], qft.ControllerStructure(1, 1))
+    >>> x = prob.structure.spread_start(0.1, 10.0, gain=1.0)
+    >>> bool(prob.worst_margin(x) < 10)
+    True
+    """
+
+    templates: TemplateSet
+    specs: Sequence[Spec]
+    structure: ControllerStructure
+    objective: str = "hf_gain"
+    pool: ConstraintPool | None = None
+    stability: bool = True
+    stability_margin: float | None = None
+    pade_order: int = 3
+    groups: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise InputError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if not isinstance(self.structure, ControllerStructure):
+            raise InputError("structure must be a ControllerStructure")
+        self.specs = list(self.specs)
+        if not self.specs:
+            raise InputError("synthesis needs at least one spec")
+        for spec in self.specs:
+            spec.check_frequencies(self.templates.omega)
+        if self.pool is None:
+            self.pool = build_pool(self.templates, self.specs)
+        if self.stability and not self.groups:
+            self.groups = stability_groups(self.templates, self.pade_order)
+        if self.stability_margin is None:
+            self.stability_margin = 1e-3 * float(np.min(self.templates.omega))
+        if self.objective == "crossover" and (self.templates.models is None):
+            raise InputError("objective='crossover' needs a rational model of the nominal plant")
+
+    # --------------------------------------------------------- numpy side
+    @property
+    def omega_band(self) -> tuple[float, float]:
+        return float(np.min(self.templates.omega)), float(np.max(self.templates.omega))
+
+    def margins(self, x: Any, *, design_only: bool = False) -> list[np.ndarray]:
+        """Margin (dB) of every spec at every pool point, shape (n_w, n_p); NaN where it does not apply.
+
+        Tracking margins are per frequency (the spread minus the allowed
+        spread), broadcast over plants. ``design_only`` evaluates the design
+        frequencies only (the other rows are NaN).
+        """
+        pool = self.pool
+        if design_only:
+            om = np.where(pool.is_design, pool.omega, pool.omega[np.flatnonzero(pool.is_design)[0]])
+        else:
+            om = pool.omega
+        lg, pg = self.structure.log_response(np.asarray(x, float), om)
+        out = []
+        with np.errstate(all="ignore"):
+            for spec, m, wl, dl in zip(self.specs, pool.applies, pool.weight_log, pool.delta_db):
+                if design_only:
+                    m = m & pool.is_design
+                M = np.full((pool.n_omega, pool.n_plants), np.nan)
+                if isinstance(spec, Tracking):
+                    t = closed_loop_db(np, lg[m, None], pg[m, None], pool.log_mag[m], pool.phase[m], _NUMERATOR["L"])
+                    spread = t.max(axis=1) - t.min(axis=1) - dl[m]
+                    M[m] = spread[:, None]
+                else:
+                    c = closed_loop_db(np, lg[m, None], pg[m, None], pool.log_mag[m], pool.phase[m],
+                                       _NUMERATOR[spec.numerator])
+                    M[m] = c - DB * wl[m, None]
+                M[~np.isfinite(M) & ~np.isnan(M)] = np.inf
+                out.append(M)
+        return out
+
+    def worst_margin(self, x: Any) -> float:
+        """Largest margin over the pool (dB); positive = some constraint violated."""
+        return float(max(np.nanmax(m) if np.any(~np.isnan(m)) else -np.inf for m in self.margins(x)))
+
+    def tracking_values(self, x: Any, spec_index: int) -> np.ndarray:
+        """``20 log10 |T_k|`` at the pool points of a tracking spec (for auxiliary starts)."""
+        pool = self.pool
+        lg, pg = self.structure.log_response(np.asarray(x, float), pool.omega)
+        with np.errstate(all="ignore"):
+            return closed_loop_db(np, lg[:, None], pg[:, None], pool.log_mag, pool.phase, _NUMERATOR["L"])
+
+    def initial_active(self, x: Any = None, per_frequency: int = 2) -> ActiveSet:
+        """Start of the cutting-plane loop: few points (many nearly parallel
+        constraints make the NLP degenerate).
+
+        At every pool frequency the nominal; with ``x``, the ``per_frequency``
+        worst plants of each closed-loop spec and the plants of largest and
+        smallest ``|T|`` for tracking; without ``x``, the plants extreme in
+        magnitude and phase."""
+        pool = self.pool
+        n_w, n_p = pool.n_omega, pool.n_plants
+        k0 = self.templates.nominal_index
+        rows = np.arange(n_w)
+        masks = []
+        if x is None:
+            base = np.zeros((n_w, n_p), dtype=bool)
+            base[:, k0] = True
+            lm = pool.log_mag - pool.log_mag[:, [k0]]
+            ph = pool.phase - pool.phase[:, [k0]]
+            for score in (lm, -lm, ph, -ph):
+                base[rows, np.argmax(score, axis=1)] = True
+            return ActiveSet(tuple(base & m[:, None] for m in pool.applies))
+        lg, pg = self.structure.log_response(np.asarray(x, float), pool.omega)
+        with np.errstate(all="ignore"):
+            t = closed_loop_db(np, lg[:, None], pg[:, None], pool.log_mag, pool.phase, _NUMERATOR["L"])
+        for spec, M, m in zip(self.specs, self.margins(x), pool.applies):
+            base = np.zeros((n_w, n_p), dtype=bool)
+            base[:, k0] = True
+            if isinstance(spec, Tracking):
+                tt = np.where(np.isfinite(t), t, 0.0)
+                base[rows, np.argmax(tt, axis=1)] = True
+                base[rows, np.argmin(tt, axis=1)] = True
+            else:
+                Mv = np.where(np.isfinite(M), M, -np.inf)
+                order = np.argsort(-Mv, axis=1)[:, :per_frequency]
+                base[rows[:, None], order] = True
+            masks.append(base & m[:, None])
+        return ActiveSet(tuple(masks))
+
+    def violations(self, x: Any, tol_db: float = 0.0, near_db: float = 0.05,
+                   per_frequency: int = 2) -> tuple[ActiveSet, float]:
+        """Pool points to add: at each frequency where some spec is violated by more
+        than ``tol_db``, its worst ``per_frequency`` plants (and, for tracking,
+        the plants with the largest and smallest ``|T|``); plus points within
+        ``near_db`` of active.  Returns the points and the worst margin."""
+        pool = self.pool
+        masks, worst = [], -np.inf
+        for i, (spec, M) in enumerate(zip(self.specs, self.margins(x))):
+            add = np.zeros(M.shape, dtype=bool)
+            Mv = np.where(np.isnan(M), -np.inf, M)
+            worst = max(worst, float(Mv.max()) if Mv.size else -np.inf)
+            bad = np.flatnonzero(Mv.max(axis=1) > -near_db)
+            if bad.size:
+                if isinstance(spec, Tracking):
+                    t = self.tracking_values(x, i)[bad]
+                    add[bad, np.argmax(t, axis=1)] = True
+                    add[bad, np.argmin(t, axis=1)] = True
+                else:
+                    order = np.argsort(-Mv[bad], axis=1)[:, :per_frequency]
+                    add[bad[:, None], order] = True
+                    add &= Mv > -near_db
+            masks.append(add & pool.applies[i][:, None])
+        return ActiveSet(tuple(masks)), worst
+
+    def gain_for_start(self, x: np.ndarray, n_grid: int = 31) -> tuple[np.ndarray, float, bool]:
+        """Best log-gain for fixed roots.
+
+        Scans ``ln k`` over a range that puts the nominal crossover anywhere in
+        (a decade beyond) the design band, keeps the gains for which every
+        closed loop with a rational model is stable (a start must be stable:
+        from an unstable start the solver would have to carry some plant's
+        loop through the critical point, where the closed-loop specs are
+        infinitely violated), and picks the one with the least violation at
+        the design frequencies, refined once.
+
+        Returns
+        -------
+        x : ndarray
+            ``x`` with the chosen gain.
+        score : float
+            Sum over frequencies of the worst positive margin (dB); ``inf`` if
+            no gain in the range gives stable closed loops.
+        stable : bool
+        """
+        x = np.array(x, dtype=float)
+        pool = self.pool
+        k0 = self.templates.nominal_index
+        x[0] = 0.0
+        lg, _ = self.structure.log_response(x, pool.omega)
+        l0 = lg + pool.log_mag[:, k0]
+        band = (pool.omega >= self.omega_band[0] / 10) & (pool.omega <= self.omega_band[1] * 10)
+        lo, hi = float(-l0[band].max()) - 2.0, float(-l0[band].min()) + 2.0
+        grid = np.linspace(lo, hi, n_grid)
+        best = None
+        check = self.initial_stability_plants() if self.groups else None
+        for sweep in range(2):
+            cands = []
+            for k in grid:
+                x[0] = k
+                stable = (not self.groups) or \
+                    self.closed_loop_poles_max_real(x, check) < -self.stability_margin
+                cands.append((not stable, self.start_score(x), float(k)))
+            m = min(cands)
+            best = m if best is None or m < best else best
+            step = grid[1] - grid[0]
+            grid = np.linspace(best[2] - step, best[2] + step, 11)
+        x[0] = best[2]
+        if best[0] is False and self.groups and self.closed_loop_poles_max_real(x) >= -self.stability_margin:
+            best = (True, best[1], best[2])  # stable for the checked plants only
+        best = (best[1] if not best[0] else np.inf, not best[0], best[2])
+        x[0] = best[2]
+        return x, float(best[0]), bool(best[1])
+
+    def start_score(self, x: np.ndarray) -> float:
+        """Sum over design frequencies of the worst positive margin of each spec (dB)."""
+        tot = 0.0
+        for M in self.margins(x, design_only=True):
+            Md = M[self.pool.is_design]
+            v = np.where(np.isnan(Md), 0.0, np.maximum(Md, 0.0))
+            tot += float(np.max(v, axis=1).sum()) if v.size else 0.0
+        return tot
+
+    # ----------------------------------------------------- stability data
+    def stability_system(self, x_ref: np.ndarray, plants: Any = None
+                         ) -> list[tuple[StabilityGroup, np.ndarray, float]]:
+        """Per group (restricted to ``plants`` when given): the shift-and-scale
+        matrix and the scale chosen at ``x_ref``.
+
+        The scale balances the characteristic polynomial of the group's first
+        plant at ``x_ref`` (``c_0 = c_n`` after scaling)."""
+        out = []
+        numg, deng = self.structure.polynomials(x_ref)
+        groups = self.groups
+        if plants is not None:
+            keep = set(int(k) for k in np.atleast_1d(plants))
+            groups = []
+            for g in self.groups:
+                sel = np.array([int(k) in keep for k in g.plants], dtype=bool)
+                if sel.any():
+                    groups.append(StabilityGroup(g.plants[sel], g.num[sel], g.den[sel]))
+        for g in groups:
+            char = np.polyadd(np.polymul(deng, g.den[0]), np.polymul(numg, g.num[0]))
+            n = char.size - 1
+            if n < 1:
+                continue
+            a_n, a_0 = abs(char[0]), abs(char[-1])
+            scale = (a_0 / a_n) ** (1.0 / n) if a_0 > 0 and a_n > 0 else 1.0
+            scale = float(np.clip(scale, 1e-6, 1e6))
+            out.append((g, shift_scale_matrix(n, float(self.stability_margin), scale), scale))
+        return out
+
+    def char_coefficients(self, group: StabilityGroup, numg: list, deng: list, wrap: Any = None) -> list:
+        """Characteristic polynomial coefficients of every plant of a group, as a list over
+        powers (highest first) of vectors over the group's plants (``wrap`` converts
+        the constant plant vectors, e.g. to ``casadi.DM``)."""
+        wrap = wrap or (lambda v: v)
+        dn, dd = group.num.shape[1] - 1, group.den.shape[1] - 1
+        ng, dg = len(numg) - 1, len(deng) - 1
+        n = max(dd + dg, dn + ng)
+        coef = [0.0] * (n + 1)
+        # den_G * den_P
+        for i, gi in enumerate(deng):
+            for j in range(dd + 1):
+                pos = n - ((dg - i) + (dd - j))
+                coef[pos] = coef[pos] + gi * wrap(group.den[:, j])
+        for i, gi in enumerate(numg):
+            for j in range(dn + 1):
+                pos = n - ((ng - i) + (dn - j))
+                coef[pos] = coef[pos] + gi * wrap(group.num[:, j])
+        return coef
+
+    def closed_loop_max_real(self, x: np.ndarray, plants: Any = None) -> np.ndarray:
+        """Largest real part of the closed-loop poles of every template plant with a
+        rational model (delays by Padé), shape (n_plants,); NaN for plants without
+        a model. Companion-matrix eigenvalues, vectorized per group."""
+        numg, deng = self.structure.polynomials(x)
+        out = np.full(self.templates.n_plants, np.nan)
+        groups = self.groups
+        if plants is not None:
+            keep = np.zeros(self.templates.n_plants, dtype=bool)
+            keep[np.asarray(plants, dtype=int)] = True
+            groups = [StabilityGroup(g.plants[keep[g.plants]], g.num[keep[g.plants]], g.den[keep[g.plants]])
+                      for g in self.groups if keep[g.plants].any()]
+        for g in groups:
+            coef = np.array([np.broadcast_to(np.asarray(c, float), (len(g.plants),))
+                             for c in self.char_coefficients(g, list(numg), list(deng))]).T
+            lead = coef[:, :1]
+            n = coef.shape[1] - 1
+            if n < 1:
+                out[g.plants] = -np.inf
+                continue
+            with np.errstate(all="ignore"):
+                comp = np.zeros((len(g.plants), n, n))
+                comp[:, 0, :] = -coef[:, 1:] / lead
+                comp[:, np.arange(1, n), np.arange(n - 1)] = 1.0
+                ok = np.all(np.isfinite(comp.reshape(len(g.plants), -1)), axis=1) & (lead[:, 0] != 0)
+                vals = np.full(len(g.plants), np.inf)
+                if np.any(ok):
+                    vals[ok] = np.linalg.eigvals(comp[ok]).real.max(axis=1)
+            out[g.plants] = vals
+        return out
+
+    def closed_loop_poles_max_real(self, x: np.ndarray, plants: Any = None) -> float:
+        """Largest closed-loop real part over the template plants with rational models."""
+        v = self.closed_loop_max_real(x, plants)
+        v = v[~np.isnan(v)]
+        return float(v.max()) if v.size else -np.inf
+
+    def initial_stability_plants(self) -> np.ndarray:
+        """Plants whose stability is imposed in the first solve: the nominal, the
+        open-loop unstable ones, and the plants of largest and smallest gain at
+        the lowest and highest design frequency."""
+        if not self.groups:
+            return np.zeros(0, dtype=int)
+        cached = self.__dict__.get("_initial_stability")
+        if cached is not None:
+            return cached
+        have = np.concatenate([g.plants for g in self.groups])
+        idx = {int(self.templates.nominal_index)} & set(have.tolist()) or {int(have[0])}
+        for g in self.groups:
+            for k, den in zip(g.plants, g.den):
+                if den.size > 1 and np.max(np.roots(den).real) > 1e-9 * max(1.0, float(np.abs(den).max())):
+                    idx.add(int(k))
+        mag = np.abs(self.templates.values[:, have])
+        for row in (mag[0], mag[-1]):
+            idx.update((int(have[np.argmax(row)]), int(have[np.argmin(row)])))
+        out = np.array(sorted(idx), dtype=int)
+        self.__dict__["_initial_stability"] = out
+        return out
+
+    def objective_value(self, x: np.ndarray) -> float:
+        """The objective at ``x`` (hf_gain: ``ln k_hf``; crossover: ``ln w_c``; noise: peak dB)."""
+        if self.objective == "hf_gain":
+            return float(x[0])
+        pool = self.pool
+        lg, pg = self.structure.log_response(np.asarray(x, float), pool.omega)
+        k0 = self.templates.nominal_index
+        if self.objective == "noise":
+            c = closed_loop_db(np, lg, pg, pool.log_mag[:, k0], pool.phase[:, k0], _NUMERATOR["G"])
+            return float(np.max(c))
+        l0 = lg + pool.log_mag[:, k0]
+        above = np.flatnonzero(l0 < 0)
+        return float(np.log(pool.omega[above[0]])) if above.size else float(np.log(pool.omega[-1]))

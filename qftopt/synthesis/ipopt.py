@@ -1,0 +1,305 @@
+"""IPOPT backend (CasADi): the DesignProblem's constraints as a smooth NLP with exact derivatives.
+
+``casadi`` is imported here only. One :class:`IpoptModel` is built per active
+set and reused for every start point (the NLP is the same, only ``x0``
+differs); IPOPT's return statuses are mapped to :class:`~qftopt.synthesis.Status`.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..problem import DB, _NUMERATOR, ActiveSet, DesignProblem, closed_loop_db, routh_first_column
+from ..specs import Tracking
+
+__all__ = ["IpoptModel", "SolveOutcome", "map_status"]
+
+_STATUS = {
+    "Solve_Succeeded": "optimal",
+    "Solved_To_Acceptable_Level": "optimal_inaccurate",
+    "Feasible_Point_Found": "optimal_inaccurate",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Maximum_Iterations_Exceeded": "max_iter",
+    "Maximum_CpuTime_Exceeded": "max_iter",
+    "Maximum_WallTime_Exceeded": "max_iter",
+    "Restoration_Failed": "error",
+    "Error_In_Step_Computation": "error",
+    "Search_Direction_Becomes_Too_Small": "optimal_inaccurate",
+    "Diverging_Iterates": "error",
+    "Invalid_Number_Detected": "error",
+    "User_Requested_Stop": "error",
+}
+
+
+def map_status(ipopt_status: str) -> str:
+    """IPOPT return status -> qftopt status name (``optimal``, ``optimal_inaccurate``,
+    ``infeasible``, ``max_iter``, ``error``).
+
+    Examples
+    --------
+    >>> map_status("Solve_Succeeded"), map_status("Infeasible_Problem_Detected")
+    ('optimal', 'infeasible')
+    """
+    return _STATUS.get(ipopt_status, "error")
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """One IPOPT run: the controller parameters, IPOPT's and qftopt's status, cost."""
+
+    x: np.ndarray
+    objective: float
+    status: str
+    ipopt_status: str
+    iterations: int
+    time_s: float
+    slack: float = 0.0
+
+
+class _CasadiOps:
+    """numpy-like namespace over casadi for the shared formulas."""
+
+    def __init__(self, ca: Any):
+        self.exp, self.log, self.cos, self.sin, self.atan2, self.sqrt = (
+            ca.exp, ca.log, ca.cos, ca.sin, ca.atan2, ca.sqrt)
+
+
+def _poly_jw(ca: Any, coef: np.ndarray, w: Any) -> tuple[Any, Any]:
+    """Real and imaginary parts of ``sum c_i (j w)^(n-i)`` for a symbolic ``w``."""
+    n = coef.size - 1
+    re, im = 0, 0
+    for i, c in enumerate(coef):
+        p = n - i
+        term = c * w ** p
+        k = p % 4
+        if k == 0:
+            re = re + term
+        elif k == 1:
+            im = im + term
+        elif k == 2:
+            re = re - term
+        else:
+            im = im - term
+    return re, im
+
+
+class IpoptModel:
+    """The NLP of a :class:`DesignProblem` restricted to an active set.
+
+    Variables ``[x, t_max/t_min per active tracking frequency, objective aux]``;
+    constraints as documented in :mod:`qftopt.problem`, each closed-loop and
+    tracking constraint tightened by ``backoff_db`` so that the returned
+    controller meets the specs with that room. Root magnitudes lie in
+    ``[root_range[0] * min(design omega), root_range[1] * max(design omega)]``:
+    minimizing ``k_hf`` otherwise pushes zeros of a biproper controller beyond
+    any bound (``lim G(s)`` falls while the gain over the band does not).
+    """
+
+    def __init__(self, problem: DesignProblem, active: ActiveSet, x_ref: np.ndarray, *,
+                 backoff_db: float = 1e-3, penalty: float = 100.0, options: dict | None = None,
+                 stability_plants: Any = None, root_range: tuple = (1e-2, 10.0)):
+        import casadi as ca
+
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.ca = ca
+        ops = _CasadiOps(ca)
+        st = problem.structure
+        pool = problem.pool
+        nx = st.n_params
+        x = ca.SX.sym("x", nx)
+        slack = ca.SX.sym("s")  # elastic variable: every constraint may be violated by s >= 0
+        extra: list = []
+        g_parts: list = []
+        lbg: list = []
+        ubg: list = []
+        self._aux_init: list = []  # callables x -> initial aux values
+        freq_used = np.zeros(pool.n_omega, dtype=bool)
+        for m in active.masks:
+            freq_used |= m.any(axis=1)
+        if problem.objective == "noise":
+            freq_used[:] = True
+        idx_f = np.flatnonzero(freq_used)
+        pos = np.full(pool.n_omega, -1)
+        pos[idx_f] = np.arange(idx_f.size)
+        lg, pg = st.log_response(x, pool.omega[idx_f], ops)
+        for spec, m, wl, dl in zip(problem.specs, active.masks, pool.weight_log, pool.delta_db):
+            fi, pi = np.nonzero(m)
+            if fi.size == 0:
+                continue
+            lgi = lg[pos[fi].tolist()]
+            pgi = pg[pos[fi].tolist()]
+            if isinstance(spec, Tracking):
+                t = closed_loop_db(ops, lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], _NUMERATOR["L"])
+                freqs, inv = np.unique(fi, return_inverse=True)
+                tmax = ca.SX.sym(f"tmax{len(extra)}", freqs.size)
+                tmin = ca.SX.sym(f"tmin{len(extra)}", freqs.size)
+                extra += [tmax, tmin]
+                # rows scaled by 1/delta: where the allowed spread is a few thousandths of a dB
+                # (low frequencies, |L| >> 1) the unscaled rows have gradients ~delta and IPOPT
+                # cannot move them; scaled, every row's gradient is O(1)
+                sc = 1.0 / np.clip(dl[freqs], 1e-4, 1.0)
+                sc_r = sc[inv]
+                g_parts += [(t - tmax[inv.tolist()]) * sc_r, (tmin[inv.tolist()] - t) * sc_r,
+                            (tmax - tmin - slack) * sc]
+                n_r = fi.size
+                lbg += [-np.inf] * (2 * n_r) + [-np.inf] * freqs.size
+                ubg += [0.0] * (2 * n_r) + list((dl[freqs] - np.minimum(backoff_db, 0.1 * dl[freqs])) * sc)
+                self._aux_init.append(("track", fi, pi, freqs, inv))
+            else:
+                c = closed_loop_db(ops, lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi],
+                                   _NUMERATOR[spec.numerator]) - DB * wl[fi] - slack
+                g_parts.append(c)
+                lbg += [-np.inf] * fi.size
+                ubg += [-backoff_db] * fi.size
+        # stability: Routh first column of every plant's shifted, scaled characteristic polynomial
+        if problem.stability and problem.groups:
+            numg, deng = st.polynomial_coefficients(x, ops)
+            numr, denr = st.polynomial_coefficients(np.asarray(x_ref, float), np)
+            for group, M, _scale in problem.stability_system(x_ref, stability_plants):
+                coef = problem.char_coefficients(group, numg, deng, wrap=ca.DM)
+                n = len(coef) - 1
+                shifted = [sum(coef[i] * M[i, j] for i in range(n + 1) if M[i, j] != 0) for j in range(n + 1)]
+                # the same entries at x_ref, for scaling (a positive factor keeps every sign)
+                cr = problem.char_coefficients(group, numr, denr)
+                cr = [np.broadcast_to(np.asarray(c, float), (len(group.plants),)) for c in cr]
+                sr = np.array(cr).T @ M
+                with np.errstate(all="ignore"):
+                    ref = routh_first_column([sr[:, j] for j in range(n + 1)])
+                for r, rv in zip(routh_first_column(shifted), ref):
+                    r = ca.SX(r) if not isinstance(r, ca.SX) else r
+                    if r.is_constant():
+                        continue  # e.g. the leading coefficient 1 of a strictly proper loop
+                    rv = np.abs(np.asarray(rv, float))
+                    rv = np.where(np.isfinite(rv), rv, 1.0)
+                    norm = np.maximum(rv, 1e-6 * max(float(rv.max()), 1e-300))
+                    g_parts.append(r * ca.DM(1.0 / norm))  # hard: never relaxed
+                    lbg += [0.0] * r.numel()
+                    ubg += [np.inf] * r.numel()
+        # objective
+        k0 = problem.templates.nominal_index
+        obj_aux = None
+        self.penalty = float(penalty)
+        if problem.objective == "hf_gain":
+            f = x[0]
+        elif problem.objective == "noise":
+            obj_aux = ca.SX.sym("peak")
+            c = closed_loop_db(ops, lg, pg, pool.log_mag[idx_f, k0], pool.phase[idx_f, k0], _NUMERATOR["G"])
+            g_parts.append(c - obj_aux)
+            lbg += [-np.inf] * idx_f.size
+            ubg += [0.0] * idx_f.size
+            f = obj_aux / 20.0
+        else:  # crossover: |L0(j w_c)| = 1, minimize ln w_c
+            obj_aux = ca.SX.sym("lnwc")
+            wc = ca.exp(obj_aux)
+            models = problem.templates.models
+            num = np.trim_zeros(np.asarray(models.num[k0], float), "f")
+            den = np.trim_zeros(np.asarray(models.den[k0], float), "f")
+            nr, ni = _poly_jw(ca, num, wc)
+            dr, di = _poly_jw(ca, den, wc)
+            lgc, _ = st.log_response(x, wc, ops)
+            l0 = lgc + 0.5 * ca.log(nr ** 2 + ni ** 2) - 0.5 * ca.log(dr ** 2 + di ** 2)
+            g_parts.append(l0)
+            lbg.append(0.0)
+            ubg.append(0.0)
+            f = obj_aux
+        if obj_aux is not None:
+            extra.append(obj_aux)
+        extra.append(slack)
+        f = f + self.penalty * slack
+        w = ca.vertcat(x, *extra)
+        g = ca.vertcat(*g_parts) if g_parts else ca.SX.zeros(0)
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6, "ipopt.constr_viol_tol": 1e-7,
+                "ipopt.max_iter": 200, "ipopt.mu_strategy": "adaptive",
+                "ipopt.bound_relax_factor": 0.0}
+        for k, v in (options or {}).items():
+            opts[k if k.startswith("ipopt.") or k in ("print_time",) else f"ipopt.{k}"] = v
+        self.solver = ca.nlpsol("qft", "ipopt", {"x": w, "f": f, "g": g}, opts)
+        self._g = ca.Function("g", [w], [g])
+        self.lbg = np.array(lbg, dtype=float)
+        self.ubg = np.array(ubg, dtype=float)
+        self.nx = nx
+        self.n_extra = int(w.numel()) - nx
+        band = problem.omega_band
+        lo, hi = st.bounds(band[0] * root_range[0], band[1] * root_range[1])
+        self.lbx = np.r_[lo, np.full(self.n_extra - 1, -1e3), 0.0]
+        self.ubx = np.r_[hi, np.full(self.n_extra, 1e3)]
+        self.n_constraints = int(g.numel())
+        self.build_s = time.perf_counter() - t0
+
+    def _initial_aux(self, x: np.ndarray) -> np.ndarray:
+        prob = self.problem
+        vals = []
+        t_all = None
+        for item in self._aux_init:
+            _, fi, pi, freqs, inv = item
+            if t_all is None:
+                t_all = prob.tracking_values(x, 0)
+            t = t_all[fi, pi]
+            tmax = np.full(freqs.size, -np.inf)
+            tmin = np.full(freqs.size, np.inf)
+            np.maximum.at(tmax, inv, t)
+            np.minimum.at(tmin, inv, t)
+            vals += [tmax, tmin]
+        if prob.objective == "noise":
+            vals.append([prob.objective_value(x)])
+        elif prob.objective == "crossover":
+            vals.append([prob.objective_value(x)])
+        out = np.concatenate([np.atleast_1d(np.asarray(v, float)) for v in vals]) if vals else np.zeros(0)
+        return np.where(np.isfinite(out), out, 0.0)
+
+    def _initial_slack(self, w0: np.ndarray) -> float:
+        g0 = np.asarray(self._g(w0), float).ravel()
+        with np.errstate(invalid="ignore"):
+            viol = np.maximum(g0 - self.ubg, self.lbg - g0)
+        viol = viol[np.isfinite(viol)]
+        return float(max(0.0, viol.max() if viol.size else 0.0)) + 1.0
+
+    def solve(self, x0: np.ndarray, *, elastic: bool = True) -> SolveOutcome:
+        """Run IPOPT from ``x0`` (controller parameters; auxiliaries initialized from it).
+
+        ``elastic``: first minimize ``objective + penalty * s`` with every
+        constraint relaxed by ``s >= 0`` (a strictly feasible start, whatever
+        ``x0``), then, if ``s`` reached zero, solve the hard problem from there.
+        The returned ``objective`` excludes the penalty; ``slack`` is the final
+        elastic violation (0 for the hard phase).
+        """
+        t0 = time.perf_counter()
+        x0 = np.clip(np.asarray(x0, float), self.lbx[:self.nx], self.ubx[:self.nx])
+        w0 = np.r_[x0, self._initial_aux(x0), 0.0]
+        w0[-1] = self._initial_slack(w0) if elastic else 0.0
+        iters = 0
+        phases = (("elastic", np.inf), ("hard", 0.0)) if elastic else (("hard", 0.0),)
+        ipst, xs, obj, slack = "not run", x0, math.inf, math.inf
+        for name, s_max in phases:
+            ubx = self.ubx.copy()
+            ubx[-1] = s_max
+            lbx = self.lbx
+            if name == "hard":
+                w0 = w0.copy()
+                w0[-1] = 0.0
+            try:
+                sol = self.solver(x0=w0, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+                stats = self.solver.stats()
+                ipst = str(stats.get("return_status", "unknown"))
+                w = np.asarray(sol["x"], float).ravel()
+                iters += int(stats.get("iter_count", 0))
+            except RuntimeError as exc:  # evaluation errors inside IPOPT
+                ipst = f"exception: {exc}"
+                break
+            if not np.all(np.isfinite(w)):
+                ipst = "Invalid_Number_Detected"
+                break
+            xs, slack = w[:self.nx], float(w[-1])
+            obj = float(sol["f"]) - self.penalty * slack
+            w0 = w
+            if name == "elastic" and slack > 1e-3:
+                ipst = "Infeasible_Problem_Detected" if map_status(ipst).startswith("optimal") else ipst
+                break  # the least violation is positive: infeasible from this start
+        status = map_status(ipst) if not ipst.startswith("exception") else "error"
+        return SolveOutcome(xs, obj, status, ipst, iters, time.perf_counter() - t0, slack)

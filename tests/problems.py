@@ -1,0 +1,60 @@
+"""Reference-problem catalogue for the synthesis backends.
+
+Each entry builds ``(templates, specs, structure)``; tests run every entry
+against every installed backend and check each result with an independent
+verification (python-control frequency responses and closed-loop poles).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import control
+
+import qftopt as qft
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+@dataclass(frozen=True)
+class ReferenceProblem:
+    name: str
+    build: Callable[[], tuple]
+    slow: bool = False
+    note: str = ""
+
+
+def _servo_lead_lag():
+    p = qft.UncertainPlant.from_expression("k/(s*(s+2))", {"k": (1, 4)}, nominal={"k": 1})
+    ts = qft.TemplateSet.from_plant(p, [0.5, 2.0, 10.0], points=4)
+    specs = [qft.RobustStability(1.3), qft.Sensitivity(0.5, omega=[0.5])]
+    return ts, specs, qft.ControllerStructure(1, 1)
+
+
+def _first_order_pi():
+    p = qft.UncertainPlant.from_expression("k/(tau*s+1)", {"k": (1, 3), "tau": (0.5, 2)},
+                                           nominal={"k": 1, "tau": 1})
+    ts = qft.TemplateSet.from_plant(p, [0.1, 1.0, 10.0], points=3)
+    specs = [qft.RobustStability(1.25), qft.Sensitivity(0.2, omega=[0.1])]
+    return ts, specs, qft.ControllerStructure(1, 1)
+
+
+def _example2(zeros: int, poles: int):
+    def build():
+        pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+        return pr.templates, list(pr.specs), qft.ControllerStructure(zeros, poles)
+    return build
+
+
+CATALOGUE = [
+    ReferenceProblem("servo_lead_lag", _servo_lead_lag),
+    ReferenceProblem("first_order_lag", _first_order_pi),
+    ReferenceProblem("example2_1_2", _example2(1, 2), slow=True,
+                     note="QFT Toolbox Example 2, 1 zero / 2 poles"),
+]
+
+
+def tolerance_tf() -> tuple[control.TransferFunction, control.TransferFunction]:
+    """Example 2's tracking tolerances (for hand-built variants)."""
+    return (control.tf([120], [1, 17, 82, 120]), control.tf([0.6584, 19.752], [1, 4, 19.752]))
