@@ -1,0 +1,62 @@
+"""`qftopt design` and `qftopt verify` on a small problem file."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from qftopt.cli import main
+
+SERVO = """
+[plant]
+expression = "k/(s*(s+2))"
+parameters = { k = [1, 4] }
+nominal = { k = 1 }
+sampling = { method = "grid", points = 4 }
+
+[design]
+frequencies = [0.5, 2.0, 10.0]
+
+[[specs]]
+kind = "robust_stability"
+bound = 1.3
+
+[[specs]]
+kind = "sensitivity"
+bound = 0.5
+frequencies = [0.5]
+
+[controller]
+zeros = 1
+poles = 1
+"""
+
+
+def test_design_then_verify(tmp_path, capsys):
+    prob = tmp_path / "servo.toml"
+    prob.write_text(SERVO)
+    out = tmp_path / "design.json"
+    assert main(["design", str(prob), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    for key in ("status", "success", "backend", "controller", "hf_gain", "hf_gain_db", "crossover", "prefilter",
+                "verification", "timings"):
+        assert key in d
+    assert d["success"] and d["backend"] == "ipopt" and d["verification"]["stable"]
+    assert d["verification"]["worst_margin_db"] <= 0
+    assert d["hf_gain_db"] == pytest.approx(20 * np.log10(d["hf_gain"]))
+    num = " ".join(str(c) for c in d["controller"]["num"])
+    den = " ".join(str(c) for c in d["controller"]["den"])
+    # the designed controller passes an independent `qftopt verify`; a 10x lower gain does not
+    assert main(["verify", str(prob), "--num", num, "--den", den]) == 0
+    low = " ".join(str(c / 10) for c in d["controller"]["num"])
+    assert main(["verify", str(prob), "--num", low, "--den", den]) == 1
+
+
+def test_design_errors(tmp_path, capsys):
+    prob = tmp_path / "servo.toml"
+    prob.write_text(SERVO)
+    assert main(["design", str(prob), "--zeros", "3", "--poles", "1"]) != 0
+    assert "improper" in capsys.readouterr().err
+    assert main(["verify", str(prob), "--num", "x y", "--den", "1 1"]) != 0
+    assert "--num" in capsys.readouterr().err
