@@ -347,10 +347,6 @@ class ControllerStructure:
         return num, den
 
     # ------------------------------------------------------ start points
-    def initial(self, x: Sequence[float]) -> np.ndarray:
-        """Validate a parameter vector (a convenience for user-given warm starts)."""
-        return self._check(x)
-
     def spread_start(self, omega_low: float, omega_high: float, position: float = 0.5,
                      gain: float = 1.0, width: float = 1.0) -> np.ndarray:
         """A deterministic starting point: zeros log-spaced below, poles above ``position``.

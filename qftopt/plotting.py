@@ -1127,6 +1127,7 @@ def plot_time_series(t: Any, series: dict, ax: Any = None, *, ylabel: str = "", 
     if not isinstance(series, dict) or not series:
         raise InputError("plot_time_series: series must be a non-empty dict {label: values}")
     ax = _new_axes(ax, figsize=(8.0, 4.0))
+    peak = 0.0
     for label, y in series.items():
         tt = np.asarray(t[label] if isinstance(t, dict) else t, dtype=float).ravel()
         yy = np.asarray(y, dtype=float).ravel()
@@ -1134,8 +1135,14 @@ def plot_time_series(t: Any, series: dict, ax: Any = None, *, ylabel: str = "", 
             raise InputError(f"plot_time_series: series {label!r} has {yy.size} samples, t has {tt.size}")
         if logy:
             ax.semilogy(tt, np.maximum(np.abs(yy), 1e-300), lw=1.0, label=str(label))
+            finite = np.abs(yy[np.isfinite(yy)])
+            peak = max(peak, float(finite.max()) if finite.size else 0.0)
         else:
             ax.plot(tt, yy, lw=1.0, label=str(label))
+    if logy and peak > 0:
+        # eight decades below the peak: values that start from exactly zero would
+        # otherwise stretch the axis down to the clipping floor
+        ax.set_ylim(peak * 1e-8, peak * 3.0)
     ax.grid(True, color="0.9", lw=0.5)
     ax.set_xlabel("Time (s)")
     ax.set_ylabel(ylabel)

@@ -38,6 +38,7 @@ from .controllers import ControllerStructure
 from .exceptions import InputError, SpecError
 from .specs import ClosedLoopBound, Spec, Tracking
 from .templates import TemplateSet
+from .verify import log_grid
 
 __all__ = ["ConstraintPool", "DesignProblem", "OBJECTIVES", "routh_first_column", "shift_scale_matrix"]
 
@@ -83,12 +84,6 @@ class ConstraintPool:
         return self.log_mag.shape[1]
 
 
-def _dense_grid(design: np.ndarray, per_decade: float) -> np.ndarray:
-    lo, hi = math.log10(design.min()) - 1.0, math.log10(design.max()) + 1.0
-    n = max(2, int(math.ceil(per_decade * (hi - lo))) + 1)
-    return np.logspace(lo, hi, n)
-
-
 def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: float = 40.0,
                extra_omega: Any = None) -> ConstraintPool:
     """Constraint pool of a problem (design frequencies + dense grid, all plants).
@@ -104,7 +99,7 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
     """
     design = np.asarray(templates.omega, dtype=float)
     try:
-        dense = _dense_grid(design, per_decade)
+        dense = log_grid(design, per_decade)
         templates.response(dense[:1])
     except InputError:
         dense = np.zeros(0)  # frequency-response data: design frequencies only
@@ -210,6 +205,26 @@ def routh_first_column(coef: Sequence[Any]) -> list:
         r0, r1 = r1, nxt
         first.append(r1[0])
     return first[: n + 1]
+
+
+def _max_real_root(coef: np.ndarray) -> np.ndarray:
+    """Largest real part of the roots of each row of ``coef`` (highest power first), by
+    companion-matrix eigenvalues vectorized over rows; ``-inf`` for constants, ``inf``
+    for a zero leading coefficient or non-finite entries."""
+    coef = np.atleast_2d(np.asarray(coef, dtype=float))
+    m, n = coef.shape[0], coef.shape[1] - 1
+    if n < 1:
+        return np.full(m, -np.inf)
+    lead = coef[:, :1]
+    vals = np.full(m, np.inf)
+    with np.errstate(all="ignore"):
+        comp = np.zeros((m, n, n))
+        comp[:, 0, :] = -coef[:, 1:] / lead
+        comp[:, np.arange(1, n), np.arange(n - 1)] = 1.0
+        ok = np.all(np.isfinite(comp.reshape(m, -1)), axis=1) & (lead[:, 0] != 0)
+        if np.any(ok):
+            vals[ok] = np.linalg.eigvals(comp[ok]).real.max(axis=1)
+    return vals
 
 
 @dataclass(frozen=True, eq=False)
@@ -359,8 +374,8 @@ class DesignProblem:
         """Largest margin over the pool (dB); positive = some constraint violated."""
         return float(max(np.nanmax(m) if np.any(~np.isnan(m)) else -np.inf for m in self.margins(x)))
 
-    def tracking_values(self, x: Any, spec_index: int) -> np.ndarray:
-        """``20 log10 |T_k|`` at the pool points of a tracking spec (for auxiliary starts)."""
+    def tracking_values(self, x: Any) -> np.ndarray:
+        """``20 log10 |T_k|`` at every pool point, shape (n_w, n_p)."""
         pool = self.pool
         lg, pg = self.structure.log_response(np.asarray(x, float), pool.omega)
         with np.errstate(all="ignore"):
@@ -387,9 +402,7 @@ class DesignProblem:
             for score in (lm, -lm, ph, -ph):
                 base[rows, np.argmax(score, axis=1)] = True
             return ActiveSet(tuple(base & m[:, None] for m in pool.applies))
-        lg, pg = self.structure.log_response(np.asarray(x, float), pool.omega)
-        with np.errstate(all="ignore"):
-            t = closed_loop_db(np, lg[:, None], pg[:, None], pool.log_mag, pool.phase, _NUMERATOR["L"])
+        t = self.tracking_values(x)
         for spec, M, m in zip(self.specs, self.margins(x), pool.applies):
             base = np.zeros((n_w, n_p), dtype=bool)
             base[:, k0] = True
@@ -419,7 +432,7 @@ class DesignProblem:
             bad = np.flatnonzero(Mv.max(axis=1) > -near_db)
             if bad.size:
                 if isinstance(spec, Tracking):
-                    t = self.tracking_values(x, i)[bad]
+                    t = self.tracking_values(x)[bad]
                     add[bad, np.argmax(t, axis=1)] = True
                     add[bad, np.argmin(t, axis=1)] = True
                 else:
@@ -497,15 +510,7 @@ class DesignProblem:
         plant at ``x_ref`` (``c_0 = c_n`` after scaling)."""
         out = []
         numg, deng = self.structure.polynomials(x_ref)
-        groups = self.groups
-        if plants is not None:
-            keep = set(int(k) for k in np.atleast_1d(plants))
-            groups = []
-            for g in self.groups:
-                sel = np.array([int(k) in keep for k in g.plants], dtype=bool)
-                if sel.any():
-                    groups.append(StabilityGroup(g.plants[sel], g.num[sel], g.den[sel]))
-        for g in groups:
+        for g in self._groups_for(None if plants is None else np.atleast_1d(plants)):
             char = np.polyadd(np.polymul(deng, g.den[0]), np.polymul(numg, g.num[0]))
             n = char.size - 1
             if n < 1:
@@ -542,30 +547,20 @@ class DesignProblem:
         a model. Companion-matrix eigenvalues, vectorized per group."""
         numg, deng = self.structure.polynomials(x)
         out = np.full(self.templates.n_plants, np.nan)
-        groups = self.groups
-        if plants is not None:
-            keep = np.zeros(self.templates.n_plants, dtype=bool)
-            keep[np.asarray(plants, dtype=int)] = True
-            groups = [StabilityGroup(g.plants[keep[g.plants]], g.num[keep[g.plants]], g.den[keep[g.plants]])
-                      for g in self.groups if keep[g.plants].any()]
-        for g in groups:
+        for g in self._groups_for(plants):
             coef = np.array([np.broadcast_to(np.asarray(c, float), (len(g.plants),))
                              for c in self.char_coefficients(g, list(numg), list(deng))]).T
-            lead = coef[:, :1]
-            n = coef.shape[1] - 1
-            if n < 1:
-                out[g.plants] = -np.inf
-                continue
-            with np.errstate(all="ignore"):
-                comp = np.zeros((len(g.plants), n, n))
-                comp[:, 0, :] = -coef[:, 1:] / lead
-                comp[:, np.arange(1, n), np.arange(n - 1)] = 1.0
-                ok = np.all(np.isfinite(comp.reshape(len(g.plants), -1)), axis=1) & (lead[:, 0] != 0)
-                vals = np.full(len(g.plants), np.inf)
-                if np.any(ok):
-                    vals[ok] = np.linalg.eigvals(comp[ok]).real.max(axis=1)
-            out[g.plants] = vals
+            out[g.plants] = _max_real_root(coef)
         return out
+
+    def _groups_for(self, plants: Any) -> list[StabilityGroup]:
+        """The stability groups restricted to ``plants`` (all when None)."""
+        if plants is None:
+            return list(self.groups)
+        keep = np.zeros(self.templates.n_plants, dtype=bool)
+        keep[np.asarray(plants, dtype=int)] = True
+        return [StabilityGroup(g.plants[keep[g.plants]], g.num[keep[g.plants]], g.den[keep[g.plants]])
+                for g in self.groups if keep[g.plants].any()]
 
     def closed_loop_poles_max_real(self, x: np.ndarray, plants: Any = None) -> float:
         """Largest closed-loop real part over the template plants with rational models."""
@@ -585,9 +580,8 @@ class DesignProblem:
         have = np.concatenate([g.plants for g in self.groups])
         idx = {int(self.templates.nominal_index)} & set(have.tolist()) or {int(have[0])}
         for g in self.groups:
-            for k, den in zip(g.plants, g.den):
-                if den.size > 1 and np.max(np.roots(den).real) > 1e-9 * max(1.0, float(np.abs(den).max())):
-                    idx.add(int(k))
+            tol = 1e-9 * np.maximum(1.0, np.abs(g.den).max(axis=1))
+            idx.update(int(k) for k in g.plants[_max_real_root(g.den) > tol])
         mag = np.abs(self.templates.values[:, have])
         for row in (mag[0], mag[-1]):
             idx.update((int(have[np.argmax(row)]), int(have[np.argmin(row)])))

@@ -567,6 +567,44 @@ class TemplateSet:
                        active=None if self.active is None else self.active[:, idx], samples=samples,
                        response_fn=fn)
 
+    def with_plants_of(self, other: "TemplateSet", indices: Any) -> "TemplateSet":
+        """These templates followed by plants ``indices`` of ``other`` (same design frequencies,
+        or ``other`` evaluable there). The added phases are placed within 180 degrees of
+        this set's nominal; rational models are kept when both sets have them.
+
+        Examples
+        --------
+        >>> a = TemplateSet.from_frd([1.0], [[1j, 2j]])
+        >>> b = TemplateSet.from_frd([1.0], [[3j, 4j, 5j]])
+        >>> a.with_plants_of(b, [2]).values.tolist()
+        [[1j, 2j, 5j]]
+        """
+        from .plant import RationalModels
+
+        idx = np.asarray(indices, dtype=int).ravel()
+        same = other.omega.shape == self.omega.shape and np.allclose(other.omega, self.omega, rtol=1e-12, atol=0)
+        vals = other.values[:, idx] if same else other.response(self.omega)[:, idx]
+        ph = other.phase_deg[:, idx] if same else np.degrees(np.angle(vals))
+        ref = self.phase_deg[:, [self.nominal_index]]
+        ph = ph + 360.0 * np.round((ref - ph) / 360.0)
+        models = None
+        if self.models is not None and other.models is not None:
+            b = other.models.subset(idx)
+            dn = max(self.models.num.shape[1], b.num.shape[1])
+            dd = max(self.models.den.shape[1], b.den.shape[1])
+
+            def pad(m: np.ndarray, w: int) -> np.ndarray:
+                return np.pad(m, ((0, 0), (w - m.shape[1], 0)))
+
+            models = RationalModels(np.vstack([pad(self.models.num, dn), pad(b.num, dn)]),
+                                    np.vstack([pad(self.models.den, dd), pad(b.den, dd)]),
+                                    np.concatenate([self.models.delay, b.delay]))
+        fn = None
+        if self.response_fn is not None or other.response_fn is not None:
+            fn = lambda w: np.hstack([self.response(w), other.response(w)[:, idx]])  # noqa: E731
+        return TemplateSet(omega=self.omega, values=np.hstack([self.values, vals]), nominal_index=self.nominal_index,
+                           phase_deg=np.hstack([self.phase_deg, ph]), models=models, response_fn=fn)
+
     # ---------------------------------------------------------------- reduction
     def reduced(self, *, factor: float = 1.0) -> "TemplateSet":
         """The same templates, marked with the points that can matter for bounds.

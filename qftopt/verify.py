@@ -1072,10 +1072,21 @@ def _family(obj: Any, plants: Mapping[str, Any] | None, design_omega: Any) -> _F
     raise InputError(f"verify needs a TemplateSet or an UncertainPlant, got {type(obj).__name__}")
 
 
-def _default_grid(design: np.ndarray) -> np.ndarray:
+def log_grid(design: np.ndarray, per_decade: float, min_points: int = 2) -> np.ndarray:
+    """Log-spaced grid from a decade below to a decade above ``design`` (rad/s).
+
+    Examples
+    --------
+    >>> log_grid(np.array([1.0, 10.0]), 10).size
+    31
+    """
     lo, hi = np.log10(design.min()) - 1.0, np.log10(design.max()) + 1.0
-    n = max(_MIN_POINTS, int(np.ceil(_PER_DECADE * (hi - lo))) + 1)
-    return np.union1d(np.logspace(lo, hi, n), design)
+    n = max(min_points, int(np.ceil(per_decade * (hi - lo))) + 1)
+    return np.logspace(lo, hi, n)
+
+
+def _default_grid(design: np.ndarray) -> np.ndarray:
+    return np.union1d(log_grid(design, _PER_DECADE, _MIN_POINTS), design)
 
 
 def _log_weights(w: np.ndarray) -> np.ndarray:

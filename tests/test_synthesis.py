@@ -203,3 +203,21 @@ def test_contradictory_specs_fail_fast_naming_the_frequency():
     assert res.binding[0]["omega"] == 2.0
     out = qft.synthesize(ts, specs, structure, raise_on_failure=False)
     assert not out.success and not out
+
+
+def test_denser_template_set_for_verification():
+    """Design on 2 plants, verify on 12 (TemplateSets without a plant): plants of the denser set
+    that bind are merged into the design set until the result passes on all 12."""
+    import dataclasses
+
+    p = qft.UncertainPlant.from_expression("k/(s*(s+a))", {"k": (1, 4), "a": (1, 3)}, nominal={"k": 1, "a": 1})
+    w = [0.5, 2.0, 10.0]
+    strip = lambda ts: dataclasses.replace(ts, plant=None, samples=None)  # noqa: E731
+    coarse = strip(qft.TemplateSet.from_plant(p, w, sampling="list",
+                                              points=[{"k": 1, "a": 1}, {"k": 2, "a": 2}]))
+    dense = strip(qft.TemplateSet.from_plant(p, w, points={"k": 4, "a": 3}))
+    specs = [qft.RobustStability(1.3), qft.Sensitivity(0.5, omega=[0.5])]
+    res = qft.synthesize(coarse, specs, ControllerStructure(1, 1), verification=dense)
+    assert res.success and res.verification.n_plants == dense.n_plants
+    assert res.refinements >= 1  # the 2-plant design fails on the dense set first
+    _independent_check(dense, specs, res)

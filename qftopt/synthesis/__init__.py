@@ -23,6 +23,7 @@ Nothing unverified is ever reported as a success.
 """
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import time
@@ -205,6 +206,7 @@ class _VerificationFamily:
             method = o.pop("method")
             self.samples = obj.sample(method, **o)
         self.is_design_set = obj is templates
+        self.added: set[int] = set()
 
     def response(self, omega: np.ndarray) -> np.ndarray:
         if self.samples is not None:
@@ -241,32 +243,53 @@ class _VerificationFamily:
             out = TemplateSet.from_plant(templates.plant, templates.omega, sampling="list", points=have + new)
             return out
         if isinstance(self.obj, TemplateSet):
-            return _concat_templates(templates, self.obj.subset(plants))
+            new = [int(k) for k in plants if int(k) not in self.added]
+            if not new:
+                return None
+            self.added.update(new)
+            return templates.with_plants_of(self.obj, new)
         return None
 
 
-def _concat_templates(a: TemplateSet, b: TemplateSet) -> TemplateSet:
-    """Plants of ``a`` followed by those of ``b`` (same design frequencies)."""
-    from ..plant import RationalModels
+def _cutting_planes(prob: DesignProblem, starts: list, active: Any, stab: np.ndarray,
+                    make_model: Callable, max_rounds: int, pool_tol: float, timings: dict) -> tuple[list, int, int]:
+    """Solve from every start on the active set; add the violated pool points and the plants whose
+    closed loop is unstable; repeat from the solutions until nothing is added.
 
-    vals_b = b.response(a.omega) if not np.array_equal(a.omega, b.omega) else b.values
-    ph_b = b.phase_deg if np.array_equal(a.omega, b.omega) else np.degrees(np.angle(vals_b))
-    # place b's phases within 180 deg of a's nominal
-    ref = a.phase_deg[:, [a.nominal_index]]
-    ph_b = ph_b + 360.0 * np.round((ref - ph_b) / 360.0)
-    models = None
-    if a.models is not None and b.models is not None:
-        dn = max(a.models.num.shape[1], b.models.num.shape[1])
-        dd = max(a.models.den.shape[1], b.models.den.shape[1])
-        pad = lambda m, w: np.pad(m, ((0, 0), (w - m.shape[1], 0)))  # noqa: E731
-        models = RationalModels(np.vstack([pad(a.models.num, dn), pad(b.models.num, dn)]),
-                                np.vstack([pad(a.models.den, dd), pad(b.models.den, dd)]),
-                                np.concatenate([a.models.delay, b.models.delay]))
-    fn = None
-    if a.response_fn is not None or b.response_fn is not None:
-        fn = lambda w: np.hstack([a.response(w), b.response(w)])  # noqa: E731
-    return TemplateSet(omega=a.omega, values=np.hstack([a.values, vals_b]), nominal_index=a.nominal_index,
-                       phase_deg=np.hstack([a.phase_deg, ph_b]), models=models, response_fn=fn)
+    Starts that fail are not retried on the larger set. Returns every final
+    outcome (failed ones from earlier rounds first), the number of rounds and
+    of solves.
+    """
+    current, final, n_solves, rnd = list(starts), [], 0, 0
+    while current and rnd < max_rounds:
+        rnd += 1
+        t0 = time.perf_counter()
+        model = make_model(prob, active, current[0], stab)
+        timings["build_s"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        outs = [_solve(model, x0) for x0 in current]
+        timings["solve_s"] += time.perf_counter() - t0
+        n_solves += len(outs)
+        t0 = time.perf_counter()
+        kept = [o for o in outs if o.status.startswith("optimal")]
+        grow, new_stab = None, set(stab.tolist())
+        for o in kept:
+            add, worst = prob.violations(o.x, tol_db=pool_tol)
+            if worst > pool_tol:
+                grow = add if grow is None else grow.union(add)
+            if prob.groups:
+                new_stab.update(np.flatnonzero(prob.closed_loop_max_real(o.x) >= -prob.stability_margin).tolist())
+        timings["build_s"] += time.perf_counter() - t0
+        new_active = active if grow is None else active.union(grow)
+        if not kept or (new_active.count() == active.count() and len(new_stab) == stab.size):
+            final.extend(outs)
+            break
+        final.extend(o for o in outs if not o.status.startswith("optimal"))
+        active, stab = new_active, np.array(sorted(new_stab), dtype=int)
+        current = [o.x for o in kept]
+        if rnd == max_rounds:
+            final.extend(kept)
+    return final, rnd, n_solves
 
 
 def _solve(model: Any, x0: np.ndarray) -> Any:
@@ -275,9 +298,7 @@ def _solve(model: Any, x0: np.ndarray) -> Any:
     if o.status.startswith("optimal"):
         return o
     o2 = model.solve(x0, elastic=True)
-    o2 = type(o2)(o2.x, o2.objective, o2.status, o2.ipopt_status, o.iterations + o2.iterations,
-                  o.time_s + o2.time_s, o2.slack)
-    return o2
+    return dataclasses.replace(o2, iterations=o.iterations + o2.iterations, time_s=o.time_s + o2.time_s)
 
 
 def _scored_starts(problem: DesignProblem) -> list[tuple]:
@@ -433,6 +454,10 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     outcomes: list[tuple[DesignProblem, Any, float]] = []
     n_solves = rounds_total = 0
     n_start_total = 0
+    def make_model(prob: DesignProblem, active: Any, x_ref: np.ndarray, stab: np.ndarray) -> Any:
+        return IpoptModel(prob, active, x_ref, backoff_db=backoff, options=opts.get("ipopt"),
+                          stability_plants=stab, root_range=root_range)
+
     # the n_starts best starts of every structure variant (stable ones first), plus the warm start
     t0 = time.perf_counter()
     per_problem: list[list[np.ndarray]] = [_default_starts(prob, n_starts) for prob in problems]
@@ -453,47 +478,13 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
             active = active.union(prob.initial_active(x0))
         stab = prob.initial_stability_plants()
         timings["build_s"] += time.perf_counter() - t0
-        current = starts
-        last = None
-        for rnd in range(max_rounds):
-            t0 = time.perf_counter()
-            model = IpoptModel(prob, active, current[0], backoff_db=backoff, options=opts.get("ipopt"),
-                               stability_plants=stab, root_range=root_range)
-            timings["build_s"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            outs = [_solve(model, x0) for x0 in current]
-            timings["solve_s"] += time.perf_counter() - t0
-            n_solves += len(outs)
-            rounds_total += 1
-            t0 = time.perf_counter()
-            grow, new_stab = None, set(stab.tolist())
-            for o in outs:
-                if not o.status.startswith("optimal"):
-                    continue
-                add, worst = prob.violations(o.x, tol_db=pool_tol)
-                if worst > pool_tol:
-                    grow = add if grow is None else grow.union(add)
-                if prob.groups:
-                    mr = prob.closed_loop_max_real(o.x)
-                    new_stab.update(np.flatnonzero(mr >= -prob.stability_margin).tolist())
-            timings["build_s"] += time.perf_counter() - t0
-            last = outs
-            new_active = active if grow is None else active.union(grow)
-            if new_active.count() == active.count() and len(new_stab) == stab.size:
-                break
-            active, stab = new_active, np.array(sorted(new_stab), dtype=int)
-            # starts that failed on the smaller set are not retried on the larger one
-            kept = [o for o in outs if o.status.startswith("optimal")]
-            if not kept:
-                break
-            failed = [o for o in outs if not o.status.startswith("optimal")]
-            outcomes.extend((prob, o, prob.worst_margin(o.x)) for o in failed)
-            current = [o.x for o in kept]
-        for o in last or []:
-            outcomes.append((prob, o, prob.worst_margin(o.x)))
-        best_obj = min((o.objective for o in (last or []) if o.status.startswith("optimal")), default=math.nan)
+        final, rnd, ns = _cutting_planes(prob, starts, active, stab, make_model, max_rounds, pool_tol, timings)
+        n_solves += ns
+        rounds_total += rnd
+        outcomes.extend((prob, o, prob.worst_margin(o.x)) for o in final)
+        best_obj = min((o.objective for o in final if o.status.startswith("optimal")), default=math.nan)
         say(f"  {prob.structure.label} ({prob.structure.zero_pairs} zero / {prob.structure.pole_pairs} pole pairs):"
-            f" {len(starts)} starts, {rnd + 1} rounds, best objective {best_obj:.5g}")
+            f" {len(starts)} starts, {rnd} rounds, best objective {best_obj:.5g}")
 
     # 3. candidates in order of objective, verified; refinement on failure
     def feasible(item: tuple) -> bool:
@@ -560,31 +551,15 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
             active = prob.initial_active(x)
             add, _ = prob.violations(x, tol_db=pool_tol)
             active = active.union(add)
-            xs = x
             stab = prob.initial_stability_plants()
             if prob.groups:
-                stab = np.union1d(stab, np.flatnonzero(prob.closed_loop_max_real(xs) >= -10 * prob.stability_margin))
-            for _ in range(max_rounds):
-                model = IpoptModel(prob, active, xs, backoff_db=backoff, options=opts.get("ipopt"),
-                                   stability_plants=stab, root_range=root_range)
-                timings["build_s"] += time.perf_counter() - t0
-                t0 = time.perf_counter()
-                out = _solve(model, xs)
-                timings["solve_s"] += time.perf_counter() - t0
-                t0 = time.perf_counter()
-                n_solves += 1
-                if not out.status.startswith("optimal"):
-                    break
-                add, worst = prob.violations(out.x, tol_db=pool_tol)
-                xs = out.x
-                unstable = np.flatnonzero(prob.closed_loop_max_real(xs) >= -prob.stability_margin) \
-                    if prob.groups else np.zeros(0, int)
-                grown = np.union1d(stab, unstable)
-                if (worst <= pool_tol and grown.size == stab.size) or \
-                        (active.union(add).count() == active.count() and grown.size == stab.size):
-                    break
-                active, stab = active.union(add), grown
-            x = xs
+                stab = np.union1d(stab, np.flatnonzero(prob.closed_loop_max_real(x) >= -10 * prob.stability_margin))
+            timings["build_s"] += time.perf_counter() - t0
+            final, rnd, ns = _cutting_planes(prob, [x], active, stab, make_model, max_rounds, pool_tol, timings)
+            n_solves += ns
+            rounds_total += rnd
+            if final and final[-1].status.startswith("optimal"):
+                x = final[-1].x
 
     # 4. failure
     timings["total_s"] = time.perf_counter() - t_start

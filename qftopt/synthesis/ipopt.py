@@ -239,7 +239,7 @@ class IpoptModel:
         for item in self._aux_init:
             _, fi, pi, freqs, inv = item
             if t_all is None:
-                t_all = prob.tracking_values(x, 0)
+                t_all = prob.tracking_values(x)
             t = t_all[fi, pi]
             tmax = np.full(freqs.size, -np.inf)
             tmin = np.full(freqs.size, np.inf)
