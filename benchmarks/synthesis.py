@@ -1,16 +1,23 @@
-"""Synthesis timings: Example 2 (1/2, 2/3) and, with --fjr, the FJR paper problem (2/2).
+"""Synthesis timings and results: Example 2 (1/2, 2/3), the FJR paper problem (2/2), and the
+FJR structure table (every z/p with 0 <= z <= 3, z <= p, 1 <= p <= 4).
 
-Runs each case ``--repeat`` times in one process, records the median wall
-time split into problem building (pool, bounds check, NLP construction),
-solving and verification, the status and the verified k_hf. Writes
-``benchmarks/results/synthesis.json`` and ``.md``.
+Each timed case runs ``--repeat`` times in one process on the same TemplateSet
+(the first run also pays for the frequency responses of the dense pool and
+verification grids, which the TemplateSet caches: for the FJR's LTIE plants that
+is a Laplace-transform quadrature per frequency). Recorded: the first run, the
+median wall time, its split into problem building (pool, bounds check, starts,
+NLP construction), solving (pre-solve + IPOPT) and verification, the status and the
+verified k_hf. ``--compare`` also times the IPOPT-only path (``presolve=False``) in
+the same run and records the ratio. Writes ``benchmarks/results/synthesis.json``
+and ``.md`` (and ``fjr_structures.json`` / ``.md`` with ``--structures``).
 
-    python benchmarks/synthesis.py [--repeat 5] [--fjr]
+    python benchmarks/synthesis.py [--repeat 5] [--fjr] [--compare] [--structures]
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import time
 from pathlib import Path
@@ -18,6 +25,8 @@ from pathlib import Path
 import qftopt as qft
 
 HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+PAPER_K = 2889567.08
 
 
 def run_case(name, templates, specs, structure, repeat, **kw):
@@ -28,47 +37,107 @@ def run_case(name, templates, specs, structure, repeat, **kw):
         rows.append((time.perf_counter() - t0, res))
     res = rows[-1][1]
     med = lambda key: statistics.median(r.timings.get(key, 0.0) for _, r in rows)  # noqa: E731
-    return {"case": name, "structure": structure.label, "status": res.status.value, "success": res.success,
+    v = res.verification
+    return {"case": name, "structure": structure.label, "variant": res.structure.to_dict(),
+            "status": res.status.value, "success": res.success,
             "hf_gain": res.hf_gain, "hf_gain_db": res.hf_gain_db, "crossover": res.crossover,
-            "worst_margin_db": None if res.verification is None else res.verification.worst_margin_db,
-            "wall_median_s": statistics.median(t for t, _ in rows),
+            "worst_margin_db": None if v is None else v.worst_margin_db,
+            "family_stable": None if v is None else bool(v.stable),
+            "n_verify_omega": None if v is None else int(len(v.omega)),
+            "n_verify_plants": None if v is None else int(v.n_plants),
+            "zeros": [] if res.controller is None else [complex(z) for z in res.controller.zeros()],
+            "poles": [] if res.controller is None else [complex(p) for p in res.controller.poles()],
+            "first_wall_s": rows[0][0], "wall_median_s": statistics.median(t for t, _ in rows),
+            "wall_all_s": [t for t, _ in rows],
             "build_median_s": med("build_s"), "solve_median_s": med("solve_s"), "verify_median_s": med("verify_s"),
-            "repeat": repeat, "message": res.message}
+            "repeat": repeat, "message": res.message, "options": kw.get("options") or {}}
+
+
+def _table(rows: list[dict]) -> list[str]:
+    lines = ["| case | structure | found variant (zero/pole pairs) | status | k_hf (dB) | crossover (rad/s) "
+             "| worst margin (dB) | family stable | first run (s) | wall median (s) | build | solve | verify |",
+             "|---|---|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        wm = r["worst_margin_db"]
+        var = r["variant"]
+        lines.append(
+            f"| {r['case']} | {r['structure']} | {var['zero_pairs']}/{var['pole_pairs']} | {r['status']} | "
+            f"{r['hf_gain_db']:.2f} | {r['crossover']:.4g} | {'' if wm is None else f'{wm:.4f}'} | "
+            f"{r['family_stable']} | {r['first_wall_s']:.2f} | {r['wall_median_s']:.2f} | "
+            f"{r['build_median_s']:.2f} | {r['solve_median_s']:.2f} | {r['verify_median_s']:.2f} |")
+    return lines
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--fjr", action="store_true", help="also the FJR 2/2 problem (slow)")
+    ap.add_argument("--fjr", action="store_true", help="also the FJR 2/2 problem")
+    ap.add_argument("--compare", action="store_true", help="also the IPOPT-only path (presolve=False)")
+    ap.add_argument("--structures", action="store_true", help="the FJR structure table (slow)")
     args = ap.parse_args()
-    pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")
+    RESULTS.mkdir(exist_ok=True)
     out = []
-    for z, p in ((1, 2), (2, 3)):
-        out.append(run_case("example2", pr.templates, pr.specs, qft.ControllerStructure(z, p), args.repeat))
-        print(out[-1], flush=True)
-    if args.fjr:
+    if not args.structures or args.fjr:
+        pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")
+        for z, p in ((1, 2), (2, 3)):
+            out.append(run_case("example2", pr.templates, pr.specs, qft.ControllerStructure(z, p), args.repeat))
+            print(out[-1], flush=True)
+            if args.compare:
+                out.append(run_case("example2 (IPOPT only)", pr.templates, pr.specs, qft.ControllerStructure(z, p),
+                                    max(1, args.repeat // 2), options={"presolve": False}))
+                print(out[-1], flush=True)
+    if args.fjr or args.structures:
         from qftopt.fjr import paper_design, paper_problem
 
         t0 = time.perf_counter()
         ts, specs = paper_problem()
-        build = time.perf_counter() - t0
-        row = run_case("fjr", ts, specs, qft.ControllerStructure(2, 2), max(1, args.repeat // 5),
-                       warm_start=paper_design()["G"])
-        row["templates_s"] = build
+        t_templates = time.perf_counter() - t0
+        G = paper_design()["G"]
+    if args.fjr:
+        row = run_case("fjr", ts, specs, qft.ControllerStructure(2, 2), args.repeat, warm_start=G)
+        row["templates_s"] = t_templates
         out.append(row)
         print(out[-1], flush=True)
-    res_dir = HERE / "results"
-    res_dir.mkdir(exist_ok=True)
-    (res_dir / "synthesis.json").write_text(json.dumps(out, indent=2, default=str))
-    lines = ["# Synthesis benchmark", "", "| case | structure | status | k_hf (dB) | worst margin (dB) | wall median (s) "
-             "| build | solve | verify |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
-    for r in out:
-        wm = r["worst_margin_db"]
-        lines.append(f"| {r['case']} | {r['structure']} | {r['status']} | {r['hf_gain_db']:.2f} | "
-                     f"{'' if wm is None else f'{wm:.4f}'} | {r['wall_median_s']:.2f} | {r['build_median_s']:.2f} | "
-                     f"{r['solve_median_s']:.2f} | {r['verify_median_s']:.2f} |")
-    (res_dir / "synthesis.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+        if args.compare:
+            out.append(run_case("fjr (IPOPT only)", ts, specs, qft.ControllerStructure(2, 2), 1, warm_start=G,
+                                options={"presolve": False}))
+            print(out[-1], flush=True)
+    if out:
+        (RESULTS / "synthesis.json").write_text(json.dumps(out, indent=2, default=str))
+        lines = ["# Synthesis benchmark", "",
+                 "Same process, same TemplateSet for the repeats; the first run also computes (and caches) "
+                 "the plants' responses on the dense pool and verification grids.", ""] + _table(out)
+        ratios = []
+        for base in ("example2", "fjr"):
+            a = [r for r in out if r["case"] == base]
+            b = [r for r in out if r["case"] == f"{base} (IPOPT only)"]
+            for ra, rb in zip(a, b):
+                ratios.append(f"* {base} {ra['structure']}: IPOPT-only / pre-solve wall median = "
+                              f"{rb['wall_median_s'] / ra['wall_median_s']:.2f}x "
+                              f"(k_hf {rb['hf_gain_db']:.2f} vs {ra['hf_gain_db']:.2f} dB)")
+        if ratios:
+            lines += ["", "Ratios measured in this run:", ""] + ratios
+        (RESULTS / "synthesis.md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
+    if args.structures:
+        rows = []
+        for p in range(1, 5):
+            for z in range(0, min(p, 3) + 1):
+                row = run_case("fjr", ts, specs, qft.ControllerStructure(z, p), 1, warm_start=G if (z, p) == (2, 2)
+                               else None)
+                rows.append(row)
+                print(row, flush=True)
+        (RESULTS / "fjr_structures.json").write_text(json.dumps(rows, indent=2, default=str))
+        lines = ["# FJR paper problem: every structure from 0/1 to 3/4", "",
+                 "297 LTIE plants (9 acceptable outputs x nominal + 32 corners of the ±10 % box); |T| <= 1.2 "
+                 "everywhere, tracking spread at the design frequencies. k_hf = lim s^r G(s) (r the relative "
+                 f"degree); the paper's G (2/2) has {20 * math.log10(PAPER_K):.1f} dB. Single runs "
+                 "(the first also computes the dense-grid LTIE responses).", ""] + _table(rows)
+        ok = [r for r in rows if r["success"] and r["structure"] == "2/2"]
+        if ok:
+            lines += ["", f"2/2: {20 * math.log10(PAPER_K) - ok[0]['hf_gain_db']:.1f} dB below the paper's G."]
+        (RESULTS / "fjr_structures.md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -259,8 +259,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--random", type=_non_negative_int, default=8, metavar="N",
                    help="random parameter sets in the Monte Carlo besides the 32 box corners (default 8)")
     f.add_argument("--json", metavar="PATH", help="also write the report's JSON here")
-    f.add_argument("--synthesis", action="store_true",
-                   help="also synthesize the automatic 2/2 design and put it beside the paper's (adds minutes)")
+    f.add_argument("--no-synthesis", dest="synthesis", action="store_false",
+                   help="the paper's design only (default: also synthesize the automatic 2/2 design with "
+                        "IPOPT and put it beside the paper's in every table and figure)")
+    f.add_argument("--synthesis", dest="synthesis", action="store_true", help=argparse.SUPPRESS)
     return parser
 
 

@@ -313,6 +313,48 @@ class ControllerStructure:
             ph = ph - self.integrators * (math.pi / 2)
         return lm, ph
 
+    def log_response_jacobian(self, x: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Derivatives of ``(ln|G(j omega)|, arg G(j omega))`` with respect to ``x``.
+
+        Returns two arrays of shape ``(len(omega), n_params)`` (analytic, numpy).
+
+        Examples
+        --------
+        >>> st = ControllerStructure(2, 2, zero_pairs=1, pole_pairs=0)
+        >>> x, om = np.array([0.5, np.log(3.0), 0.4, np.log(20.0), 1.0]), np.array([1.0, 5.0])
+        >>> Jm, Jp = st.log_response_jacobian(x, om)
+        >>> h = 1e-6 * np.eye(5)[2]
+        >>> fd = (st.log_response(x + h, om)[1] - st.log_response(x - h, om)[1]) / 2e-6
+        >>> bool(np.allclose(Jp[:, 2], fd, atol=1e-8))
+        True
+        """
+        x = np.asarray(x, dtype=float)
+        om = np.asarray(omega, dtype=float)
+        s = self._slices()
+        w2 = om * om
+        Jm = np.zeros((om.size, self.n_params))
+        Jp = np.zeros((om.size, self.n_params))
+        Jm[:, 0] = 1.0
+        for key, sign in (("zr", 1.0), ("pr", -1.0)):
+            for i in range(s[key].start, s[key].stop):
+                r = math.exp(x[i])
+                d = w2 + r * r
+                Jm[:, i] = sign * r * r / d
+                Jp[:, i] = -sign * om * r / d
+        for key, sign in (("zc", 1.0), ("pc", -1.0)):
+            for i in range(s[key].start, s[key].stop, 2):
+                wn, z = math.exp(x[i]), x[i + 1]
+                re = wn * wn - w2
+                im = 2.0 * z * wn * om
+                d = re * re + im * im
+                dre, dim = 2.0 * wn * wn, im          # d/d(ln wn)
+                dim_z = 2.0 * wn * om                  # d/d(zeta)
+                Jm[:, i] = sign * (re * dre + im * dim) / d
+                Jp[:, i] = sign * (re * dim - im * dre) / d
+                Jm[:, i + 1] = sign * im * dim_z / d
+                Jp[:, i + 1] = sign * re * dim_z / d
+        return Jm, Jp
+
     def polynomial_coefficients(self, x: Any, ops: Any = np) -> tuple[list, list]:
         """Numerator and denominator coefficients as lists (highest power
         first) of numpy floats or CasADi expressions (for in-solve stability

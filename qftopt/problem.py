@@ -227,6 +227,21 @@ def _max_real_root(coef: np.ndarray) -> np.ndarray:
     return vals
 
 
+def _hurwitz_shifted(coef: np.ndarray, sigma: float) -> np.ndarray:
+    """Whether every root of each polynomial (last axis, highest power first) lies left of
+    ``-sigma``: the Routh first column of ``p(s - sigma)`` is positive (vectorized)."""
+    coef = np.asarray(coef, dtype=float)
+    n = coef.shape[-1] - 1
+    if n < 1:
+        return np.ones(coef.shape[:-1], dtype=bool)
+    lead = coef[..., :1]
+    with np.errstate(all="ignore"):
+        c = (coef / lead) @ shift_scale_matrix(n, sigma, 1.0)
+        col = routh_first_column([c[..., j] for j in range(n + 1)])
+        ok = np.all(np.array([np.asarray(v) > 0 for v in col]), axis=0)
+    return ok & np.all(np.isfinite(coef), axis=-1) & (lead[..., 0] != 0)
+
+
 @dataclass(frozen=True, eq=False)
 class StabilityGroup:
     """Plants whose characteristic polynomials have the same shape."""
@@ -370,6 +385,86 @@ class DesignProblem:
                 out.append(M)
         return out
 
+    def pool_constraints(self, x: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Worst margin over the plants of every (spec, pool frequency), with its gradient.
+
+        One row per spec and frequency where it applies: closed-loop specs give
+        ``max_k margin_k`` (dB), tracking gives ``(max_k t_k - min_k t_k -
+        delta) / delta`` (spread rows scaled by the allowed spread, as in the
+        backends). The gradient is that of the maximizing plant(s): exact
+        wherever the worst plant is unique. Used to pre-solve starting points
+        (:func:`qftopt.synthesis.presolve`) with dense few-variable SQP.
+
+        Returns
+        -------
+        values : ndarray, shape (n_rows,)
+            ``<= 0`` where the spec is met.
+        jac : ndarray, shape (n_rows, n_params)
+        spec_index : ndarray of int, shape (n_rows,)
+
+        Examples
+        --------
+        >>> import qftopt as qft
+        >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 2)})
+        >>> ts = qft.TemplateSet.from_plant(p, [0.1, 1.0, 10.0], points=3)
+        >>> prob = DesignProblem(ts, [qft.RobustStability(1.2)], qft.ControllerStructure(1, 1))
+        >>> x = prob.structure.spread_start(0.1, 10.0, gain=1.0)
+        >>> v, J, _ = prob.pool_constraints(x)
+        >>> bool(np.isclose(v.max(), prob.worst_margin(x)))
+        True
+        """
+        pool = self.pool
+        x = np.asarray(x, dtype=float)
+        lg, pg = self.structure.log_response(x, pool.omega)
+        Jm, Jp = self.structure.log_response_jacobian(x, pool.omega)
+        cache = self.__dict__.get("_pool_trig")
+        if cache is None or cache[0] is not pool:
+            cache = (pool, np.exp(pool.log_mag), np.cos(pool.phase), np.sin(pool.phase))
+            self.__dict__["_pool_trig"] = cache
+        _, mag, cos_p, sin_p = cache
+        vals, jacs, which = [], [], []
+        with np.errstate(all="ignore"):
+            for i, (spec, m, wl, dl) in enumerate(zip(self.specs, pool.applies, pool.weight_log, pool.delta_db)):
+                idx = np.flatnonzero(m)
+                if idx.size == 0:
+                    continue
+                lp = pool.log_mag[idx]
+                l = lg[idx, None] + lp
+                # cos/sin/exp of the loop from those of G and of the (fixed) plants: no trig per plant
+                u = np.exp(lg[idx])[:, None] * mag[idx]
+                cg, sg = np.cos(pg[idx])[:, None], np.sin(pg[idx])[:, None]
+                c = cg * cos_p[idx] - sg * sin_p[idx]
+                sn = sg * cos_p[idx] + cg * sin_p[idx]
+                d = (u + c) ** 2 + sn ** 2
+                dph = DB * u * sn / d                   # d/d(arg G) of -10 log10 d
+                dl_ = -DB * (u + c) * u / d             # d/d(ln|G|) of -10 log10 d
+                rows = np.arange(idx.size)
+                if isinstance(spec, Tracking):
+                    t = DB * (l - 0.5 * np.log(d))
+                    tt = np.where(np.isfinite(t), t, np.nan)
+                    kmax, kmin = np.nanargmax(tt, axis=1), np.nanargmin(tt, axis=1)
+                    sc = 1.0 / np.clip(dl[idx], 1e-4, 1.0)
+                    v = (t[rows, kmax] - t[rows, kmin] - dl[idx]) * sc
+                    gl = (dl_[rows, kmax] - dl_[rows, kmin]) * sc
+                    gp = (dph[rows, kmax] - dph[rows, kmin]) * sc
+                else:
+                    cl, cp, cg = _NUMERATOR[spec.numerator]
+                    M = DB * (cl * l + cp * lp + cg * lg[idx, None] - 0.5 * np.log(d)) - DB * wl[idx, None]
+                    Mv = np.where(np.isnan(M), -np.inf, M)
+                    k = np.argmax(Mv, axis=1)
+                    v = M[rows, k]
+                    gl = DB * (cl + cg) + dl_[rows, k]
+                    gp = dph[rows, k]
+                vals.append(v)
+                jacs.append(gl[:, None] * Jm[idx] + gp[:, None] * Jp[idx])
+                which.append(np.full(idx.size, i))
+        v = np.concatenate(vals) if vals else np.zeros(0)
+        J = np.concatenate(jacs) if jacs else np.zeros((0, x.size))
+        bad = ~np.isfinite(v)
+        v[bad] = 1e6
+        J[~np.isfinite(J)] = 0.0
+        return v, J, np.concatenate(which) if which else np.zeros(0, dtype=int)
+
     def worst_margin(self, x: Any) -> float:
         """Largest margin over the pool (dB); positive = some constraint violated."""
         return float(max(np.nanmax(m) if np.any(~np.isnan(m)) else -np.inf for m in self.margins(x)))
@@ -471,25 +566,68 @@ class DesignProblem:
         band = (pool.omega >= self.omega_band[0] / 10) & (pool.omega <= self.omega_band[1] * 10)
         lo, hi = float(-l0[band].max()) - 2.0, float(-l0[band].min()) + 2.0
         grid = np.linspace(lo, hi, n_grid)
-        best = None
         check = self.initial_stability_plants() if self.groups else None
+        best = None
         for sweep in range(2):
-            cands = []
-            for k in grid:
-                x[0] = k
-                stable = (not self.groups) or \
-                    self.closed_loop_poles_max_real(x, check) < -self.stability_margin
-                cands.append((not stable, self.start_score(x), float(k)))
-            m = min(cands)
-            best = m if best is None or m < best else best
+            stable = self._stable_for_gains(x, grid, check)
+            score = self._start_scores(x, grid)
+            order = np.lexsort((grid, score, ~stable))   # stable first, then least violation
+            i = int(order[0])
+            cand = (not bool(stable[i]), float(score[i]), float(grid[i]))
+            best = cand if best is None or cand < best else best
             step = grid[1] - grid[0]
             grid = np.linspace(best[2] - step, best[2] + step, 11)
         x[0] = best[2]
         if best[0] is False and self.groups and self.closed_loop_poles_max_real(x) >= -self.stability_margin:
             best = (True, best[1], best[2])  # stable for the checked plants only
-        best = (best[1] if not best[0] else np.inf, not best[0], best[2])
-        x[0] = best[2]
-        return x, float(best[0]), bool(best[1])
+        return x, (best[1] if not best[0] else math.inf), not best[0]
+
+    def _stable_for_gains(self, x: np.ndarray, gains: np.ndarray, plants: Any) -> np.ndarray:
+        """For each log-gain in ``gains`` (roots of ``x`` fixed): every closed loop of ``plants``
+        has its poles left of ``-stability_margin`` (one batched eigenvalue computation)."""
+        gains = np.asarray(gains, dtype=float)
+        if not self.groups:
+            return np.ones(gains.size, dtype=bool)
+        x1 = np.array(x, dtype=float)
+        x1[0] = 0.0
+        numg, deng = self.structure.polynomial_coefficients(x1)
+        k = np.exp(gains)[:, None]
+        ok = np.ones(gains.size, dtype=bool)
+        for g in self._groups_for(plants):
+            num = [np.broadcast_to(np.asarray(c, float), (len(g.plants),)) for c in
+                   self.char_coefficients(g, list(numg), [0.0] * len(deng))]
+            den = [np.broadcast_to(np.asarray(c, float), (len(g.plants),)) for c in
+                   self.char_coefficients(g, [0.0] * len(numg), list(deng))]
+            coef = np.stack([k * n_ + d_ for n_, d_ in zip(num, den)], axis=-1)   # (gains, plants, n+1)
+            ok &= np.all(_hurwitz_shifted(coef, float(self.stability_margin)), axis=1)
+        return ok
+
+    def _start_scores(self, x: np.ndarray, gains: np.ndarray) -> np.ndarray:
+        """:meth:`start_score` for each log-gain of ``gains`` (roots of ``x`` fixed), vectorized."""
+        pool = self.pool
+        dsg = np.flatnonzero(pool.is_design)
+        x1 = np.array(x, dtype=float)
+        x1[0] = 0.0
+        lg, pg = self.structure.log_response(x1, pool.omega[dsg])
+        lgk = lg[None, :] + np.asarray(gains, float)[:, None]               # (gains, n_d)
+        tot = np.zeros(np.size(gains))
+        with np.errstate(all="ignore"):
+            for spec, m, wl, dl in zip(self.specs, pool.applies, pool.weight_log, pool.delta_db):
+                sel = m[dsg]
+                if not sel.any():
+                    continue
+                rows = dsg[sel]
+                args = (lgk[:, sel, None], pg[None, sel, None], pool.log_mag[rows][None], pool.phase[rows][None])
+                if isinstance(spec, Tracking):
+                    t = closed_loop_db(np, *args, _NUMERATOR["L"])
+                    M = t.max(axis=2) - t.min(axis=2) - dl[rows][None]
+                else:
+                    c = closed_loop_db(np, *args, _NUMERATOR[spec.numerator]) - DB * wl[rows][None, :, None]
+                    M = np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=2)
+                M = np.where(np.isnan(M), 0.0, M)
+                M = np.where(np.isfinite(M), M, 1e6)
+                tot += np.maximum(M, 0.0).sum(axis=1)
+        return tot
 
     def start_score(self, x: np.ndarray) -> float:
         """Sum over design frequencies of the worst positive margin of each spec (dB)."""

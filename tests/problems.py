@@ -47,11 +47,20 @@ def _example2(zeros: int, poles: int):
     return build
 
 
+def _fjr_2_2():
+    from qftopt.fjr import paper_problem
+
+    ts, specs = paper_problem()
+    return ts, list(specs), qft.ControllerStructure(2, 2)
+
+
 CATALOGUE = [
     ReferenceProblem("servo_lead_lag", _servo_lead_lag),
     ReferenceProblem("first_order_lag", _first_order_pi),
     ReferenceProblem("example2_1_2", _example2(1, 2), slow=True,
                      note="QFT Toolbox Example 2, 1 zero / 2 poles"),
+    ReferenceProblem("fjr_2_2", _fjr_2_2, slow=True,
+                     note="the FJR paper problem (297 LTIE plants), the paper's 2 zero / 2 pole structure"),
 ]
 
 

@@ -185,3 +185,13 @@ def test_qftopt_fjr_end_to_end(tmp_path):
     f2 = rows[("paper G", "F2", "manifold")]
     assert f2["e2"] == pytest.approx(0.014, rel=0.05)
     assert f2["e_inf"] == pytest.approx(0.041, rel=0.05)
+    # the automatic 2/2 design stands beside the paper's (the default), verified and >= 26 dB cheaper
+    auto = [d for d in rep["designs"] if d["name"].startswith("qftopt")]
+    assert auto, "qftopt fjr must include the automatic design by default"
+    a = auto[0]
+    assert a["verification"]["success"] and a["hf_gain"] <= 1.45e5
+    paper = next(d for d in rep["designs"] if d["name"] == "paper G")
+    assert paper["hf_gain_db"] - a["hf_gain_db"] >= 26.0
+    assert any(r["design"] == a["name"] for r in rep["table1"])
+    assert (out / f"step_{a['name'].replace(' ', '_').replace('/', '_')}.png").exists() or \
+        any(p.name.startswith("step_qftopt") for p in out.iterdir())

@@ -221,3 +221,127 @@ def test_denser_template_set_for_verification():
     assert res.success and res.verification.n_plants == dense.n_plants
     assert res.refinements >= 1  # the 2-plant design fails on the dense set first
     _independent_check(dense, specs, res)
+
+
+# ------------------------------------------------------- pre-solve machinery
+@settings(max_examples=30, deadline=None)
+@given(z=st.integers(0, 3), extra=st.integers(0, 2), integ=st.integers(0, 1), seed=st.integers(0, 10_000))
+def test_log_response_jacobian_matches_finite_differences(z, extra, integ, seed):
+    rng = np.random.default_rng(seed)
+    p = z + extra
+    if p + integ == 0:
+        p = 1
+    zp = int(rng.integers(0, z // 2 + 1))
+    pp = int(rng.integers(0, p // 2 + 1))
+    s = ControllerStructure(z, p, integ, zero_pairs=zp, pole_pairs=pp)
+    x = np.r_[rng.normal(), rng.uniform(-2, 4, s.n_params - 1)]
+    d = s.damping_indices()
+    x[d] = rng.uniform(0.1, 0.95, d.size)
+    om = np.geomspace(1e-2, 1e3, 40)
+    Jm, Jp = s.log_response_jacobian(x, om)
+    for i in range(s.n_params):
+        h = 1e-6 * np.eye(s.n_params)[i]
+        a, b = s.log_response(x + h, om), s.log_response(x - h, om)
+        np.testing.assert_allclose(Jm[:, i], (a[0] - b[0]) / 2e-6, atol=1e-6)
+        np.testing.assert_allclose(Jp[:, i], (a[1] - b[1]) / 2e-6, atol=1e-6)
+
+
+def test_pool_constraints_are_the_worst_margins_with_their_gradient():
+    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    prob = DesignProblem(pr.templates, pr.specs, ControllerStructure(2, 3, zero_pairs=1, pole_pairs=0))
+    x = prob.structure.spread_start(0.03, 300.0, 0.4, gain=50.0)
+    v, J, which = prob.pool_constraints(x)
+    # values: per spec and frequency, the worst plant's margin (tracking: spread excess / delta)
+    for i, (spec, M) in enumerate(zip(prob.specs, prob.margins(x))):
+        rows = np.flatnonzero(prob.pool.applies[i])
+        worst = np.nanmax(M[rows], axis=1)
+        if isinstance(spec, qft.Tracking):
+            worst = worst / np.clip(prob.pool.delta_db[i][rows], 1e-4, 1.0)
+        np.testing.assert_allclose(v[which == i], worst, rtol=1e-9, atol=1e-9)
+    # gradient: central differences (the worst plant does not switch for a 1e-6 step here)
+    fd = np.array([(prob.pool_constraints(x + h)[0] - prob.pool_constraints(x - h)[0]) / 2e-6
+                   for h in 1e-6 * np.eye(x.size)]).T
+    assert np.max(np.abs(J - fd) / (1 + np.abs(fd))) < 1e-5
+
+
+def test_vectorized_gain_scan_matches_pointwise_evaluation():
+    from qftopt.problem import _hurwitz_shifted, _max_real_root
+
+    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    prob = DesignProblem(pr.templates, pr.specs, ControllerStructure(2, 3, zero_pairs=0, pole_pairs=1))
+    x = prob.structure.spread_start(0.03, 300.0, 0.4)
+    gains = np.linspace(-5.0, 15.0, 41)
+    plants = prob.initial_stability_plants()
+    scores, stable = prob._start_scores(x, gains), prob._stable_for_gains(x, gains, plants)
+    for k, sc, stb in zip(gains, scores, stable):
+        x[0] = k
+        assert sc == pytest.approx(prob.start_score(x), abs=1e-9)
+        assert stb == (prob.closed_loop_poles_max_real(x, plants) < -prob.stability_margin)
+    assert stable.any() and not stable.all()
+    # the Routh test of the shifted polynomial agrees with eigenvalues on random polynomials
+    rng = np.random.default_rng(3)
+    for n in range(1, 8):
+        C = np.array([np.real(np.poly(-np.exp(rng.normal(0, 1.5, n)) + rng.normal(0, 0.4, n)))
+                      for _ in range(300)])
+        np.testing.assert_array_equal(_hurwitz_shifted(C, 0.05), _max_real_root(C) < -0.05)
+
+
+def test_presolve_reaches_a_point_that_meets_the_whole_pool():
+    from qftopt.synthesis.presolve import presolve
+
+    ts, specs, structure = CATALOGUE[0].build()
+    prob = DesignProblem(ts, specs, structure)
+    lo, hi = structure.bounds(5e-3, 100.0)
+    out = presolve(prob, structure.spread_start(0.2, 30.0, gain=1.0), prob.initial_stability_plants(), lo, hi)
+    assert out.feasible and out.stable and out.slack == 0.0
+    assert prob.worst_margin(out.x) <= -0.5e-3          # the 1e-3 dB backoff, up to SLSQP's tolerance
+    assert prob.closed_loop_poles_max_real(out.x) < 0
+
+
+@pytest.mark.parametrize("presolve", [True, False], ids=["presolve", "ipopt-only"])
+def test_catalogue_with_and_without_presolve(presolve):
+    """Both paths of the IPOPT backend reach a verified controller of (nearly) the same cost."""
+    ts, specs, structure = CATALOGUE[0].build()
+    res = qft.synthesize(ts, specs, structure, options={"presolve": presolve})
+    assert res.success
+    _independent_check(ts, specs, res)
+    ref = qft.synthesize(ts, specs, structure, options={"presolve": not presolve})
+    assert abs(res.hf_gain_db - ref.hf_gain_db) < 6.0
+
+
+def _noise_peak_db(G, ts, w):
+    P0 = ts.response(w)[:, ts.nominal_index]
+    Gw = G(1j * w)
+    return float(np.max(20 * np.log10(np.abs(Gw / (1 + Gw * P0)))))
+
+
+@pytest.mark.parametrize("objective", ["crossover", "noise"])
+def test_other_objectives_improve_on_the_hf_gain_design(objective):
+    """Warm-started at the hf_gain optimum (which meets the pool), the crossover / noise
+    designs are verified and no worse than it in their own objective, measured independently
+    on a dense grid."""
+    ts, specs, structure = CATALOGUE[0].build()
+    base = qft.synthesize(ts, specs, structure)
+    res = qft.synthesize(ts, specs, structure, objective=objective, warm_start=base.controller)
+    assert res.success and res.objective == objective
+    _independent_check(ts, specs, res)
+    w = np.geomspace(ts.omega.min() / 10, ts.omega.max() * 10, 4000)
+    if objective == "crossover":
+        assert res.crossover <= base.crossover * 1.01
+    else:
+        assert _noise_peak_db(res.controller, ts, w) <= _noise_peak_db(base.controller, ts, w) + 0.05
+
+
+@pytest.mark.slow
+def test_fjr_automatic_design_beats_the_paper():
+    """Issue target: the automatic 2/2 design meets every spec on the LTIE templates (box corners
+    included) with k_hf <= 1.45e5 (103 dB); the paper's G has 129.2 dB."""
+    from qftopt.fjr import paper_design
+
+    case = next(c for c in CATALOGUE if c.name == "fjr_2_2")
+    ts, specs, structure = case.build()
+    res = qft.synthesize(ts, specs, structure, warm_start=paper_design()["G"])
+    assert res.success and res.verification.stable
+    assert res.hf_gain <= 1.45e5
+    paper_k = 2889567.08
+    assert 20 * math.log10(paper_k / res.hf_gain) >= 26.0

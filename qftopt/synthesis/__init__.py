@@ -175,14 +175,17 @@ def _describe_binding(rows: list[dict]) -> str:
                      for r in rows[:3])
 
 
-def _verification_failures(v: Any) -> np.ndarray:
-    """Frequencies of the dense grid where the verification found a violation."""
+def _verification_failures(v: Any, near_db: float = 0.05) -> np.ndarray:
+    """Frequencies of the dense grid where the verification found a violation, and, for the
+    specs that failed, where they are within ``near_db`` of active (the re-solve would move
+    the violation into the neighbouring gap of the pool otherwise)."""
     out = []
     for c in v.specs:
         if c.omega is None or c.margin_db is None or not np.size(c.omega):
             continue
         m = np.asarray(c.margin_db, float)
-        bad = np.flatnonzero(m > v.tol_db)
+        failed = np.isfinite(c.worst_margin_db) and c.worst_margin_db > v.tol_db
+        bad = np.flatnonzero(m > (-near_db if failed else v.tol_db))
         if bad.size:
             # the worst point and a few around each violated stretch
             out.extend(np.asarray(c.omega)[bad].tolist())
@@ -370,7 +373,12 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         Kept for API symmetry: the multistart is deterministic.
     options : dict, optional
         ``n_starts`` (best deterministic starts per structure variant,
-        default 3; the warm start comes on top), ``max_rounds``
+        default 3; the warm start comes on top), ``presolve`` (True: every
+        start is first pre-solved by dense SQP on the worst-plant rows, see
+        :mod:`qftopt.synthesis.presolve`, and IPOPT polishes the best
+        ``polish`` (1) feasible points of each variant; when no start
+        pre-solves to a feasible point, or with False, IPOPT runs from the
+        raw starts), ``max_rounds``
         (cutting-plane rounds, 8), ``max_refinements`` (3), ``per_decade``
         (dense pool grid, 40), ``backoff_db`` (1e-3), ``explore_pairs`` (True),
         ``stability`` (True), ``verify_candidates`` (3), ``root_range``
@@ -410,12 +418,14 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         raise InputError("synthesize needs a TemplateSet (qft.TemplateSet.from_plant / from_frd)")
     if not isinstance(structure, ControllerStructure):
         raise InputError("structure must be a qft.ControllerStructure")
-    known = {"n_starts", "max_rounds", "max_refinements", "per_decade", "backoff_db", "explore_pairs",
+    known = {"n_starts", "presolve", "polish", "max_rounds", "max_refinements", "per_decade", "backoff_db", "explore_pairs",
              "stability", "verify_candidates", "ipopt", "verify", "pool_tol_db", "root_range"}
     unknown = set(opts) - known
     if unknown:
         raise InputError(f"unknown synthesis option(s) {sorted(unknown)}; known: {sorted(known)}")
     n_starts = int(opts.get("n_starts", 3))
+    use_presolve = bool(opts.get("presolve", True))
+    n_polish = int(opts.get("polish", 1))
     max_rounds = int(opts.get("max_rounds", 8))
     max_ref = int(opts.get("max_refinements", 3))
     backoff = float(opts.get("backoff_db", 1e-3))
@@ -461,22 +471,42 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     # the n_starts best starts of every structure variant (stable ones first), plus the warm start
     t0 = time.perf_counter()
     per_problem: list[list[np.ndarray]] = [_default_starts(prob, n_starts) for prob in problems]
+    warm: list = [None] * len(problems)
     if warm_start is not None:
         for i, prob in enumerate(problems):
             try:
-                per_problem[i].insert(0, prob.structure.from_tf(warm_start))
+                warm[i] = prob.structure.from_tf(warm_start)
+                per_problem[i].insert(0, warm[i])
             except InputError:
                 pass
     timings["build_s"] += time.perf_counter() - t0
-    for prob, starts in zip(problems, per_problem):
+    from .ipopt import SolveOutcome
+    from .presolve import presolve
+
+    band = problems[0].omega_band
+
+    def run_ipopt(prob: DesignProblem, starts: list, near: bool) -> None:
+        """Cutting-plane IPOPT runs from ``starts``; the first active set holds the nominal and the worst
+        plants at every start and, with ``near``, every point within 0.05 dB of active (pre-solved
+        starts sit on their constraints)."""
+        nonlocal n_solves, rounds_total
         t0 = time.perf_counter()
-        n_start_total += len(starts)
-        if not starts:
-            continue
         active = prob.initial_active(starts[0])
         for x0 in starts[1:]:
             active = active.union(prob.initial_active(x0))
         stab = prob.initial_stability_plants()
+        if near:
+            for x0 in starts:
+                active = active.union(prob.violations(x0)[0])
+        if near and prob.groups:
+            # from a stable pre-solved point: the nominal and the plants nearest to instability (the
+            # cutting-plane loop adds any plant whose closed loop the solve makes unstable)
+            stab = np.array([prob.templates.nominal_index]) if prob.templates.models is not None else stab
+            for x0 in starts:
+                mr = prob.closed_loop_max_real(x0)
+                mr = np.where(np.isnan(mr), -np.inf, mr)
+                close = np.union1d(np.argsort(-mr)[:8], np.flatnonzero(mr >= -10 * prob.stability_margin))
+                stab = np.union1d(stab, close[np.isfinite(mr[close])])
         timings["build_s"] += time.perf_counter() - t0
         final, rnd, ns = _cutting_planes(prob, starts, active, stab, make_model, max_rounds, pool_tol, timings)
         n_solves += ns
@@ -484,7 +514,53 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         outcomes.extend((prob, o, prob.worst_margin(o.x)) for o in final)
         best_obj = min((o.objective for o in final if o.status.startswith("optimal")), default=math.nan)
         say(f"  {prob.structure.label} ({prob.structure.zero_pairs} zero / {prob.structure.pole_pairs} pole pairs):"
-            f" {len(starts)} starts, {rnd} rounds, best objective {best_obj:.5g}")
+            f" IPOPT from {len(starts)} point(s), {rnd} rounds, best objective {best_obj:.5g}")
+
+    # 2a. pre-solve every start (dense SQP on the worst-plant rows); IPOPT polishes the best ones
+    n_pre_feasible = 0
+    if use_presolve:
+        pre_all: list = []
+        for prob, starts, xw in zip(problems, per_problem, warm):
+            n_start_total += len(starts)
+            if xw is not None and prob.worst_margin(xw) <= pool_tol and \
+                    (not prob.groups or prob.closed_loop_poles_max_real(xw) < -prob.stability_margin):
+                # a warm start that already meets the pool is a candidate as it is (the result is
+                # never worse than it) and a point to polish
+                o = SolveOutcome(xw, prob.objective_value(xw), "optimal_inaccurate", "warm start", 0, 0.0)
+                outcomes.append((prob, o, prob.worst_margin(xw)))
+                pre_all.append((prob, o))
+            lo, hi = prob.structure.bounds(band[0] * root_range[0], band[1] * root_range[1])
+            stab = prob.initial_stability_plants()
+            t0 = time.perf_counter()
+            pres = [presolve(prob, x0, stab, lo, hi, backoff_db=backoff) for x0 in starts]
+            timings["solve_s"] += time.perf_counter() - t0
+            feas = sorted((p for p in pres if p.feasible), key=lambda p: prob.objective_value(p.x))
+            picked: list = []
+            for p in feas:
+                if all(np.max(np.abs(p.x - q.x)) > 1e-3 for q in picked):
+                    picked.append(p)
+            for p in picked:
+                o = SolveOutcome(p.x, prob.objective_value(p.x), "optimal_inaccurate",
+                                 f"presolve (SLSQP): {p.message}", p.iterations, p.time_s)
+                outcomes.append((prob, o, p.worst_margin))
+                pre_all.append((prob, o))
+            say(f"  {prob.structure.label} ({prob.structure.zero_pairs} zero / {prob.structure.pole_pairs} pole "
+                f"pairs): pre-solve {len(feas)}/{len(pres)} feasible"
+                + (f", best objective {prob.objective_value(picked[0].x):.5g}" if picked else ""))
+        n_pre_feasible = len(pre_all)
+        # IPOPT on the exact per-plant formulation from the best pre-solved points (any variant)
+        pre_all.sort(key=lambda it: it[1].objective)
+        for prob, o in pre_all[:n_polish]:
+            run_ipopt(prob, [o.x], near=True)
+    # 2b. no pre-solved point anywhere: IPOPT multistart from the raw starts (slower, more robust)
+    if n_pre_feasible == 0:
+        if use_presolve:
+            say("  no pre-solved start meets the pool: IPOPT multistart from the raw starts")
+        for prob, starts in zip(problems, per_problem):
+            if not use_presolve:
+                n_start_total += len(starts)
+            if starts:
+                run_ipopt(prob, starts, near=False)
 
     # 3. candidates in order of objective, verified; refinement on failure
     def feasible(item: tuple) -> bool:
@@ -544,7 +620,9 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
                 f"{0 if merged is None else merged.n_plants - cur_templates.n_plants} plants")
             if merged is not None:
                 cur_templates = merged
-            pool2 = build_pool(cur_templates, specs, per_decade=float(opts.get("per_decade", 20.0)),
+            # the failure lies between pool frequencies: the refined pool is twice as dense (an
+            # optimizer re-solved on the old grid plus the failing points moves into the next gap)
+            pool2 = build_pool(cur_templates, specs, per_decade=float(opts.get("per_decade", 20.0)) * 2 ** refinements,
                                extra_omega=np.union1d(prob.pool.omega, extra))
             prob = DesignProblem(cur_templates, specs, prob.structure, objective, pool=pool2,
                                  stability=prob.stability)
