@@ -423,38 +423,47 @@ class DesignProblem:
             self.__dict__["_pool_trig"] = cache
         _, mag, cos_p, sin_p = cache
         vals, jacs, which = [], [], []
+        used = np.flatnonzero(np.any(np.array(pool.applies), axis=0))
+        pos = np.full(pool.n_omega, -1)
+        pos[used] = np.arange(used.size)
         with np.errstate(all="ignore"):
+            # shared by every spec: cos/sin/exp of the loop from those of G and of the (fixed)
+            # plants (no trig per plant), |1 + L|^2 and its -10 log10
+            u = np.exp(lg[used])[:, None] * mag[used]
+            cosg, sing = np.cos(pg[used])[:, None], np.sin(pg[used])[:, None]
+            c = cosg * cos_p[used] - sing * sin_p[used]
+            sn = sing * cos_p[used] + cosg * sin_p[used]
+            d = (u + c) ** 2 + sn ** 2
+            hl = -0.5 * DB * np.log(d)
+
+            def d_dlg_dpg(r: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                """Derivatives of -10 log10 |1+L|^2 w.r.t. ln|G| and arg G at the points (r, k)."""
+                uu, cc, ss, dd = u[r, k], c[r, k], sn[r, k], d[r, k]
+                return -DB * (uu + cc) * uu / dd, DB * uu * ss / dd
+
             for i, (spec, m, wl, dl) in enumerate(zip(self.specs, pool.applies, pool.weight_log, pool.delta_db)):
                 idx = np.flatnonzero(m)
                 if idx.size == 0:
                     continue
+                r = pos[idx]
                 lp = pool.log_mag[idx]
-                l = lg[idx, None] + lp
-                # cos/sin/exp of the loop from those of G and of the (fixed) plants: no trig per plant
-                u = np.exp(lg[idx])[:, None] * mag[idx]
-                cg, sg = np.cos(pg[idx])[:, None], np.sin(pg[idx])[:, None]
-                c = cg * cos_p[idx] - sg * sin_p[idx]
-                sn = sg * cos_p[idx] + cg * sin_p[idx]
-                d = (u + c) ** 2 + sn ** 2
-                dph = DB * u * sn / d                   # d/d(arg G) of -10 log10 d
-                dl_ = -DB * (u + c) * u / d             # d/d(ln|G|) of -10 log10 d
-                rows = np.arange(idx.size)
                 if isinstance(spec, Tracking):
-                    t = DB * (l - 0.5 * np.log(d))
+                    t = DB * (lg[idx, None] + lp) + hl[r]
                     tt = np.where(np.isfinite(t), t, np.nan)
                     kmax, kmin = np.nanargmax(tt, axis=1), np.nanargmin(tt, axis=1)
                     sc = 1.0 / np.clip(dl[idx], 1e-4, 1.0)
+                    rows = np.arange(idx.size)
                     v = (t[rows, kmax] - t[rows, kmin] - dl[idx]) * sc
-                    gl = (dl_[rows, kmax] - dl_[rows, kmin]) * sc
-                    gp = (dph[rows, kmax] - dph[rows, kmin]) * sc
+                    a1, b1 = d_dlg_dpg(r, kmax)
+                    a0, b0 = d_dlg_dpg(r, kmin)
+                    gl, gp = (a1 - a0) * sc, (b1 - b0) * sc
                 else:
-                    cl, cp, cg = _NUMERATOR[spec.numerator]
-                    M = DB * (cl * l + cp * lp + cg * lg[idx, None] - 0.5 * np.log(d)) - DB * wl[idx, None]
-                    Mv = np.where(np.isnan(M), -np.inf, M)
-                    k = np.argmax(Mv, axis=1)
-                    v = M[rows, k]
-                    gl = DB * (cl + cg) + dl_[rows, k]
-                    gp = dph[rows, k]
+                    cl, cp, cgain = _NUMERATOR[spec.numerator]
+                    M = DB * (cl * (lg[idx, None] + lp) + cp * lp + cgain * lg[idx, None]) + hl[r] - DB * wl[idx, None]
+                    k = np.argmax(np.where(np.isnan(M), -np.inf, M), axis=1)
+                    v = M[np.arange(idx.size), k]
+                    a1, b1 = d_dlg_dpg(r, k)
+                    gl, gp = DB * (cl + cgain) + a1, b1
                 vals.append(v)
                 jacs.append(gl[:, None] * Jm[idx] + gp[:, None] * Jp[idx])
                 which.append(np.full(idx.size, i))

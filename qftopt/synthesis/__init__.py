@@ -380,7 +380,7 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         pre-solves to a feasible point, or with False, IPOPT runs from the
         raw starts), ``max_rounds``
         (cutting-plane rounds, 8), ``max_refinements`` (3), ``per_decade``
-        (dense pool grid, 40), ``backoff_db`` (1e-3), ``explore_pairs`` (True),
+        (dense pool grid, 40), ``backoff_db`` (0.01), ``explore_pairs`` (True),
         ``stability`` (True), ``verify_candidates`` (3), ``root_range``
         ((0.01, 10): root magnitudes within [0.01 min(omega), 10 max(omega)]),
         ``ipopt`` (dict of IPOPT options), ``verify`` (dict of
@@ -428,7 +428,7 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     n_polish = int(opts.get("polish", 1))
     max_rounds = int(opts.get("max_rounds", 8))
     max_ref = int(opts.get("max_refinements", 3))
-    backoff = float(opts.get("backoff_db", 1e-3))
+    backoff = float(opts.get("backoff_db", 1e-2))
     pool_tol = float(opts.get("pool_tol_db", 1e-6))
     n_verify = int(opts.get("verify_candidates", 3))
     root_range = tuple(float(v) for v in opts.get("root_range", (1e-2, 10.0)))
