@@ -385,7 +385,7 @@ class DesignProblem:
                 out.append(M)
         return out
 
-    def pool_constraints(self, x: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pool_constraints(self, x: Any, plants: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Worst margin over the plants of every (spec, pool frequency), with its gradient.
 
         One row per spec and frequency where it applies: closed-loop specs give
@@ -394,6 +394,9 @@ class DesignProblem:
         backends). The gradient is that of the maximizing plant(s): exact
         wherever the worst plant is unique. Used to pre-solve starting points
         (:func:`qftopt.synthesis.presolve`) with dense few-variable SQP.
+
+        ``plants`` restricts the maximum (and the tracking spread) to those
+        plant indices (default: every pool plant).
 
         Returns
         -------
@@ -422,6 +425,10 @@ class DesignProblem:
             cache = (pool, np.exp(pool.log_mag), np.cos(pool.phase), np.sin(pool.phase))
             self.__dict__["_pool_trig"] = cache
         _, mag, cos_p, sin_p = cache
+        log_mag = pool.log_mag
+        if plants is not None:
+            cols = np.asarray(plants, dtype=int)
+            mag, cos_p, sin_p, log_mag = mag[:, cols], cos_p[:, cols], sin_p[:, cols], log_mag[:, cols]
         vals, jacs, which = [], [], []
         used = np.flatnonzero(np.any(np.array(pool.applies), axis=0))
         pos = np.full(pool.n_omega, -1)
@@ -446,7 +453,7 @@ class DesignProblem:
                 if idx.size == 0:
                     continue
                 r = pos[idx]
-                lp = pool.log_mag[idx]
+                lp = log_mag[idx]
                 if isinstance(spec, Tracking):
                     t = DB * (lg[idx, None] + lp) + hl[r]
                     tt = np.where(np.isfinite(t), t, np.nan)
@@ -473,6 +480,21 @@ class DesignProblem:
         v[bad] = 1e6
         J[~np.isfinite(J)] = 0.0
         return v, J, np.concatenate(which) if which else np.zeros(0, dtype=int)
+
+    def row_backoff(self, backoff_db: float) -> np.ndarray:
+        """Per-row tightening of :meth:`pool_constraints` matching the backends: ``backoff_db``
+        for closed-loop rows, ``min(backoff_db, delta/10)`` dB for tracking rows (in their
+        ``1/delta`` scaling)."""
+        out = []
+        pool = self.pool
+        for spec, m, dl in zip(self.specs, pool.applies, pool.delta_db):
+            idx = np.flatnonzero(m)
+            if isinstance(spec, Tracking):
+                d = dl[idx]
+                out.append(np.minimum(backoff_db, 0.1 * d) / np.clip(d, 1e-4, 1.0))
+            else:
+                out.append(np.full(idx.size, float(backoff_db)))
+        return np.concatenate(out) if out else np.zeros(0)
 
     def worst_margin(self, x: Any) -> float:
         """Largest margin over the pool (dB); positive = some constraint violated."""
@@ -714,6 +736,18 @@ class DesignProblem:
         v = self.closed_loop_max_real(x, plants)
         v = v[~np.isnan(v)]
         return float(v.max()) if v.size else -np.inf
+
+    def nearly_unstable_plants(self, x: np.ndarray, count: int = 8) -> np.ndarray:
+        """The nominal and the ``count`` plants whose closed loops with ``x`` have the
+        rightmost poles (and every plant within ``10 sigma`` of the stability margin)."""
+        if not self.groups:
+            return np.zeros(0, dtype=int)
+        mr = self.closed_loop_max_real(x)
+        mr = np.where(np.isnan(mr), -np.inf, mr)
+        pick = np.union1d(np.argsort(-mr)[:count], np.flatnonzero(mr >= -10 * self.stability_margin))
+        pick = pick[np.isfinite(mr[pick])]
+        k0 = int(self.templates.nominal_index)
+        return np.union1d(pick, [k0] if np.isfinite(mr[k0]) else []).astype(int)
 
     def initial_stability_plants(self) -> np.ndarray:
         """Plants whose stability is imposed in the first solve: the nominal, the

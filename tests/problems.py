@@ -64,6 +64,10 @@ CATALOGUE = [
 ]
 
 
+#: The QFT Toolbox's published Example 2 design (``qftex2``; 2 zeros / 3 poles, k_hf = 3.0787e6).
+PUBLISHED_EX2_G = control.tf([3.0787e6, 3.5365e8, 3.8529e8], [1.0, 1.5288e3, 1.0636e6, 4.2810e7])
+
+
 def tolerance_tf() -> tuple[control.TransferFunction, control.TransferFunction]:
     """Example 2's tracking tolerances (for hand-built variants)."""
     return (control.tf([120], [1, 17, 82, 120]), control.tf([0.6584, 19.752], [1, 4, 19.752]))

@@ -345,3 +345,19 @@ def test_fjr_automatic_design_beats_the_paper():
     assert res.hf_gain <= 1.45e5
     paper_k = 2889567.08
     assert 20 * math.log10(paper_k / res.hf_gain) >= 26.0
+
+
+@pytest.mark.slow
+def test_example2_beats_the_published_qft_toolbox_design():
+    """The QFT Toolbox's Example 2 controller meets our Example 2 specs (so it is a fair
+    reference); our verified 2/3 design has a k_hf at least 10 dB lower."""
+    from problems import PUBLISHED_EX2_G
+
+    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    v = qft.verify(pr.templates.plant, pr.specs, PUBLISHED_EX2_G, design_omega=pr.templates.omega, plants="dense")
+    assert v.success and v.stable
+    k_pub = 3.0787e6
+    res = qft.synthesize(pr.templates, pr.specs, ControllerStructure(2, 3))
+    assert res.success
+    _independent_check(pr.templates, pr.specs, res)
+    assert 20 * math.log10(k_pub / res.hf_gain) >= 10.0

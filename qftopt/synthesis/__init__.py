@@ -501,12 +501,7 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         if near and prob.groups:
             # from a stable pre-solved point: the nominal and the plants nearest to instability (the
             # cutting-plane loop adds any plant whose closed loop the solve makes unstable)
-            stab = np.array([prob.templates.nominal_index]) if prob.templates.models is not None else stab
-            for x0 in starts:
-                mr = prob.closed_loop_max_real(x0)
-                mr = np.where(np.isnan(mr), -np.inf, mr)
-                close = np.union1d(np.argsort(-mr)[:8], np.flatnonzero(mr >= -10 * prob.stability_margin))
-                stab = np.union1d(stab, close[np.isfinite(mr[close])])
+            stab = np.unique(np.concatenate([prob.nearly_unstable_plants(x0) for x0 in starts]))
         timings["build_s"] += time.perf_counter() - t0
         final, rnd, ns = _cutting_planes(prob, starts, active, stab, make_model, max_rounds, pool_tol, timings)
         n_solves += ns
@@ -530,9 +525,10 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
                 outcomes.append((prob, o, prob.worst_margin(xw)))
                 pre_all.append((prob, o))
             lo, hi = prob.structure.bounds(band[0] * root_range[0], band[1] * root_range[1])
-            stab = prob.initial_stability_plants()
             t0 = time.perf_counter()
-            pres = [presolve(prob, x0, stab, lo, hi, backoff_db=backoff) for x0 in starts]
+            # stability rows for the plants nearest to instability at each start; the pre-solve
+            # adds any plant whose closed loop it makes unstable
+            pres = [presolve(prob, x0, prob.nearly_unstable_plants(x0), lo, hi, backoff_db=backoff) for x0 in starts]
             timings["solve_s"] += time.perf_counter() - t0
             feas = sorted((p for p in pres if p.feasible), key=lambda p: prob.objective_value(p.x))
             picked: list = []
@@ -626,12 +622,24 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
                                extra_omega=np.union1d(prob.pool.omega, extra))
             prob = DesignProblem(cur_templates, specs, prob.structure, objective, pool=pool2,
                                  stability=prob.stability)
+            timings["build_s"] += time.perf_counter() - t0
+            if use_presolve and objective == "hf_gain":
+                # the candidate is near the refined problem's optimum: the pre-solve (same objective)
+                # restores feasibility on the refined pool; IPOPT only if it cannot
+                t0 = time.perf_counter()
+                lo, hi = prob.structure.bounds(band[0] * root_range[0], band[1] * root_range[1])
+                pre = presolve(prob, x, prob.nearly_unstable_plants(x), lo, hi, backoff_db=backoff)
+                timings["solve_s"] += time.perf_counter() - t0
+                n_solves += 1
+                if pre.feasible:
+                    x = pre.x
+                    o = dataclasses.replace(o, status="optimal_inaccurate")
+                    continue
+            t0 = time.perf_counter()
             active = prob.initial_active(x)
             add, _ = prob.violations(x, tol_db=pool_tol)
             active = active.union(add)
-            stab = prob.initial_stability_plants()
-            if prob.groups:
-                stab = np.union1d(stab, np.flatnonzero(prob.closed_loop_max_real(x) >= -10 * prob.stability_margin))
+            stab = prob.nearly_unstable_plants(x) if prob.groups else prob.initial_stability_plants()
             timings["build_s"] += time.perf_counter() - t0
             final, rnd, ns = _cutting_planes(prob, [x], active, stab, make_model, max_rounds, pool_tol, timings)
             n_solves += ns

@@ -98,14 +98,26 @@ class _Routh:
         return ((V[1:] - V[0]) / h[:, None]).T
 
 
+def _columns(problem: DesignProblem, active) -> np.ndarray:
+    """Plants that appear in an ActiveSet (any spec, any frequency)."""
+    cols = np.zeros(problem.pool.n_plants, dtype=bool)
+    for m in active.masks:
+        cols |= m.any(axis=0)
+    cols[problem.templates.nominal_index] = True
+    return np.flatnonzero(cols)
+
+
 def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarray, lower: np.ndarray,
              upper: np.ndarray, *, backoff_db: float = 1e-3, rho: float = 100.0, max_iter: int = 200,
-             max_stability_rounds: int = 2) -> PresolveOutcome:
+             max_rounds: int = 8) -> PresolveOutcome:
     """Elastic SLSQP from ``x0`` on the worst-plant pool rows and the Routh rows of ``stability_plants``.
 
-    If the point reached leaves some template closed loop unstable, those
-    plants join the stability set and the pre-solve is repeated from ``x0``
-    (at most ``max_stability_rounds`` times).
+    Cutting planes over the plants: the rows take their maximum over a subset
+    of the pool plants (at first those that are worst somewhere at ``x0``);
+    after each SLSQP run the whole pool is checked, the plants that are worst
+    where it is violated or nearly active join the subset, the plants whose
+    closed loop is unstable join the stability set, and SLSQP continues from
+    the point reached (at most ``max_rounds`` runs).
 
     Examples
     --------
@@ -122,32 +134,33 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
     from scipy.optimize import minimize
 
     t0 = time.perf_counter()
-    x0 = np.clip(np.asarray(x0, dtype=float), lower, upper)
-    n = x0.size
+    x = np.clip(np.asarray(x0, dtype=float), lower, upper)
+    n = x.size
     plants = np.asarray(stability_plants, dtype=int)
+    cols = _columns(problem, problem.initial_active(x))
     iters, msg = 0, ""
-    x = x0
-    for _ in range(max_stability_rounds + 1):
-        routh = _Routh(problem, x0, plants)
+    grad = np.zeros(n + 1)
+    grad[0], grad[n] = 1.0, rho
+    back = problem.row_backoff(backoff_db)
+    for _ in range(max_rounds):
+        routh = _Routh(problem, x, plants)
         cache: dict = {}
 
-        def pool_rows(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def pool_rows(z: np.ndarray, cols: np.ndarray = cols) -> tuple[np.ndarray, np.ndarray]:
             key = z.tobytes()
             if key not in cache:
                 cache.clear()
-                v, J, _ = problem.pool_constraints(z[:n])
+                v, J, _ = problem.pool_constraints(z[:n], plants=cols)
                 cache[key] = (v, J)
             return cache[key]
 
-        v0, _ = pool_rows(np.r_[x0, 0.0])
-        z0 = np.r_[x0, max(float(v0.max()) + backoff_db, 0.0) + 1.0]
-        cons = [{"type": "ineq", "fun": lambda z: z[n] - pool_rows(z)[0] - backoff_db,
+        v0, _ = pool_rows(np.r_[x, 0.0])
+        z0 = np.r_[x, max(float((v0 + back).max()), 0.0) + 1e-3]
+        cons = [{"type": "ineq", "fun": lambda z: z[n] - pool_rows(z)[0] - back,
                  "jac": lambda z: np.c_[-pool_rows(z)[1], np.ones(pool_rows(z)[0].size)]}]
         if routh.system:
             cons.append({"type": "ineq", "fun": lambda z: routh(z[:n]),
                          "jac": lambda z: np.c_[routh.jacobian(z[:n]), np.zeros(routh.n_rows)]})
-        grad = np.zeros(n + 1)
-        grad[0], grad[n] = 1.0, rho
         with np.errstate(all="ignore"):
             res = minimize(lambda z: z[0] + rho * z[n], z0, jac=lambda z: grad, method="SLSQP",
                            bounds=list(zip(lower, upper)) + [(0.0, None)], constraints=cons,
@@ -158,13 +171,20 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
         if not np.all(np.isfinite(z)):
             break
         x = np.clip(z[:n], lower, upper)
-        if not problem.groups:
+        if float(z[n]) > 1e-6:
+            break  # the elastic optimum violates the subset already: infeasible from this start
+        grow = False
+        if problem.groups:
+            unstable = np.flatnonzero(problem.closed_loop_max_real(x) >= -problem.stability_margin)
+            new = np.setdiff1d(unstable, plants)
+            if new.size:
+                plants, grow = np.union1d(plants, new), True
+        add, worst = problem.violations(x, near_db=0.05)
+        new_cols = np.setdiff1d(_columns(problem, add), cols)
+        if worst > 0 and new_cols.size:
+            cols, grow = np.union1d(cols, new_cols), True
+        if not grow:
             break
-        unstable = np.flatnonzero(problem.closed_loop_max_real(x) >= -problem.stability_margin)
-        new = np.setdiff1d(unstable, plants)
-        if new.size == 0:
-            break
-        plants = np.union1d(plants, new)
     worst = problem.worst_margin(x)
     stable = (not problem.groups) or problem.closed_loop_poles_max_real(x) < -problem.stability_margin
     slack = max(worst, 0.0)
