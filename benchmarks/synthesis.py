@@ -60,12 +60,35 @@ def _table(rows: list[dict]) -> list[str]:
     for r in rows:
         wm = r["worst_margin_db"]
         var = r["variant"]
+        ok = r["success"]
+        # a failed synthesis has no verified controller: its k_hf and crossover are not results
+        found = f"{var['zero_pairs']}/{var['pole_pairs']}" if ok else "-"
+        kdb = f"{r['hf_gain_db']:.2f}" if ok else "-"
+        wc = f"{r['crossover']:.4g}" if ok else "-"
+        fam = r["family_stable"] if ok else "-"
         lines.append(
-            f"| {r['case']} | {r['structure']} | {var['zero_pairs']}/{var['pole_pairs']} | {r['status']} | "
-            f"{r['hf_gain_db']:.2f} | {r['crossover']:.4g} | {'' if wm is None else f'{wm:.4f}'} | "
-            f"{r['family_stable']} | {r['first_wall_s']:.2f} | {r['wall_median_s']:.2f} | "
-            f"{r['build_median_s']:.2f} | {r['solve_median_s']:.2f} | {r['verify_median_s']:.2f} |")
+            f"| {r['case']} | {r['structure']} | {found} | {r['status']} | {kdb} | {wc} | "
+            f"{'-' if wm is None else f'{wm:.4f}'} | {fam} | {r['first_wall_s']:.2f} | "
+            f"{r['wall_median_s']:.2f} | {r['build_median_s']:.2f} | {r['solve_median_s']:.2f} | "
+            f"{r['verify_median_s']:.2f} |")
+    fails = [r for r in rows if not r["success"]]
+    if fails:
+        lines += [""] + [f"* {r['case']} {r['structure']}: {r['message']}" for r in fails]
     return lines
+
+
+def _structures_md(rows: list[dict]) -> None:
+    lines = ["# FJR paper problem: every structure from 0/1 to 3/4", "",
+             "297 LTIE plants (9 acceptable outputs x nominal + 32 corners of the ±10 % box), verified on 833 "
+             "(17 outputs x nominal, 32 corners, 16 random sets); |T| <= 1.2 "
+             "everywhere, tracking spread at the design frequencies. k_hf = lim s^r G(s) (r the relative "
+             f"degree); the paper's G (2/2) has {20 * math.log10(PAPER_K):.1f} dB. Single runs "
+             "(the first also computes the dense-grid LTIE responses).", ""] + _table(rows)
+    ok = [r for r in rows if r["success"] and r["structure"] == "2/2"]
+    if ok:
+        lines += ["", f"2/2: {20 * math.log10(PAPER_K) - ok[0]['hf_gain_db']:.1f} dB below the paper's G."]
+    (RESULTS / "fjr_structures.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
 
 
 def main() -> None:
@@ -74,7 +97,11 @@ def main() -> None:
     ap.add_argument("--fjr", action="store_true", help="also the FJR 2/2 problem")
     ap.add_argument("--compare", action="store_true", help="also the IPOPT-only path (presolve=False)")
     ap.add_argument("--structures", action="store_true", help="the FJR structure table (slow)")
+    ap.add_argument("--tables", action="store_true", help="only rewrite the markdown tables from the JSON results")
     args = ap.parse_args()
+    if args.tables:
+        _structures_md(json.loads((RESULTS / "fjr_structures.json").read_text()))
+        return
     RESULTS.mkdir(exist_ok=True)
     out = []
     if not args.structures or args.fjr:
@@ -89,18 +116,24 @@ def main() -> None:
     if args.fjr or args.structures:
         from qftopt.fjr import paper_design, paper_problem
 
+        from qftopt.fjr.report import VERIFICATION_FAMILY
+
         t0 = time.perf_counter()
         ts, specs = paper_problem()
         t_templates = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        dense_ts, _ = paper_problem(**VERIFICATION_FAMILY)   # the denser LTIE family for verification
+        t_dense = time.perf_counter() - t0
         G = paper_design()["G"]
     if args.fjr:
-        row = run_case("fjr", ts, specs, qft.ControllerStructure(2, 2), args.repeat, warm_start=G)
-        row["templates_s"] = t_templates
+        row = run_case("fjr", ts, specs, qft.ControllerStructure(2, 2), args.repeat, warm_start=G,
+                       verification=dense_ts)
+        row["templates_s"], row["verification_templates_s"] = t_templates, t_dense
         out.append(row)
         print(out[-1], flush=True)
         if args.compare:
             out.append(run_case("fjr (IPOPT only)", ts, specs, qft.ControllerStructure(2, 2), 1, warm_start=G,
-                                options={"presolve": False}))
+                                verification=dense_ts, options={"presolve": False}))
             print(out[-1], flush=True)
     if out:
         (RESULTS / "synthesis.json").write_text(json.dumps(out, indent=2, default=str))
@@ -124,20 +157,11 @@ def main() -> None:
         for p in range(1, 5):
             for z in range(0, min(p, 3) + 1):
                 row = run_case("fjr", ts, specs, qft.ControllerStructure(z, p), 1, warm_start=G if (z, p) == (2, 2)
-                               else None)
+                               else None, verification=dense_ts)
                 rows.append(row)
                 print(row, flush=True)
         (RESULTS / "fjr_structures.json").write_text(json.dumps(rows, indent=2, default=str))
-        lines = ["# FJR paper problem: every structure from 0/1 to 3/4", "",
-                 "297 LTIE plants (9 acceptable outputs x nominal + 32 corners of the ±10 % box); |T| <= 1.2 "
-                 "everywhere, tracking spread at the design frequencies. k_hf = lim s^r G(s) (r the relative "
-                 f"degree); the paper's G (2/2) has {20 * math.log10(PAPER_K):.1f} dB. Single runs "
-                 "(the first also computes the dense-grid LTIE responses).", ""] + _table(rows)
-        ok = [r for r in rows if r["success"] and r["structure"] == "2/2"]
-        if ok:
-            lines += ["", f"2/2: {20 * math.log10(PAPER_K) - ok[0]['hf_gain_db']:.1f} dB below the paper's G."]
-        (RESULTS / "fjr_structures.md").write_text("\n".join(lines) + "\n")
-        print("\n".join(lines))
+        _structures_md(rows)
 
 
 if __name__ == "__main__":

@@ -336,12 +336,15 @@ def test_other_objectives_improve_on_the_hf_gain_design(objective):
 def test_fjr_automatic_design_beats_the_paper():
     """Issue target: the automatic 2/2 design meets every spec on the LTIE templates (box corners
     included) with k_hf <= 1.45e5 (103 dB); the paper's G has 129.2 dB."""
-    from qftopt.fjr import paper_design
+    from qftopt.fjr import paper_design, paper_problem
+    from qftopt.fjr.report import VERIFICATION_FAMILY
 
     case = next(c for c in CATALOGUE if c.name == "fjr_2_2")
     ts, specs, structure = case.build()
-    res = qft.synthesize(ts, specs, structure, warm_start=paper_design()["G"])
+    dense, _ = paper_problem(**VERIFICATION_FAMILY)
+    res = qft.synthesize(ts, specs, structure, warm_start=paper_design()["G"], verification=dense)
     assert res.success and res.verification.stable
+    assert res.verification.n_plants >= dense.n_plants > ts.n_plants and res.verification.omega.size >= 1000
     assert res.hf_gain <= 1.45e5
     paper_k = 2889567.08
     assert 20 * math.log10(paper_k / res.hf_gain) >= 26.0
@@ -361,3 +364,30 @@ def test_example2_beats_the_published_qft_toolbox_design():
     assert res.success
     _independent_check(pr.templates, pr.specs, res)
     assert 20 * math.log10(k_pub / res.hf_gain) >= 10.0
+
+
+@pytest.mark.parametrize("objective", ["hf_gain", "noise", "crossover"])
+def test_mapped_and_expanded_nlp_graphs_agree(objective):
+    """The MX graph of mapped scalar functions (used for short runs) and the SX expression graph
+    are the same NLP: equal constraint values, and IPOPT takes the same iterates on both."""
+    from qftopt.synthesis.ipopt import IpoptModel
+    from qftopt.synthesis.presolve import presolve
+
+    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    st_ = ControllerStructure(1, 2, zero_pairs=0, pole_pairs=1)
+    prob = DesignProblem(pr.templates, pr.specs, st_, objective, pool=build_pool(pr.templates, pr.specs, per_decade=10))
+    lo, hi = st_.bounds(1e-3, 1e3)
+    x0 = st_.spread_start(0.03, 300.0, 0.4)
+    x0, _, _ = prob.gain_for_start(x0)
+    x = presolve(prob, x0, prob.nearly_unstable_plants(x0), lo, hi, backoff_db=0.01).x
+    act = prob.initial_active(x).union(prob.violations(x)[0])
+    stab = prob.nearly_unstable_plants(x)
+    opts = {"max_iter": 8}
+    a = IpoptModel(prob, act, x, stability_plants=stab, backoff_db=0.01, mapped=False, options=opts)
+    b = IpoptModel(prob, act, x, stability_plants=stab, backoff_db=0.01, mapped=True, options=opts)
+    assert a.n_constraints == b.n_constraints
+    w = np.r_[x, a._initial_aux(x), 0.3]
+    np.testing.assert_allclose(np.asarray(a._g(w)).ravel(), np.asarray(b._g(w)).ravel(), rtol=1e-10, atol=1e-10)
+    ra, rb = a.solve(x, elastic=False), b.solve(x, elastic=False)
+    assert ra.iterations == rb.iterations > 0 and ra.ipopt_status == rb.ipopt_status
+    np.testing.assert_allclose(ra.x, rb.x, rtol=1e-6, atol=1e-6)

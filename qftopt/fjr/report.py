@@ -73,24 +73,38 @@ def paper_designs() -> list[Design]:
     return [Design("paper G", d["G"], d["F1"], {"F2": d["F2"], "F3": d["F3"]}, "paper")]
 
 
+#: The denser LTIE family the automatic designs are verified on: 17 acceptable outputs (the
+#: design's 9 and the 8 between them) x (nominal + 32 box corners + 16 seeded random parameter
+#: sets) = 833 plants, a superset of the 297 design plants.
+VERIFICATION_FAMILY = {"a_points": 17, "extra_samples": 16, "seed": 1}
+
+
 def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None] = print,
-                      structures: tuple = ((2, 2),)) -> list[Design]:
+                      structures: tuple = ((2, 2),), verification: Any = "dense") -> list[Design]:
     """Automatic (qftopt, IPOPT) controllers for the paper's problem, warm-started at the paper's G.
 
     The prefilters are the paper's F1 (step), F2 and F3 (sin 8t): prefilter
     synthesis is not part of this design step, so the step tests of an
     automatic design measure its feedback with the paper's step prefilter.
 
-    Failures are reported (a design that is not verified is not returned).
+    ``verification="dense"`` verifies (and refines) every design on the denser
+    LTIE family :data:`VERIFICATION_FAMILY` (a TemplateSet, or ``None`` for the
+    design templates, may be given instead). Failures are reported (a design
+    that is not verified is not returned).
     """
     from ..controllers import ControllerStructure
     from ..synthesis import synthesize
 
     d = paper_design()
+    if isinstance(verification, str) and verification == "dense":
+        t0 = time.perf_counter()
+        verification, _ = paper_problem(**VERIFICATION_FAMILY)
+        progress(f"  verification family: {verification.n_plants} LTIE plants "
+                 f"({time.perf_counter() - t0:.1f} s)")
     out = []
     for z, p in structures:
         res = synthesize(templates, specs, ControllerStructure(z, p), warm_start=d["G"], raise_on_failure=False,
-                         progress=lambda m: progress("  " + m))
+                         verification=verification, progress=lambda m: progress("  " + m))
         if not res.success:
             progress(f"  qftopt {z}/{p}: {res.status.value}: {res.message}")
             continue

@@ -464,9 +464,14 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     outcomes: list[tuple[DesignProblem, Any, float]] = []
     n_solves = rounds_total = 0
     n_start_total = 0
-    def make_model(prob: DesignProblem, active: Any, x_ref: np.ndarray, stab: np.ndarray) -> Any:
+    def make_model(prob: DesignProblem, active: Any, x_ref: np.ndarray, stab: np.ndarray,
+                   mapped: bool = False) -> Any:
         return IpoptModel(prob, active, x_ref, backoff_db=backoff, options=opts.get("ipopt"),
-                          stability_plants=stab, root_range=root_range)
+                          stability_plants=stab, root_range=root_range, mapped=mapped)
+
+    def make_mapped(prob: DesignProblem, active: Any, x_ref: np.ndarray, stab: np.ndarray) -> Any:
+        # short runs from pre-solved or verified-failing points: the MX graph builds 2-3x faster
+        return make_model(prob, active, x_ref, stab, mapped=True)
 
     # the n_starts best starts of every structure variant (stable ones first), plus the warm start
     t0 = time.perf_counter()
@@ -503,7 +508,8 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
             # cutting-plane loop adds any plant whose closed loop the solve makes unstable)
             stab = np.unique(np.concatenate([prob.nearly_unstable_plants(x0) for x0 in starts]))
         timings["build_s"] += time.perf_counter() - t0
-        final, rnd, ns = _cutting_planes(prob, starts, active, stab, make_model, max_rounds, pool_tol, timings)
+        final, rnd, ns = _cutting_planes(prob, starts, active, stab, make_mapped if near else make_model,
+                                         max_rounds, pool_tol, timings)
         n_solves += ns
         rounds_total += rnd
         outcomes.extend((prob, o, prob.worst_margin(o.x)) for o in final)
@@ -568,8 +574,11 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     # distinct candidates only
     uniq: list = []
     for it in cands:
-        if all(abs(it[1].objective - u[1].objective) > 1e-6 for u in uniq):
+        same = [i for i, u in enumerate(uniq) if abs(it[1].objective - u[1].objective) <= 1e-6]
+        if not same:
             uniq.append(it)
+        elif it[1].status == "optimal" and uniq[same[0]][1].status != "optimal":
+            uniq[same[0]] = it  # the same cost, certified by IPOPT's KKT conditions
     from ..verify import verify
 
     if verification is None and templates.plant is not None:
@@ -596,7 +605,10 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
                 timings["total_s"] = time.perf_counter() - t_start
                 st = Status.OPTIMAL if o.status == "optimal" else Status.OPTIMAL_INACCURATE
                 say(f"  verified: k_hf = {prob.structure.hf_gain(x):.4g}, worst margin {v.worst_margin_db:.3g} dB")
-                return _result(success=True, status=st, message=f"verified: {v.message}", structure=prob.structure,
+                where = ("" if not fam.is_design_set else
+                         " (on the design plants: the templates have no plant to sample densely and no "
+                         "verification= set was given)")
+                return _result(success=True, status=st, message=f"verified: {v.message}{where}", structure=prob.structure,
                                x=x, verification=v, objective=objective,
                                objective_value=float(prob.objective_value(x)), timings=timings, backend=backend,
                                n_starts=n_start_total, n_solves=n_solves, rounds=rounds_total,
@@ -641,7 +653,7 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
             active = active.union(add)
             stab = prob.nearly_unstable_plants(x) if prob.groups else prob.initial_stability_plants()
             timings["build_s"] += time.perf_counter() - t0
-            final, rnd, ns = _cutting_planes(prob, [x], active, stab, make_model, max_rounds, pool_tol, timings)
+            final, rnd, ns = _cutting_planes(prob, [x], active, stab, make_mapped, max_rounds, pool_tol, timings)
             n_solves += ns
             rounds_total += rnd
             if final and final[-1].status.startswith("optimal"):

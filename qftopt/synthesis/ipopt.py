@@ -101,7 +101,7 @@ class IpoptModel:
 
     def __init__(self, problem: DesignProblem, active: ActiveSet, x_ref: np.ndarray, *,
                  backoff_db: float = 1e-3, penalty: float = 100.0, options: dict | None = None,
-                 stability_plants: Any = None, root_range: tuple = (1e-2, 10.0)):
+                 stability_plants: Any = None, root_range: tuple = (1e-2, 10.0), mapped: bool = False):
         import casadi as ca
 
         t0 = time.perf_counter()
@@ -111,8 +111,12 @@ class IpoptModel:
         st = problem.structure
         pool = problem.pool
         nx = st.n_params
-        x = ca.SX.sym("x", nx)
-        slack = ca.SX.sym("s")  # elastic variable: every constraint may be violated by s >= 0
+        # mapped=True: an MX graph of mapped scalar functions (built 2-3x faster, evaluated ~1.4x
+        # slower: for short runs from pre-solved points); False: one SX expression per row
+        Sym = ca.MX if mapped else ca.SX
+        self.mapped = bool(mapped)
+        x = Sym.sym("x", nx)
+        slack = Sym.sym("s")  # elastic variable: every constraint may be violated by s >= 0
         extra: list = []
         g_parts: list = []
         lbg: list = []
@@ -126,7 +130,27 @@ class IpoptModel:
         idx_f = np.flatnonzero(freq_used)
         pos = np.full(pool.n_omega, -1)
         pos[idx_f] = np.arange(idx_f.size)
-        lg, pg = st.log_response(x, pool.omega[idx_f], ops)
+        # G(j w) at the active frequencies and the closed-loop rows as *mapped* scalar functions:
+        # the NLP graph (and its derivatives) is built once per function, not once per row
+        xs, ws = ca.SX.sym("x", nx), ca.SX.sym("w")
+        lgs, pgs = st.log_response(xs, ws, ops)
+        resp = ca.Function("resp", [xs, ws], [lgs, pgs])
+        if not mapped:
+            lg, pg = st.log_response(x, pool.omega[idx_f], ops)
+        elif idx_f.size:
+            LG, PG = resp.map(int(idx_f.size))(ca.repmat(x, 1, int(idx_f.size)), ca.DM(pool.omega[idx_f]).T)
+            lg, pg = LG.T, PG.T
+        else:
+            lg = pg = ca.MX(0, 1)
+        a = [ca.SX.sym(n) for n in ("lg", "pg", "lp", "pp")]
+        cl_funs = {k: ca.Function(f"cl_{k}", a, [closed_loop_db(ops, *a, coef)]) for k, coef in _NUMERATOR.items()}
+
+        def cl_rows(lgi: Any, pgi: Any, lp: np.ndarray, pp: np.ndarray, key: str) -> Any:
+            """``closed_loop_db`` of every row (numerator ``key``)."""
+            if not mapped:
+                return closed_loop_db(ops, lgi, pgi, lp, pp, _NUMERATOR[key])
+            n = int(lgi.shape[0])
+            return cl_funs[key].map(n)(lgi.T, pgi.T, ca.DM(lp).T, ca.DM(pp).T).T
         for spec, m, wl, dl in zip(problem.specs, active.masks, pool.weight_log, pool.delta_db):
             fi, pi = np.nonzero(m)
             if fi.size == 0:
@@ -134,10 +158,10 @@ class IpoptModel:
             lgi = lg[pos[fi].tolist()]
             pgi = pg[pos[fi].tolist()]
             if isinstance(spec, Tracking):
-                t = closed_loop_db(ops, lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], _NUMERATOR["L"])
+                t = cl_rows(lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], "L")
                 freqs, inv = np.unique(fi, return_inverse=True)
-                tmax = ca.SX.sym(f"tmax{len(extra)}", freqs.size)
-                tmin = ca.SX.sym(f"tmin{len(extra)}", freqs.size)
+                tmax = Sym.sym(f"tmax{len(extra)}", freqs.size)
+                tmin = Sym.sym(f"tmin{len(extra)}", freqs.size)
                 extra += [tmax, tmin]
                 # rows scaled by 1/delta: where the allowed spread is a few thousandths of a dB
                 # (low frequencies, |L| >> 1) the unscaled rows have gradients ~delta and IPOPT
@@ -151,14 +175,14 @@ class IpoptModel:
                 ubg += [0.0] * (2 * n_r) + list((dl[freqs] - np.minimum(backoff_db, 0.1 * dl[freqs])) * sc)
                 self._aux_init.append(("track", fi, pi, freqs, inv))
             else:
-                c = closed_loop_db(ops, lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi],
-                                   _NUMERATOR[spec.numerator]) - DB * wl[fi] - slack
+                c = cl_rows(lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], spec.numerator) \
+                    - ca.DM(DB * wl[fi]) - slack
                 g_parts.append(c)
                 lbg += [-np.inf] * fi.size
                 ubg += [-backoff_db] * fi.size
         # stability: Routh first column of every plant's shifted, scaled characteristic polynomial
         if problem.stability and problem.groups:
-            numg, deng = st.polynomial_coefficients(x, ops)
+            numg, deng = st.polynomial_coefficients(xs, ops)   # SX, wrapped into a Function of x below
             numr, denr = st.polynomial_coefficients(np.asarray(x_ref, float), np)
             for group, M, _scale in problem.stability_system(x_ref, stability_plants):
                 coef = problem.char_coefficients(group, numg, deng, wrap=ca.DM)
@@ -174,6 +198,10 @@ class IpoptModel:
                     r = ca.SX(r) if not isinstance(r, ca.SX) else r
                     if r.is_constant():
                         continue  # e.g. the leading coefficient 1 of a strictly proper loop
+                    if mapped:
+                        r = ca.Function("routh", [xs], [r])(x)
+                    else:
+                        r = ca.substitute(r, xs, x)
                     rv = np.abs(np.asarray(rv, float))
                     rv = np.where(np.isfinite(rv), rv, 1.0)
                     norm = np.maximum(rv, 1e-6 * max(float(rv.max()), 1e-300))
@@ -187,14 +215,14 @@ class IpoptModel:
         if problem.objective == "hf_gain":
             f = x[0]
         elif problem.objective == "noise":
-            obj_aux = ca.SX.sym("peak")
-            c = closed_loop_db(ops, lg, pg, pool.log_mag[idx_f, k0], pool.phase[idx_f, k0], _NUMERATOR["G"])
+            obj_aux = Sym.sym("peak")
+            c = cl_rows(lg, pg, pool.log_mag[idx_f, k0], pool.phase[idx_f, k0], "G")
             g_parts.append(c - obj_aux)
             lbg += [-np.inf] * idx_f.size
             ubg += [0.0] * idx_f.size
             f = obj_aux / 20.0
         else:  # crossover: |L0(j w_c)| = 1, minimize ln w_c
-            obj_aux = ca.SX.sym("lnwc")
+            obj_aux = Sym.sym("lnwc")
             wc = ca.exp(obj_aux)
             models = problem.templates.models
             num = np.trim_zeros(np.asarray(models.num[k0], float), "f")
@@ -212,7 +240,7 @@ class IpoptModel:
         extra.append(slack)
         f = f + self.penalty * slack
         w = ca.vertcat(x, *extra)
-        g = ca.vertcat(*g_parts) if g_parts else ca.SX.zeros(0)
+        g = ca.vertcat(*g_parts) if g_parts else Sym.zeros(0)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6, "ipopt.constr_viol_tol": 1e-7,
                 "ipopt.max_iter": 200, "ipopt.mu_strategy": "adaptive",
