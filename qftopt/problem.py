@@ -367,20 +367,27 @@ class DesignProblem:
         else:
             om = pool.omega
         lg, pg = self.structure.log_response(np.asarray(x, float), om)
+        _, mag, cos_p, sin_p = self._pool_trig()
         out = []
         with np.errstate(all="ignore"):
             for spec, m, wl, dl in zip(self.specs, pool.applies, pool.weight_log, pool.delta_db):
                 if design_only:
                     m = m & pool.is_design
                 M = np.full((pool.n_omega, pool.n_plants), np.nan)
+                # |1 + L|^2 from cos/sin of G and the cached ones of the plants (no trig per plant)
+                u = np.exp(lg[m])[:, None] * mag[m]
+                cg, sg = np.cos(pg[m])[:, None], np.sin(pg[m])[:, None]
+                c = cg * cos_p[m] - sg * sin_p[m]
+                sn = sg * cos_p[m] + cg * sin_p[m]
+                hl = -0.5 * DB * np.log((u + c) ** 2 + sn ** 2)
+                cl, cp, cgain = _NUMERATOR["L" if isinstance(spec, Tracking) else spec.numerator]
+                lp = pool.log_mag[m]
+                val = DB * (cl * (lg[m, None] + lp) + cp * lp + cgain * lg[m, None]) + hl
                 if isinstance(spec, Tracking):
-                    t = closed_loop_db(np, lg[m, None], pg[m, None], pool.log_mag[m], pool.phase[m], _NUMERATOR["L"])
-                    spread = t.max(axis=1) - t.min(axis=1) - dl[m]
+                    spread = val.max(axis=1) - val.min(axis=1) - dl[m]
                     M[m] = spread[:, None]
                 else:
-                    c = closed_loop_db(np, lg[m, None], pg[m, None], pool.log_mag[m], pool.phase[m],
-                                       _NUMERATOR[spec.numerator])
-                    M[m] = c - DB * wl[m, None]
+                    M[m] = val - DB * wl[m, None]
                 M[~np.isfinite(M) & ~np.isnan(M)] = np.inf
                 out.append(M)
         return out
@@ -420,11 +427,7 @@ class DesignProblem:
         x = np.asarray(x, dtype=float)
         lg, pg = self.structure.log_response(x, pool.omega)
         Jm, Jp = self.structure.log_response_jacobian(x, pool.omega)
-        cache = self.__dict__.get("_pool_trig")
-        if cache is None or cache[0] is not pool:
-            cache = (pool, np.exp(pool.log_mag), np.cos(pool.phase), np.sin(pool.phase))
-            self.__dict__["_pool_trig"] = cache
-        _, mag, cos_p, sin_p = cache
+        _, mag, cos_p, sin_p = self._pool_trig()
         log_mag = pool.log_mag
         if plants is not None:
             cols = np.asarray(plants, dtype=int)
@@ -495,6 +498,15 @@ class DesignProblem:
             else:
                 out.append(np.full(idx.size, float(backoff_db)))
         return np.concatenate(out) if out else np.zeros(0)
+
+    def _pool_trig(self) -> tuple:
+        """``(pool, |P|, cos arg P, sin arg P)`` of the pool plants, computed once."""
+        pool = self.pool
+        cache = self.__dict__.get("_pool_trig_cache")
+        if cache is None or cache[0] is not pool:
+            cache = (pool, np.exp(pool.log_mag), np.cos(pool.phase), np.sin(pool.phase))
+            self.__dict__["_pool_trig_cache"] = cache
+        return cache
 
     def worst_margin(self, x: Any) -> float:
         """Largest margin over the pool (dB); positive = some constraint violated."""
@@ -730,6 +742,19 @@ class DesignProblem:
         keep[np.asarray(plants, dtype=int)] = True
         return [StabilityGroup(g.plants[keep[g.plants]], g.num[keep[g.plants]], g.den[keep[g.plants]])
                 for g in self.groups if keep[g.plants].any()]
+
+    def closed_loop_stable(self, x: np.ndarray, plants: Any = None) -> np.ndarray:
+        """Whether each template closed loop with a rational model has its poles left of
+        ``-stability_margin`` (Routh test of the shifted characteristic polynomials, vectorized;
+        cheaper than :meth:`closed_loop_max_real`), shape (n_plants,); True for plants
+        without a model."""
+        numg, deng = self.structure.polynomial_coefficients(np.asarray(x, float))
+        out = np.ones(self.templates.n_plants, dtype=bool)
+        for g in self._groups_for(plants):
+            coef = np.array([np.broadcast_to(np.asarray(c, float), (len(g.plants),))
+                             for c in self.char_coefficients(g, list(numg), list(deng))]).T
+            out[g.plants] = _hurwitz_shifted(coef, float(self.stability_margin))
+        return out
 
     def closed_loop_poles_max_real(self, x: np.ndarray, plants: Any = None) -> float:
         """Largest closed-loop real part over the template plants with rational models."""

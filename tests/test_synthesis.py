@@ -391,3 +391,20 @@ def test_mapped_and_expanded_nlp_graphs_agree(objective):
     ra, rb = a.solve(x, elastic=False), b.solve(x, elastic=False)
     assert ra.iterations == rb.iterations > 0 and ra.ipopt_status == rb.ipopt_status
     np.testing.assert_allclose(ra.x, rb.x, rtol=1e-6, atol=1e-6)
+
+
+def test_routh_stability_flags_agree_with_eigenvalues():
+    """closed_loop_stable (shifted Routh test) against companion-matrix eigenvalues, on the
+    servo and Example 2 families over a gain sweep that crosses the stability boundary."""
+    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    for ts, specs, structure in (CATALOGUE[0].build(), (pr.templates, pr.specs, ControllerStructure(1, 2))):
+        prob = DesignProblem(ts, specs, structure)
+        x = structure.spread_start(0.05, 500.0, 0.3)
+        seen = set()
+        for k in np.linspace(-6.0, 16.0, 45):
+            x[0] = k
+            flags = prob.closed_loop_stable(x)
+            ref = prob.closed_loop_max_real(x) < -prob.stability_margin
+            np.testing.assert_array_equal(flags, ref)
+            seen.update(flags.tolist())
+        assert seen == {True, False}

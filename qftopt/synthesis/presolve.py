@@ -175,7 +175,7 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
             break  # the elastic optimum violates the subset already: infeasible from this start
         grow = False
         if problem.groups:
-            unstable = np.flatnonzero(problem.closed_loop_max_real(x) >= -problem.stability_margin)
+            unstable = np.flatnonzero(~problem.closed_loop_stable(x))
             new = np.setdiff1d(unstable, plants)
             if new.size:
                 plants, grow = np.union1d(plants, new), True
@@ -186,6 +186,6 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
         if not grow:
             break
     worst = problem.worst_margin(x)
-    stable = (not problem.groups) or problem.closed_loop_poles_max_real(x) < -problem.stability_margin
+    stable = (not problem.groups) or bool(problem.closed_loop_stable(x).all())
     slack = max(worst, 0.0)
     return PresolveOutcome(x, float(slack), float(worst), bool(stable), iters, time.perf_counter() - t0, msg)
