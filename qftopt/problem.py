@@ -40,7 +40,8 @@ from .specs import ClosedLoopBound, Spec, Tracking
 from .templates import TemplateSet
 from .verify import log_grid
 
-__all__ = ["ConstraintPool", "DesignProblem", "OBJECTIVES", "routh_first_column", "shift_scale_matrix"]
+__all__ = ["ConstraintPool", "DesignProblem", "OBJECTIVES", "routh_first_column", "shift_scale_matrix",
+           "tracking_backoff", "tracking_scale"]
 
 OBJECTIVES = ("hf_gain", "crossover", "noise")
 DB = 20.0 / math.log(10.0)
@@ -142,6 +143,20 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
 
 
 # ------------------------------------------------------------------ loop formulas
+def tracking_scale(delta_db: Any) -> Any:
+    """Scale of the tracking spread rows, ``1 / delta`` (``delta`` clipped to [1e-4, 1] dB): where
+    the allowed spread is a few thousandths of a dB the unscaled rows have gradients ~delta and
+    solvers cannot move them; scaled, every row's gradient is O(1)."""
+    return 1.0 / np.clip(delta_db, 1e-4, 1.0)
+
+
+def tracking_backoff(backoff_db: float, delta_db: Any) -> Any:
+    """Tightening of a tracking spread row (dB): ``min(backoff_db, delta / 10)`` (a fixed
+    backoff larger than ``delta`` would make a narrow band infeasible)."""
+    return np.minimum(backoff_db, 0.1 * np.asarray(delta_db, dtype=float))
+
+
+# ------------------------------------------------------------------ loop formulas
 def closed_loop_db(ops: Any, lg: Any, pg: Any, lp: Any, pp: Any, coef: tuple) -> Any:
     """``20 log10 |N / (1 + L)|`` from ``ln|G|, arg G, ln|P|, arg P`` (vectorized).
 
@@ -155,6 +170,19 @@ def closed_loop_db(ops: Any, lg: Any, pg: Any, lp: Any, pp: Any, coef: tuple) ->
     d = (u + c) * (u + c) + sn * sn   # |1 + L|^2, never negative by rounding
     ln_n = coef[0] * l + coef[1] * lp + coef[2] * lg
     return DB * (ln_n - 0.5 * ops.log(d))
+
+
+def _loop_terms(lg: np.ndarray, pg: np.ndarray, mag: np.ndarray, cos_p: np.ndarray,
+                sin_p: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(|L|, cos arg L, sin arg L, |1 + L|^2, -10 log10 |1 + L|^2)`` for ``G`` given per
+    frequency (``lg = ln|G|``, ``pg = arg G``, shape (n,)) and the plants by their cached
+    ``|P|, cos arg P, sin arg P`` (shape (n, n_p)): no trig per plant."""
+    u = np.exp(lg)[:, None] * mag
+    cg, sg = np.cos(pg)[:, None], np.sin(pg)[:, None]
+    c = cg * cos_p - sg * sin_p
+    sn = sg * cos_p + cg * sin_p
+    d = (u + c) ** 2 + sn ** 2
+    return u, c, sn, d, -0.5 * DB * np.log(d)
 
 
 # -------------------------------------------------------------------- stability
@@ -374,12 +402,7 @@ class DesignProblem:
                 if design_only:
                     m = m & pool.is_design
                 M = np.full((pool.n_omega, pool.n_plants), np.nan)
-                # |1 + L|^2 from cos/sin of G and the cached ones of the plants (no trig per plant)
-                u = np.exp(lg[m])[:, None] * mag[m]
-                cg, sg = np.cos(pg[m])[:, None], np.sin(pg[m])[:, None]
-                c = cg * cos_p[m] - sg * sin_p[m]
-                sn = sg * cos_p[m] + cg * sin_p[m]
-                hl = -0.5 * DB * np.log((u + c) ** 2 + sn ** 2)
+                hl = _loop_terms(lg[m], pg[m], mag[m], cos_p[m], sin_p[m])[-1]
                 cl, cp, cgain = _NUMERATOR["L" if isinstance(spec, Tracking) else spec.numerator]
                 lp = pool.log_mag[m]
                 val = DB * (cl * (lg[m, None] + lp) + cp * lp + cgain * lg[m, None]) + hl
@@ -437,14 +460,8 @@ class DesignProblem:
         pos = np.full(pool.n_omega, -1)
         pos[used] = np.arange(used.size)
         with np.errstate(all="ignore"):
-            # shared by every spec: cos/sin/exp of the loop from those of G and of the (fixed)
-            # plants (no trig per plant), |1 + L|^2 and its -10 log10
-            u = np.exp(lg[used])[:, None] * mag[used]
-            cosg, sing = np.cos(pg[used])[:, None], np.sin(pg[used])[:, None]
-            c = cosg * cos_p[used] - sing * sin_p[used]
-            sn = sing * cos_p[used] + cosg * sin_p[used]
-            d = (u + c) ** 2 + sn ** 2
-            hl = -0.5 * DB * np.log(d)
+            # shared by every spec
+            u, c, sn, d, hl = _loop_terms(lg[used], pg[used], mag[used], cos_p[used], sin_p[used])
 
             def d_dlg_dpg(r: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 """Derivatives of -10 log10 |1+L|^2 w.r.t. ln|G| and arg G at the points (r, k)."""
@@ -461,7 +478,7 @@ class DesignProblem:
                     t = DB * (lg[idx, None] + lp) + hl[r]
                     tt = np.where(np.isfinite(t), t, np.nan)
                     kmax, kmin = np.nanargmax(tt, axis=1), np.nanargmin(tt, axis=1)
-                    sc = 1.0 / np.clip(dl[idx], 1e-4, 1.0)
+                    sc = tracking_scale(dl[idx])
                     rows = np.arange(idx.size)
                     v = (t[rows, kmax] - t[rows, kmin] - dl[idx]) * sc
                     a1, b1 = d_dlg_dpg(r, kmax)
@@ -494,7 +511,7 @@ class DesignProblem:
             idx = np.flatnonzero(m)
             if isinstance(spec, Tracking):
                 d = dl[idx]
-                out.append(np.minimum(backoff_db, 0.1 * d) / np.clip(d, 1e-4, 1.0))
+                out.append(tracking_backoff(backoff_db, d) * tracking_scale(d))
             else:
                 out.append(np.full(idx.size, float(backoff_db)))
         return np.concatenate(out) if out else np.zeros(0)

@@ -490,6 +490,10 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
 
     band = problems[0].omega_band
 
+    def root_bounds(prob: DesignProblem) -> tuple[np.ndarray, np.ndarray]:
+        # the same parameter bounds as the IPOPT model (root magnitudes within root_range x band)
+        return prob.structure.bounds(band[0] * root_range[0], band[1] * root_range[1])
+
     def run_ipopt(prob: DesignProblem, starts: list, near: bool) -> None:
         """Cutting-plane IPOPT runs from ``starts``; the first active set holds the nominal and the worst
         plants at every start and, with ``near``, every point within 0.05 dB of active (pre-solved
@@ -530,7 +534,7 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
                 o = SolveOutcome(xw, prob.objective_value(xw), "optimal_inaccurate", "warm start", 0, 0.0)
                 outcomes.append((prob, o, prob.worst_margin(xw)))
                 pre_all.append((prob, o))
-            lo, hi = prob.structure.bounds(band[0] * root_range[0], band[1] * root_range[1])
+            lo, hi = root_bounds(prob)
             t0 = time.perf_counter()
             # stability rows for the plants nearest to instability at each start; the pre-solve
             # adds any plant whose closed loop it makes unstable
@@ -639,7 +643,7 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
                 # the candidate is near the refined problem's optimum: the pre-solve (same objective)
                 # restores feasibility on the refined pool; IPOPT only if it cannot
                 t0 = time.perf_counter()
-                lo, hi = prob.structure.bounds(band[0] * root_range[0], band[1] * root_range[1])
+                lo, hi = root_bounds(prob)
                 pre = presolve(prob, x, prob.nearly_unstable_plants(x), lo, hi, backoff_db=backoff)
                 timings["solve_s"] += time.perf_counter() - t0
                 n_solves += 1

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from ..problem import DB, _NUMERATOR, ActiveSet, DesignProblem, closed_loop_db, routh_first_column
+from ..problem import (DB, _NUMERATOR, ActiveSet, DesignProblem, closed_loop_db, routh_first_column,
+                       tracking_backoff, tracking_scale)
 from ..specs import Tracking
 
 __all__ = ["IpoptModel", "SolveOutcome", "map_status"]
@@ -163,16 +164,13 @@ class IpoptModel:
                 tmax = Sym.sym(f"tmax{len(extra)}", freqs.size)
                 tmin = Sym.sym(f"tmin{len(extra)}", freqs.size)
                 extra += [tmax, tmin]
-                # rows scaled by 1/delta: where the allowed spread is a few thousandths of a dB
-                # (low frequencies, |L| >> 1) the unscaled rows have gradients ~delta and IPOPT
-                # cannot move them; scaled, every row's gradient is O(1)
-                sc = 1.0 / np.clip(dl[freqs], 1e-4, 1.0)
+                sc = tracking_scale(dl[freqs])   # rows scaled by 1/delta (see tracking_scale)
                 sc_r = sc[inv]
                 g_parts += [(t - tmax[inv.tolist()]) * sc_r, (tmin[inv.tolist()] - t) * sc_r,
                             (tmax - tmin - slack) * sc]
                 n_r = fi.size
                 lbg += [-np.inf] * (2 * n_r) + [-np.inf] * freqs.size
-                ubg += [0.0] * (2 * n_r) + list((dl[freqs] - np.minimum(backoff_db, 0.1 * dl[freqs])) * sc)
+                ubg += [0.0] * (2 * n_r) + list((dl[freqs] - tracking_backoff(backoff_db, dl[freqs])) * sc)
                 self._aux_init.append(("track", fi, pi, freqs, inv))
             else:
                 c = cl_rows(lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], spec.numerator) \
