@@ -46,7 +46,7 @@ from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from .exceptions import InputError
+from ..exceptions import InputError
 
 __all__ = ["verify", "Verification", "SpecCheck", "NominalMargins", "closed_loop_poles", "pade_coefficients"]
 
@@ -400,7 +400,7 @@ class Verification:
         --------
         >>> ax = v.plot()  # doctest: +SKIP
         """
-        from . import plotting
+        from .. import plotting
 
         fn = getattr(plotting, "plot_verification", None)
         if fn is None:
@@ -1040,8 +1040,8 @@ def _family_from_plant(plant: Any, plants: Mapping[str, Any] | None, design_omeg
 
 
 def _family(obj: Any, plants: Mapping[str, Any] | None, design_omega: Any) -> _Family:
-    from .plant import UncertainPlant
-    from .templates import TemplateSet
+    from ..plant import UncertainPlant
+    from ..templates import TemplateSet
 
     dom = None
     if design_omega is not None:
@@ -1232,7 +1232,7 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     >>> max(c.design_margins_db.values()) < 0
     True
     """
-    from .specs import Tracking
+    from ..specs import Tracking
 
     specs = list(specs)
     tol_db = float(tol_db)
@@ -1519,7 +1519,7 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
 def _refine_peak(spec: Any, fam: _Family, g_eval: Callable, pf: Any, wb: np.ndarray, i: int,
                  best: tuple[float, float, int]) -> tuple[float, float, int]:
     """Zoom twice on the grid cell around the worst margin of a spec (within its band)."""
-    from .specs import Tracking
+    from ..specs import Tracking
 
     lo, hi = wb[max(i - 1, 0)], wb[min(i + 1, wb.size - 1)]
     for _ in range(2):

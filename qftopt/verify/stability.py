@@ -1,0 +1,723 @@
+"""Closed-loop stability of every plant of a family: realizations, eigenvalues, Padé, Nyquist.
+
+For every plant with a rational model, the plant and the controller are
+realized *separately* (scaled controller-canonical forms), connected in
+negative unity feedback, and the eigenvalues of the closed-loop state matrix
+decide.  Roots of the characteristic polynomial ``d_G d_P + n_G n_P`` are
+deliberately not used: at high order (or high gain) its coefficients lose the
+information the roots depend on.  Plants are grouped by state dimension and
+each group's closed-loop matrices are stacked into one ``(n_plants, m, m)``
+array for a single :func:`numpy.linalg.eigvals` call (LAPACK ``geev``, which
+also balances).  Eigenvalues of such matrices can still be ill-conditioned (a
+high-gain controller around a double integrator: condition numbers ~1e10), so
+each one is then polished by Newton's method on ``d_G d_P + n_G n_P`` with
+every block polynomial evaluated on its own (the product is never expanded),
+and carries an error bound; a pole counts as stable only if its real part is
+negative beyond that bound.  A pure delay is replaced by a diagonal Padé
+approximant (realized as its own block in series with the plant), and the
+result is cross-checked by an independent Nyquist count of the encirclements
+of ``-1``.  Frequency-domain margins alone never prove stability.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..exceptions import InputError
+from ._common import _index_list, _principal, _strip, _system_coefficients
+
+__all__ = ["closed_loop_poles", "pade_coefficients", "family_stability", "FamilyStability", "plant_rows"]
+
+_STAB_RTOL = 1e3 * np.finfo(float).eps  # |Re p| below this x max|p| is "on the axis"
+_AXIS_RTOL = 1e-8          # open-loop root on the jw axis (Nyquist indentation) if |Re| <= this x |root|
+_PADE_TOL_DEG = 1.0        # Padé order: phase error below this ...
+_PADE_FACTOR = 3.0         # ... up to this multiple of the highest gain-one frequency
+_PADE_MAX = 20
+
+
+def pade_coefficients(tau: float, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal Padé approximant of ``exp(-tau s)``: ``(num, den)``, highest power first.
+
+    ``den(x) = sum_k q_k x^k`` with ``q_k = (2n-k)! n! / ((2n)! k! (n-k)!)`` and
+    ``x = tau s``; ``num(x) = den(-x)``.  Normalized so that ``den(0) = 1``.
+
+    Parameters
+    ----------
+    tau : float
+        Delay in seconds (> 0).
+    order : int
+        Order ``n >= 1``.
+
+    Returns
+    -------
+    num, den : ndarray
+
+    Examples
+    --------
+    >>> num, den = pade_coefficients(1.0, 1)
+    >>> num.tolist(), den.tolist()
+    ([-0.5, 1.0], [0.5, 1.0])
+    """
+    n = int(order)
+    if n < 1:
+        raise InputError(f"Padé order must be >= 1, got {order!r}")
+    k = np.arange(n + 1)
+    q = np.array([math.factorial(2 * n - j) * math.factorial(n)
+                  / (math.factorial(2 * n) * math.factorial(j) * math.factorial(n - j)) for j in k])
+    q = q * float(tau) ** k
+    den = q[::-1].copy()
+    num = (q * (-1.0) ** k)[::-1].copy()
+    return num, den
+
+
+def _pade_phase_error_deg(order: int, x_max: float) -> float:
+    """Largest phase error (deg) of the order-n diagonal Padé of exp(-x s) for s = j y, y in [0, x_max]."""
+    y = np.linspace(0.0, x_max, 4000)
+    _, den = pade_coefficients(1.0, order)
+    ph = -2.0 * np.unwrap(np.angle(np.polyval(den, 1j * y)))
+    return float(np.degrees(np.max(np.abs(ph + y))))
+
+
+def _choose_pade_order(x_max: float) -> tuple[int, float]:
+    """Smallest order (>= 2) with phase error <= _PADE_TOL_DEG up to x_max = omega tau; (order, error)."""
+    x_max = max(float(x_max), 1.0)
+    err = np.inf
+    for n in range(2, _PADE_MAX + 1):
+        err = _pade_phase_error_deg(n, x_max)
+        if err <= _PADE_TOL_DEG:
+            return n, err
+    return _PADE_MAX, err
+
+
+# ------------------------------------------------------------------ realizations
+def _realize(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Scaled controller-canonical realizations of ``num[k]/den[k]`` (rows of equal degree).
+
+    ``den`` has shape (k, n+1) with nonzero leading column; ``num`` at most
+    n+1 columns (zero-padded on the left).  With ``sigma`` the largest
+    ``|a_{n-i}|^(1/i)`` (an estimate of the largest root magnitude), the
+    realization is that of the frequency-scaled system ``H(sigma s~)``: every
+    companion coefficient is at most 1 in magnitude, then ``A = sigma A~``,
+    ``B = sqrt(sigma) e1``, ``C = sqrt(sigma) c~``.
+
+    Returns
+    -------
+    A : (k, n, n), B : (k, n), C : (k, n), D : (k,)
+    """
+    den = np.asarray(den, dtype=float)
+    num = np.asarray(num, dtype=float)
+    k, n1 = den.shape
+    n = n1 - 1
+    if num.shape[1] < n1:
+        num = np.concatenate([np.zeros((k, n1 - num.shape[1])), num], axis=1)
+    lead = den[:, :1]
+    a = den[:, 1:] / lead
+    b = num / lead
+    D = b[:, 0].copy()
+    if n == 0:
+        return np.zeros((k, 0, 0)), np.zeros((k, 0)), np.zeros((k, 0)), D
+    c = b[:, 1:] - D[:, None] * a
+    i = np.arange(1, n + 1, dtype=float)
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        sig = np.max(np.abs(a) ** (1.0 / i)[None, :], axis=1)
+    sig = np.where(np.isfinite(sig) & (sig > 0), sig, 1.0)
+    pw = sig[:, None] ** i[None, :]
+    at = a / pw
+    ct = c / pw
+    A = np.zeros((k, n, n))
+    A[:, 0, :] = -at
+    if n > 1:
+        A[:, np.arange(1, n), np.arange(n - 1)] = 1.0
+    A *= sig[:, None, None]
+    r = np.sqrt(sig)
+    B = np.zeros((k, n))
+    B[:, 0] = r
+    C = ct * r[:, None]
+    return A, B, C, D
+
+
+def _series(first: tuple, second: tuple) -> tuple:
+    """Series connection ``u -> first -> second`` of stacked realizations."""
+    A1, B1, C1, D1 = first
+    A2, B2, C2, D2 = second
+    k, n1 = B1.shape
+    n2 = B2.shape[1]
+    A = np.zeros((k, n1 + n2, n1 + n2))
+    A[:, :n1, :n1] = A1
+    A[:, n1:, :n1] = B2[:, :, None] * C1[:, None, :]
+    A[:, n1:, n1:] = A2
+    B = np.concatenate([B1, B2 * D1[:, None]], axis=1)
+    C = np.concatenate([D2[:, None] * C1, C2], axis=1)
+    return A, B, C, D2 * D1
+
+
+def _feedback_matrices(plant: tuple, ctrl: tuple) -> np.ndarray:
+    """Closed-loop state matrices, shape (k, m, m), of plants (stacked) with one controller, ``u = -G y``.
+
+    With ``Delta = 1/(1 + D_p D_c)``::
+
+        A = [[A_p - Delta D_c B_p C_p,   Delta B_p C_c          ],
+             [-Delta B_c C_p,            A_c - Delta D_p B_c C_c]]
+    """
+    Ap, Bp, Cp, Dp = plant
+    Ac, Bc, Cc, Dc = ctrl  # single controller: Ac (nc, nc), Bc (nc,), Cc (nc,), Dc scalar
+    k, n_p = Bp.shape
+    nc = Bc.shape[0]
+    delta = 1.0 / (1.0 + Dp * Dc)
+    A = np.zeros((k, n_p + nc, n_p + nc))
+    A[:, :n_p, :n_p] = Ap - (delta * Dc)[:, None, None] * Bp[:, :, None] * Cp[:, None, :]
+    A[:, :n_p, n_p:] = delta[:, None, None] * Bp[:, :, None] * Cc[None, None, :]
+    A[:, n_p:, :n_p] = -delta[:, None, None] * Bc[None, :, None] * Cp[:, None, :]
+    A[:, n_p:, n_p:] = Ac[None, :, :] - (delta * Dp)[:, None, None] * Bc[None, :, None] * Cc[None, None, :]
+    return A
+
+
+def plant_rows(models: Any) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    return [(_strip(models.num[i]), _strip(models.den[i]), float(models.delay[i])) for i in range(len(models))]
+
+
+def closed_loop_poles(plant: Any, controller: Any, *, pade_order: int | None = None) -> list[np.ndarray]:
+    """Poles of the negative unity-feedback loops of one controller with several rational plants.
+
+    Each plant (and a Padé approximant of its delay, as a separate block in
+    series) and the controller are realized separately in scaled
+    controller-canonical form and connected; the poles are the eigenvalues of
+    the closed-loop state matrix, computed group-wise (plants of equal state
+    dimension stacked into one array), then Newton-polished on the
+    separately evaluated block polynomials.
+
+    Parameters
+    ----------
+    plant : control.TransferFunction, RationalModels or sequence of (num, den[, delay])
+        The plants.
+    controller : control.TransferFunction or float
+        The controller ``G`` (proper).
+    pade_order : int, optional
+        Padé order for plants with a delay (default 6).
+
+    Returns
+    -------
+    list of ndarray
+        The closed-loop poles of each plant.
+
+    Raises
+    ------
+    InputError
+        For an improper plant or controller, or an ill-posed loop
+        (``1 + G(inf) P(inf) = 0``).
+
+    Examples
+    --------
+    >>> import control
+    >>> p = closed_loop_poles(control.tf([1], [1, 0]), 2.0)[0]
+    >>> p.round(12).tolist()
+    [(-2+0j)]
+    """
+    import control
+
+    if isinstance(plant, control.TransferFunction):
+        num, den = _system_coefficients(plant, "plant")
+        rows = [(num, den, 0.0)]
+    elif hasattr(plant, "num") and hasattr(plant, "den") and hasattr(plant, "delay"):
+        rows = plant_rows(plant)
+    else:
+        rows = []
+        for r in plant:
+            num, den = _strip(r[0]), _strip(r[1])
+            rows.append((num, den, float(r[2]) if len(r) > 2 else 0.0))
+    for j, (num, den, _) in enumerate(rows):
+        if num.size > den.size:
+            raise InputError(f"plant {j} is improper: it cannot be realized")
+    nc, dc = _system_coefficients(controller, "controller")
+    order = 6 if pade_order is None else int(pade_order)
+    poles, _, ill = _eig_poles(rows, nc, dc, order)
+    if ill:
+        raise InputError(f"the loop with plant {ill[0]} is ill-posed: 1 + G(inf) P(inf) = 0")
+    return poles
+
+
+def _horner(coef: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row-wise polynomial values, derivatives and absolute-value bounds.
+
+    ``coef`` (k, d+1) highest power first (or (d+1,) shared by all rows),
+    ``s`` (k, m).  Returns ``p(s)``, ``p'(s)`` and ``sum |c_i| |s|^i``.
+    """
+    coef = np.asarray(coef, dtype=float)
+    if coef.ndim == 1:
+        coef = np.broadcast_to(coef, (s.shape[0], coef.size))
+    a = np.abs(s)
+    p = np.broadcast_to(coef[:, :1], s.shape).astype(complex)
+    pa = np.broadcast_to(np.abs(coef[:, :1]), s.shape).astype(float)
+    dp = np.zeros(s.shape, dtype=complex)
+    for c in coef[:, 1:].T:
+        dp = dp * s + p
+        p = p * s + c[:, None]
+        pa = pa * a + np.abs(c)[:, None]
+    return p, dp, pa
+
+
+def _polish(lam: np.ndarray, factors: list[tuple[np.ndarray, np.ndarray]], iters: int = 8
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Newton refinement of closed-loop poles on ``f = sum_t prod_u p_tu(s)`` (blocks evaluated separately).
+
+    ``factors`` lists the terms of the characteristic function, e.g.
+    ``[(d_G, d_P), (n_G, n_P)]``, each polynomial evaluated on its own (the
+    product polynomial is never formed).  A refined pole is kept only if the
+    iteration converged, lowered the residual and stayed within half the
+    distance to the nearest other eigenvalue (so no two poles can merge);
+    otherwise the eigenvalue is kept.  Returns the poles and a first-order
+    error bound ``(|f| + rounding error of f) / |f'|`` for each.
+    """
+    eps = np.finfo(float).eps
+    nterms = sum(sum(np.shape(c)[-1] for c in t) for t in factors)
+
+    def evaluate(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        f = np.zeros(s.shape, dtype=complex)
+        df = np.zeros(s.shape, dtype=complex)
+        fa = np.zeros(s.shape)
+        for term in factors:
+            vals = [_horner(c, s) for c in term]
+            prod = np.ones(s.shape, dtype=complex)
+            aprod = np.ones(s.shape)
+            for v, _, va in vals:
+                prod = prod * v
+                aprod = aprod * va
+            dprod = np.zeros(s.shape, dtype=complex)
+            for i, (_, dv, _) in enumerate(vals):
+                t = dv
+                for j, (v, _, _) in enumerate(vals):
+                    if j != i:
+                        t = t * v
+                dprod = dprod + t
+            f, df, fa = f + prod, df + dprod, fa + aprod
+        return f, df, 4.0 * nterms * eps * fa
+
+    with np.errstate(all="ignore"):
+        f0, df0, e0 = evaluate(lam)
+        x = lam.copy()
+        for _ in range(iters):
+            f, df, _ = evaluate(x)
+            step = f / df
+            good = np.isfinite(step)
+            x = np.where(good, x - np.where(good, step, 0), x)
+            if np.all(~good | (np.abs(step) <= 4 * eps * np.abs(x))):
+                break
+        f1, df1, e1 = evaluate(x)
+        m = lam.shape[1]
+        if m > 1:
+            dist = np.abs(lam[:, :, None] - lam[:, None, :])
+            dist[:, np.arange(m), np.arange(m)] = np.inf
+            sep = dist.min(axis=2)
+        else:
+            sep = np.full(lam.shape, np.inf)
+        ok = (np.isfinite(x) & np.isfinite(f1) & (np.abs(x - lam) <= 0.5 * sep)
+              & (np.abs(f1) <= np.abs(f0)) & (np.abs(df1) > 0))
+        out = np.where(ok, x, lam)
+        bound = np.where(ok, (np.abs(f1) + e1) / np.abs(df1), (np.abs(f0) + e0) / np.abs(df0))
+    bound = np.where(np.isfinite(bound), bound, np.inf)
+    return out, bound
+
+
+def _eig_poles(rows: list, nc: np.ndarray, dc: np.ndarray, pade_order: int
+               ) -> tuple[list[np.ndarray], list[np.ndarray], list[int]]:
+    """Closed-loop poles of every row (num, den, delay) with the controller (nc, dc).
+
+    Returns (poles, error bounds, ill-posed indices).  Plants of equal state
+    dimension are stacked and their closed-loop matrices go through one
+    ``eigvals`` call; the eigenvalues are then polished (:func:`_polish`).
+    """
+    ctrl = _realize(nc[None, :], dc[None, :])
+    ctrl1 = (ctrl[0][0], ctrl[1][0], ctrl[2][0], float(ctrl[3][0]))
+    n = len(rows)
+    poles: list[np.ndarray] = [np.empty(0, dtype=complex)] * n
+    bounds: list[np.ndarray] = [np.empty(0)] * n
+    ill: list[int] = []
+    groups: dict[tuple[int, int], list[int]] = {}
+    for j, (num, den, tau) in enumerate(rows):
+        groups.setdefault((den.size - 1, pade_order if tau > 0 else 0), []).append(j)
+    for (deg, nd), idx in groups.items():
+        num = np.stack([np.concatenate([np.zeros(deg + 1 - rows[j][0].size), rows[j][0]]) for j in idx])
+        den = np.stack([rows[j][1] for j in idx])
+        plant = _realize(num, den)
+        pn = pd = None
+        if nd:
+            pn, pd = (np.stack(x) for x in zip(*(pade_coefficients(rows[j][2], nd) for j in idx)))
+            plant = _series(_realize(pn, pd), plant)
+        loop_d = plant[3] * ctrl1[3]
+        bad = np.abs(1.0 + loop_d) <= 1e-12 * np.maximum(1.0, np.abs(loop_d))
+        ill.extend(j for j, b in zip(idx, bad) if b)
+        good = ~bad
+        if not np.any(good):
+            continue
+        gidx = [j for j, g in zip(idx, good) if g]
+        A = _feedback_matrices(tuple(x[good] for x in plant), ctrl1)
+        if A.shape[1] == 0:
+            continue
+        ev = np.linalg.eigvals(A).astype(complex)
+        if nd:
+            factors = [(dc, den[good], pd[good]), (nc, num[good], pn[good])]
+        else:
+            factors = [(dc, den[good]), (nc, num[good])]
+        ev, eb = _polish(ev, factors)
+        for r, j in enumerate(gidx):
+            poles[j] = ev[r]
+            bounds[j] = eb[r]
+    return poles, bounds, sorted(ill)
+
+
+# ------------------------------------------------------------------ Nyquist
+def _axis_roots(roots: np.ndarray) -> tuple[int, list[float], np.ndarray]:
+    """Split roots: (# strictly in the RHP, list of omega0 > 0 of roots on the +j axis, all nonzero magnitudes)."""
+    if roots.size == 0:
+        return 0, [], np.empty(0)
+    mag = np.abs(roots)
+    on_axis = np.abs(roots.real) <= _AXIS_RTOL * mag
+    rhp = int(np.sum((roots.real > 0) & ~on_axis))
+    w0 = sorted(float(r.imag) for r in roots[on_axis] if r.imag > 0)
+    return rhp, w0, mag[mag > 0]
+
+
+def _cluster(values: list[float], rtol: float = 1e-6) -> list[tuple[float, int]]:
+    out: list[list[float]] = []
+    for v in sorted(values):
+        if out and abs(v - out[-1][0]) <= rtol * max(abs(v), 1e-300):
+            out[-1][1] += 1
+        else:
+            out.append([v, 1])
+    return [(float(a), int(b)) for a, b in out]
+
+
+def _trailing_zeros(c: np.ndarray) -> tuple[int, np.ndarray]:
+    c = _strip(c)
+    if not np.any(c):
+        return 0, c
+    r = c.size - 1 - int(np.flatnonzero(c)[-1])
+    return r, c[:c.size - r] if r else c
+
+
+def _gain_one_frequency(eval_loop: Callable[[np.ndarray], np.ndarray], lo: float, hi: float) -> float:
+    """Highest frequency in [lo, hi] where |L| >= 1 on a log grid (0 if never)."""
+    w = np.logspace(np.log10(lo), np.log10(hi), 3000)
+    mag = np.abs(eval_loop(w))
+    hit = np.flatnonzero(mag >= 1.0)
+    return float(w[hit[-1]]) if hit.size else 0.0
+
+
+class _LoopData:
+    """Open-loop facts of one plant with the controller (for Nyquist and the Padé order)."""
+
+    def __init__(self, num_p: np.ndarray, den_p: np.ndarray, tau: float, nc: np.ndarray, dc: np.ndarray):
+        self.np_, self.dp, self.tau, self.nc, self.dc = num_p, den_p, tau, nc, dc
+        r_dp, dp0 = _trailing_zeros(den_p)
+        r_dc, dc0 = _trailing_zeros(dc)
+        r_np, np0 = _trailing_zeros(num_p)
+        r_nc, nc0 = _trailing_zeros(nc)
+        self.zero_loop = not (np.any(num_p) and np.any(nc))
+        rd = [np.roots(dp0) if dp0.size > 1 else np.empty(0), np.roots(dc0) if dc0.size > 1 else np.empty(0)]
+        rn = [np.roots(np0) if np0.size > 1 and np.any(np0) else np.empty(0),
+              np.roots(nc0) if nc0.size > 1 and np.any(nc0) else np.empty(0)]
+        droots = np.concatenate(rd)
+        nroots = np.concatenate(rn)
+        self.p_ol, w_d, mag_d = _axis_roots(droots)
+        _, w_n, mag_n = _axis_roots(nroots)
+        # self.p_ol: RHP open-loop poles, including any cancelled by zeros (they stay closed-loop poles)
+        nz0 = (r_np + r_nc) if not self.zero_loop else 0
+        self.r0 = max(r_dp + r_dc - nz0, 0)
+        self.zero_at_origin = nz0 > r_dp + r_dc  # L(0) = 0
+        self.hidden = min(r_dp + r_dc, nz0)  # modes at s = 0 cancelled between G and P
+        # the gain of the lowest-order term at s -> 0 (for the start of the contour)
+        if self.zero_loop:
+            self.k0 = 0.0
+        else:
+            self.k0 = float(np0[-1] * nc0[-1] / (dp0[-1] * dc0[-1]))
+        self.axis: list[tuple[float, int]] = []
+        dcl, ncl = _cluster(w_d), _cluster(w_n)
+        for w0, md in dcl:
+            mn = sum(m for w, m in ncl if abs(w - w0) <= 1e-6 * w0) if not self.zero_loop else 0
+            if md > mn:
+                self.axis.append((w0, md - mn))
+            self.hidden += min(md, mn)
+        self.scales = np.concatenate([mag_d, mag_n, [1.0 / tau] if tau > 0 else []])
+        self.light = [(abs(r.imag), abs(r.real) / abs(r)) for r in np.concatenate([droots, nroots])
+                      if r.imag > 0 and abs(r.real) < 0.1 * abs(r)]
+        # loop value at infinity (rational part)
+        dl = nc[0] / dc[0] if nc.size == dc.size else 0.0
+        dpp = num_p[0] / den_p[0] if num_p.size == den_p.size else 0.0
+        self.d_inf = float(dl * dpp)
+
+    def loop(self, w: np.ndarray, delay: bool = True) -> np.ndarray:
+        s = 1j * np.asarray(w, dtype=float)
+        with np.errstate(all="ignore"):
+            val = np.polyval(self.nc, s) / np.polyval(self.dc, s) * np.polyval(self.np_, s) / np.polyval(self.dp, s)
+            if delay and self.tau > 0:
+                val = val * np.exp(-s * self.tau)
+        return val
+
+    def frequency_range(self, w_lo: float, w_hi: float) -> tuple[float, float]:
+        sc = self.scales[np.isfinite(self.scales) & (self.scales > 0)]
+        lo = min([w_lo] + list(sc)) * 1e-3
+        hi = max([w_hi] + list(sc)) * 1e3
+        if self.r0 > 0 and self.k0 != 0:
+            lo = min(lo, (abs(self.k0) / 1e3) ** (1.0 / self.r0))
+        return lo, hi
+
+
+def _nyquist_rhp(ld: _LoopData, w_lo: float, w_hi: float) -> tuple[int | None, str]:
+    """Closed-loop poles in the closed RHP by the Nyquist criterion (None if inconclusive), and a note.
+
+    The upper half of the Nyquist contour (indented to the right of the
+    open-loop poles on the imaginary axis) is traversed with an adaptively
+    refined grid; the phase change of ``1 + L`` over it is ``pi (P - Z)`` by
+    the argument principle (conjugate symmetry gives the lower half).
+    """
+    if ld.zero_loop:  # the closed-loop poles are the open-loop ones
+        return ld.p_ol + ld.r0 + sum(r for _, r in ld.axis), "zero loop"
+    if ld.tau > 0 and ld.d_inf != 0:
+        return None, "neutral-type loop (biproper with a delay): Nyquist count not attempted"
+    lo, hi = ld.frequency_range(w_lo, w_hi)
+    base = np.logspace(np.log10(lo), np.log10(hi), int(np.ceil(200 * np.log10(hi / lo))) + 1)
+    extra = []
+    for w0, z in ld.light:
+        z = max(z, 1e-9)
+        extra.append(w0 * (1.0 + z * np.linspace(-30, 30, 121)))
+        extra.append(w0 * (1.0 + np.array([-1, 1])[:, None] * np.logspace(-9, -1, 33)[None, :]).ravel())
+    if ld.tau > 0:
+        wg = _gain_one_frequency(lambda w: 2.0 * ld.loop(w, delay=False), lo, hi)
+        if wg > 0:
+            npts = min(int(np.ceil(1.5 * wg * ld.tau / 0.1)) + 2, 400_000)
+            extra.append(np.linspace(lo, 1.5 * wg, npts))
+    w = np.concatenate([base] + extra) if extra else base
+    w = np.unique(w[(w > 0) & (w >= lo) & (w <= hi)])
+    for w0, _ in ld.axis:  # never evaluate on an axis pole
+        w = w[np.abs(w - w0) > 1e-12 * w0]
+    f = 1.0 + ld.loop(w)
+    for _ in range(10):
+        ok = np.isfinite(f)
+        if not np.all(ok):
+            w, f = w[ok], f[ok]
+        d = np.angle(f[1:] / f[:-1])
+        big = np.abs(d) > np.pi / 4
+        for w0, _ in ld.axis:
+            k = np.searchsorted(w, w0)
+            if 0 < k < w.size:
+                big[k - 1] = False
+        if not np.any(big) or w.size > 2_000_000:
+            break
+        i = np.flatnonzero(big)
+        t = np.linspace(0, 1, 9)[1:-1]
+        new = (w[i, None] * (w[i + 1, None] / w[i, None]) ** t[None, :]).ravel()
+        w2 = np.concatenate([w, new])
+        order = np.argsort(w2)
+        w = w2[order]
+        f = np.concatenate([f, 1.0 + ld.loop(new)])[order]
+    d = np.angle(f[1:] / f[:-1])
+    if np.any(np.abs(d) > np.pi / 2):
+        worst = np.abs(d)
+        for w0, _ in ld.axis:
+            k = np.searchsorted(w, w0)
+            if 0 < k < w.size:
+                worst[k - 1] = 0
+        if np.any(worst > np.pi / 2):
+            return None, "phase of 1+L not resolved (closed-loop pole on or very near the imaginary axis?)"
+    for w0, r in ld.axis:
+        k = np.searchsorted(w, w0)
+        if 0 < k < w.size:
+            d[k - 1] = _principal(d[k - 1] + r * np.pi) - r * np.pi
+    total = float(np.sum(d))
+    if ld.r0 == 0:
+        f0 = 1.0 + (0.0 if ld.zero_at_origin else ld.k0)  # L(0) from the reduced polynomials
+        if abs(f0) <= 1e-12:
+            return None, "1 + L(0) = 0: closed-loop pole at s = 0"
+        theta0 = 0.0 if f0 > 0 else np.pi
+        total += float(_principal(np.angle(f[0]) - theta0))
+    else:
+        theta0 = 0.0 if ld.k0 > 0 else np.pi
+        target = theta0 - ld.r0 * np.pi / 2
+        total += -ld.r0 * np.pi / 2 + float(_principal(np.angle(f[0]) - target))
+    f_inf = 1.0 + ld.d_inf
+    if f_inf == 0:
+        return None, "1 + L(inf) = 0"
+    total += float(_principal(np.angle(f_inf / f[-1])))
+    wind = total / np.pi
+    n_int = int(round(wind))
+    if abs(wind - n_int) > 0.05:
+        return None, f"non-integer winding {wind:.3f}"
+    z = ld.p_ol - n_int + ld.hidden
+    if z < 0:
+        return None, f"inconsistent count (Z = {z})"
+    return z, f"{w.size} frequencies"
+
+
+
+
+# ------------------------------------------------------------------ family verdicts
+@dataclass(frozen=True, eq=False)
+class FamilyStability:
+    """Closed-loop stability of every plant of a family with one controller.
+
+    Attributes
+    ----------
+    status : tuple of (bool or None)
+        Per plant: ``True`` proven stable, ``False`` unstable (or ill-posed),
+        ``None`` undecided (no usable model, Padé/Nyquist disagreement, ...).
+    max_real_pole : ndarray, shape (n_plants,)
+        Largest real part of each plant's closed-loop poles (``nan`` without a model).
+    poles : tuple of ndarray
+        The closed-loop poles of every plant (empty without a model).
+    ill_posed, improper, delay_plants, disagreements : tuple of int
+    pade_order : int or None
+        Padé order used for the delays (None: no delay).
+    nyquist_rhp : ndarray, shape (n_plants,)
+        Closed right-half-plane poles by the Nyquist count (``nan`` where not run).
+    notes : tuple of str
+    """
+
+    status: tuple
+    max_real_pole: np.ndarray
+    poles: tuple
+    ill_posed: tuple = ()
+    improper: tuple = ()
+    delay_plants: tuple = ()
+    disagreements: tuple = ()
+    pade_order: int | None = None
+    nyquist_rhp: np.ndarray = field(default_factory=lambda: np.empty(0))
+    notes: tuple = ()
+
+    @property
+    def unstable(self) -> tuple[int, ...]:
+        """Plants whose closed loop is unstable (or ill-posed)."""
+        return tuple(j for j, s in enumerate(self.status) if s is False)
+
+    @property
+    def unproven(self) -> tuple[int, ...]:
+        """Plants whose stability could not be decided."""
+        return tuple(j for j, s in enumerate(self.status) if s is None)
+
+
+def _delay_pade_order(loopdata: dict, delay_plants: Sequence[int], pade_order: int | None, w_lo: float,
+                      w_hi: float, notes: list) -> int | None:
+    """The Padé order for the delays: given, or the smallest with <= 1 deg phase error up to
+    three times the highest gain-one frequency of the delayed loops."""
+    if not delay_plants:
+        return None
+    if pade_order is not None:
+        if int(pade_order) < 1:
+            raise InputError(f"pade_order must be >= 1, got {pade_order!r}")
+        return int(pade_order)
+    x_max = 0.0
+    for j in delay_plants:
+        ld = loopdata[j]
+        lo, hi = ld.frequency_range(w_lo, w_hi)
+        wg = _gain_one_frequency(lambda w: ld.loop(w, delay=False), lo, hi)
+        x_max = max(x_max, _PADE_FACTOR * wg * ld.tau)
+    order, err = _choose_pade_order(x_max)
+    if err > _PADE_TOL_DEG:
+        notes.append(f"Padé order {order} has a {err:.2g} deg phase error up to omega*tau = "
+                     f"{x_max:.3g}: the Padé stability verdict is approximate")
+    return order
+
+
+def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.ndarray], *, w_lo: float = 1.0,
+                     w_hi: float = 1.0, pade_order: int | None = None, nyquist: bool | None = None
+                     ) -> FamilyStability:
+    """Closed-loop stability of plants ``rows = [(num, den, delay), ...]`` with one controller.
+
+    Parameters
+    ----------
+    rows : sequence of (num, den, delay)
+        Plant models, coefficients highest power first.
+    controller : (num, den)
+        Controller coefficients (proper).
+    w_lo, w_hi : float
+        Reference band (rad/s) for the Nyquist contour and the Padé order.
+    pade_order : int, optional
+        Padé order of the delays (default: chosen from the loop bandwidth).
+    nyquist : bool, optional
+        Nyquist count for every plant (True), none (False), or the delayed
+        plants only (None).
+
+    Returns
+    -------
+    FamilyStability
+
+    Examples
+    --------
+    >>> fs = family_stability([(np.array([1.0]), np.array([1.0, -1.0]), 0.0)], (np.array([2.0]), np.array([1.0])))
+    >>> fs.status, float(fs.max_real_pole[0])
+    ((True,), -1.0)
+    """
+    nc, dc = controller
+    n = len(rows)
+    max_re = np.full(n, np.nan)
+    cl_poles: list[np.ndarray] = [np.empty(0, dtype=complex)] * n
+    status: list[bool | None] = [None] * n
+    notes: list[str] = []
+    ill_posed: list[int] = []
+    improper = [j for j, r in enumerate(rows) if r[0].size > r[1].size]
+    delay_plants = [j for j, r in enumerate(rows) if r[2] > 0]
+    nyq = np.full(n, np.nan)
+    disagree: list[int] = []
+    if improper:
+        notes.append(f"plants {_index_list(improper)} are improper and cannot be realized: stability not decided")
+    ok_rows = [j for j in range(n) if j not in set(improper)]
+    check_nyq = [j for j in ok_rows if (nyquist is None and rows[j][2] > 0) or nyquist is True]
+    loopdata = {j: _LoopData(rows[j][0], rows[j][1], rows[j][2], nc, dc) for j in set(check_nyq) | set(delay_plants)}
+    used_pade = _delay_pade_order(loopdata, delay_plants, pade_order, w_lo, w_hi, notes)
+    poles, pbounds, ill = _eig_poles([rows[j] for j in ok_rows], nc, dc, used_pade or 2)
+    ill_set = {ok_rows[i] for i in ill}
+    dc_inf = nc[0] / dc[0] if nc.size == dc.size else 0.0
+    for i, j in enumerate(ok_rows):
+        if j in ill_set:
+            ill_posed.append(j)
+            status[j] = False
+            continue
+        p = poles[i]
+        cl_poles[j] = p
+        max_re[j] = float(np.max(p.real)) if p.size else -np.inf
+        # a pole counts as stable only if its real part is negative beyond its error bound
+        slack = pbounds[i] + _STAB_RTOL * (np.max(np.abs(p)) if p.size else 0.0)
+        stab = bool(np.all(p.real < -slack))
+        if rows[j][2] > 0:
+            dp_inf = rows[j][0][0] / rows[j][1][0] if rows[j][0].size == rows[j][1].size else 0.0
+            if abs(dc_inf * dp_inf) >= 1.0:
+                ill_posed.append(j)
+                status[j] = False
+                continue
+        status[j] = stab
+    for j in check_nyq:
+        if status[j] is False and j in ill_posed:
+            continue
+        z, why = _nyquist_rhp(loopdata[j], w_lo, w_hi)
+        if z is None:
+            if rows[j][2] > 0:
+                status[j] = None
+                notes.append(f"plant {j}: Nyquist check inconclusive ({why})")
+            continue
+        nyq[j] = z
+        if (z == 0) != bool(status[j]):
+            disagree.append(j)
+            if rows[j][2] > 0:
+                status[j] = None
+    if disagree:
+        notes.append(f"eigenvalue and Nyquist verdicts disagree for plants {_index_list(disagree)}")
+    if used_pade is not None:
+        notes.append(f"delays of {len(delay_plants)} plants replaced by order-{used_pade} Padé approximants "
+                     "for the eigenvalues" + ("" if nyquist is False else ", cross-checked by a Nyquist count"))
+    return FamilyStability(tuple(status), max_re, tuple(cl_poles), tuple(sorted(set(ill_posed))), tuple(improper),
+                           tuple(delay_plants), tuple(disagree), used_pade, nyq, tuple(notes))
+
+
+def prefilter_stable(num: np.ndarray, den: np.ndarray) -> bool:
+    """Whether a prefilter ``num/den`` is asymptotically stable (eigenvalues of its realization).
+
+    Examples
+    --------
+    >>> prefilter_stable(np.array([1.0]), np.array([1.0, 1.0])), prefilter_stable(np.array([1.0]), np.array([1.0, -1.0]))
+    (True, False)
+    """
+    A, _, _, _ = _realize(np.asarray(num, float)[None, :], np.asarray(den, float)[None, :])
+    ev = np.linalg.eigvals(A[0]) if A.shape[1] else np.empty(0)
+    return bool(ev.size == 0 or np.max(ev.real) < -_STAB_RTOL * max(np.max(np.abs(ev)), 1e-300))
