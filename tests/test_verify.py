@@ -139,13 +139,28 @@ def test_resonance_between_design_frequencies_is_caught():
     assert "robust_stability is violated" in v.message and "2.99" in v.message
 
 
-def test_default_grid_spans_a_decade_beyond_the_design_frequencies():
+def test_default_grid_follows_the_scales_of_the_loop():
+    # scales: the design band [0.5, 30], the plant pole 1, the closed-loop pole 2: dense (200 a decade) from a
+    # decade below to a decade above them, sparse out to four decades beyond
     plant = qft.UncertainPlant.from_expression("1/(s+1)", {})
     v = verify(plant, [qft.Sensitivity(2.0)], 1.0, design_omega=[0.5, 2.0, 30.0])
-    assert v.omega.size >= 1000
-    assert v.omega[0] == pytest.approx(0.05) and v.omega[-1] == pytest.approx(300.0)
+    assert v.omega[0] == pytest.approx(0.5e-4) and v.omega[-1] == pytest.approx(30.0e4)
+    dense = v.omega[(v.omega >= 0.05) & (v.omega <= 300.0)]
+    assert np.max(np.diff(np.log10(dense))) <= 1 / 200 + 1e-9
+    sparse = v.omega[v.omega > 300.0]
+    assert np.max(np.diff(np.log10(sparse))) <= 1 / 20 + 1e-9
     assert np.all(np.isin([0.5, 2.0, 30.0], v.omega))
     assert np.all(np.diff(v.omega) > 0)
+    assert v.coverage.limits == "exact" and v.specs[0].limits_db == {"0": pytest.approx(-12.0412, abs=1e-3),  # |S(0)| = 1/2 of 2
+                                                                     "inf": pytest.approx(-6.0206, abs=1e-3)}
+
+
+def test_grid_reaches_a_crossover_far_above_the_design_band():
+    # L = 1e6 / (s (s + 1)): crossover near 1e3 rad/s, three decades above the design band
+    plant = qft.UncertainPlant.from_expression("1/(s*(s+1))", {})
+    v = verify(plant, [qft.RobustStability(1.2)], 1e6, design_omega=[0.1, 1.0])
+    assert v.omega[-1] > 1e5 and not v.feasible
+    assert v.specs[0].at_omega == pytest.approx(1e3, rel=0.05)
 
 
 def test_explicit_grid_is_used_as_given():

@@ -259,66 +259,239 @@ def _horner(coef: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return p, dp, pa
 
 
-def _polish(lam: np.ndarray, factors: list[tuple[np.ndarray, np.ndarray]], iters: int = 8
+# ------------------------------------------------------------------ polishing and error bounds
+# Why the eigenvalues alone are not enough: the closed-loop state matrix of a
+# high-gain controller around a lightly damped or integrating plant has
+# eigenvalues spread over many decades whose condition numbers reach 1e9..1e11
+# even after LAPACK's balancing (measured: a pole pair at 2e-3 rad/s next to
+# poles at 6e3 rad/s came out as two *real* eigenvalues +-6.7e-3; neither a
+# different frequency scale of the plant and controller blocks nor a diagonal
+# scaling between them changed that by more than a factor 2).  The poles are
+# well determined by the block polynomials, though, so the eigenvalues are
+# only starting points: all of them are refined together by the Aberth-Ehrlich
+# iteration (Newton's method with implicit deflation of the other roots) on
+# the separately evaluated blocks, and every pole gets a rigorous inclusion.
+_ABERTH_MAXIT = 80
+_CLUSTER_TURN = 0.4   # rad: the starting points of a cluster are turned by this about its centre
+_EPS = float(np.finfo(float).eps)
+
+
+@dataclass(frozen=True)
+class _CharPoly:
+    """``f(s) = sum_t prod_b p_tb(s)`` for a stack of k plants, in the scaled variable ``x = s / scale``.
+
+    ``terms[t][b]`` (shape (k, d+1), highest power first) holds the
+    coefficients ``c_i scale^-i`` of block ``p_tb`` (i.e. ``p(scale x) /
+    scale^d``), the first block of a term of degree ``N_t`` also multiplied by
+    ``scale^(N_t - N)``; so the blocks evaluate ``f(scale x) / scale^N``, a
+    polynomial of degree ``N`` with leading coefficient ``lead`` (k,).  With
+    ``scale`` a power of two this scaling is exact.
+    """
+
+    terms: tuple
+    lead: np.ndarray
+    degree: int
+    ncoef: int
+
+    @classmethod
+    def build(cls, factors: Sequence[Sequence[np.ndarray]], scale: np.ndarray) -> "_CharPoly":
+        k = scale.size
+        degs = [sum(np.shape(c)[-1] - 1 for c in term) for term in factors]
+        n = max(degs)
+        terms, lead = [], np.zeros(k)
+        for term, nt in zip(factors, degs):
+            blocks = [np.broadcast_to(np.asarray(c, float), (k, np.shape(c)[-1])) for c in term]
+            blocks = [c * scale[:, None] ** -np.arange(c.shape[1], dtype=float) for c in blocks]
+            blocks[0] = blocks[0] * (scale ** float(nt - n))[:, None]
+            terms.append(tuple(blocks))
+            if nt == n:
+                lead = lead + np.prod([c[:, 0] for c in blocks], axis=0)
+        return cls(tuple(terms), lead, n, sum(np.shape(c)[-1] for t in factors for c in t))
+
+    def rows(self, idx: np.ndarray) -> "_CharPoly":
+        """The same polynomials for the plants ``idx`` only."""
+        return _CharPoly(tuple(tuple(c[idx] for c in t) for t in self.terms), self.lead[idx], self.degree,
+                         self.ncoef)
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``f(x)``, ``f'(x)`` and a bound on the rounding error of the computed ``f``, each (k, m).
+
+        The bound ``4 ncoef eps sum_t prod_b sum_i |c_tbi| |x|^i`` covers Horner's
+        rule in complex arithmetic (at most ~3.3 eps per step and coefficient),
+        the products of the blocks and the sum of the terms, to first order.
+        """
+        f = np.zeros(x.shape, dtype=complex)
+        df = np.zeros(x.shape, dtype=complex)
+        fa = np.zeros(x.shape)
+        for term in self.terms:
+            vals = [_horner(c, x) for c in term]
+            prod = np.prod([v for v, _, _ in vals], axis=0)
+            dprod = sum(np.prod([dv if i == j else v for j, (v, _, _) in enumerate(vals)], axis=0)
+                        for i, (_, dv, _) in enumerate(vals))
+            f, df = f + prod, df + dprod
+            fa = fa + np.prod([va for _, _, va in vals], axis=0)
+        return f, df, 4.0 * self.ncoef * _EPS * fa
+
+
+def _off_diagonal(x: np.ndarray, fill: float) -> np.ndarray:
+    """``x_i - x_j`` for every plant, shape (k, m, m), with ``fill`` on the diagonal."""
+    d = x[:, :, None] - x[:, None, :]
+    m = x.shape[1]
+    d[:, np.arange(m), np.arange(m)] = fill
+    return d
+
+
+def _separate(x: np.ndarray) -> np.ndarray:
+    """Move points that (numerically) coincide with an earlier one apart by ~1.5e-8 relative."""
+    m = x.shape[1]
+    near = np.abs(_off_diagonal(x, np.inf)) <= 4 * _EPS * np.maximum(np.abs(x)[:, :, None], np.abs(x)[:, None, :])
+    dup = np.any(np.triu(near, 1), axis=1)
+    nudge = 2.0 ** -26 * np.maximum(np.abs(x), 2.0 ** -26) * np.exp(1j * (0.5 + 2.4 * np.arange(m)))
+    return np.where(dup, x + nudge, x)
+
+
+def _inclusion_radii(cp: _CharPoly, x: np.ndarray) -> np.ndarray:
+    """Radii ``m |W_i|`` of discs about distinct points ``x_i`` (k, m = degree) that enclose the roots.
+
+    Weierstrass corrections ``W_i = f(x_i) / (lead prod_{j != i} (x_i - x_j))``
+    (Lagrange interpolation at the ``x_i``) give ``f(s) = lead prod_j (s - x_j)
+    (1 + sum_i W_i / (s - x_i))``, so the roots of ``f`` are the eigenvalues of
+    ``diag(x) - W 1^T`` and Gerschgorin's theorem puts them in the discs
+    ``|s - x_i| <= m |W_i|``, a connected union of ``q`` discs apart from the
+    others holding exactly ``q`` roots (Braess & Hadeler 1973, Carstensen 1991).
+    ``|f(x_i)|`` is replaced by ``|computed f| + rounding bound``, so the
+    discs only grow and the statement stays true.  Non-finite radii become inf.
+    """
+    f, _, e = cp.evaluate(x)
+    logd = np.sum(np.log(np.abs(_off_diagonal(x, 1.0))), axis=2)
+    w = np.exp(np.log(np.abs(f) + e) - np.log(np.abs(cp.lead))[:, None] - logd)
+    r = cp.degree * w * (1.0 + 4.0 * (cp.degree + 4) * _EPS)
+    return np.where(np.isfinite(r) & np.isfinite(x), r, np.inf)
+
+
+def _clusters(x: np.ndarray, r: np.ndarray, y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Connected components of the discs ``(x_i, r_i)`` and the error bound of every reported pole ``y_i``.
+
+    Returns ``conn`` (k, m, m), ``conn[:, i, j]`` if discs i and j lie in one
+    component, and ``bound`` (k, m): the largest ``|y_i - x_j| + r_j`` over
+    the component of disc i (``y = x`` by default).  The ``q`` discs of a
+    component hold ``q`` roots of ``f``, each within ``bound_i`` of every
+    ``y_i`` of the component, so the bound also holds at (nearly) multiple
+    roots, where a first-order Newton bound ``|f| / |f'|`` is meaningless.
+    """
+    y = x if y is None else y
+    m = x.shape[1]
+    conn = (np.abs(_off_diagonal(x, 0.0)) <= r[:, :, None] + r[:, None, :]) | np.eye(m, dtype=bool)
+    for _ in range(max(m, 1).bit_length() + 1):  # transitive closure by repeated squaring
+        new = conn @ conn
+        if np.array_equal(new, conn):
+            break
+        conn = new
+    reach = np.abs(y[:, :, None] - x[:, None, :]) + r[:, None, :]
+    bound = np.max(np.where(conn, reach, 0.0), axis=2)
+    return conn, np.where(np.isfinite(bound), bound, np.inf)
+
+
+def _centres(x: np.ndarray, conn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Size and centre of the cluster (component) of every point, each (k, m)."""
+    size = conn.sum(axis=2)
+    return size, np.sum(np.where(conn, x[:, None, :], 0.0), axis=2) / size
+
+
+def _spread_clusters(cp: _CharPoly, x: np.ndarray, conn: np.ndarray) -> np.ndarray:
+    """Each cluster of ``q >= 2`` points replaced by a regular q-gon about its centre ``c``.
+
+    Its radius ``rho = ((|f(c)| + e(c)) / (|lead| prod_{j outside} |c - x_j|))^(1/q)``
+    is where ``|f|`` rises above the evaluation error near a q-fold root
+    (``prod_outside`` estimates ``|f^(q)(c)| / q!``).  Points closer together
+    than that (eigenvalues of a multiple pole are often far more accurate
+    than the polynomial can certify) give huge Weierstrass corrections; on the
+    q-gon they give discs of radius ~ ``m rho``, i.e. the classical
+    ``(q! (|f| + e) / |f^(q)|)^(1/q)`` accuracy of a q-fold root.
+    """
+    size, centre = _centres(x, conn)
+    f, _, e = cp.evaluate(centre)
+    far = np.where(conn, 0.0, np.log(np.abs(centre[:, :, None] - x[:, None, :])))
+    rho = np.exp((np.log(np.abs(f) + e) - np.log(np.abs(cp.lead))[:, None] - np.sum(far, axis=2)) / size)
+    rank = np.sum(np.tril(conn, -1), axis=2)
+    pts = centre + rho * np.exp(1j * (2 * np.pi * rank / size + 0.3))
+    return np.where((size > 1) & np.isfinite(pts), pts, x)
+
+
+def _turn_clusters(x: np.ndarray, conn: np.ndarray) -> np.ndarray:
+    """Starting points: each cluster (component of >= 2 discs) turned by ``_CLUSTER_TURN`` about its centre.
+
+    Turning breaks the conjugate symmetry of real starting points (the
+    iteration on a real polynomial would otherwise never leave the real axis,
+    so two real eigenvalues could not become the complex pair they
+    approximate) without changing the spread of the cluster.
+    """
+    size, centre = _centres(x, conn)
+    return np.where(size > 1, centre + (x - centre) * np.exp(1j * _CLUSTER_TURN), x)
+
+
+def _aberth(cp: _CharPoly, x: np.ndarray, maxit: int) -> np.ndarray:
+    """Simultaneous Aberth-Ehrlich iteration ``x_i -= f / (f' - f sum_{j != i} 1 / (x_i - x_j))``.
+
+    A root stops once its step is at the rounding level or its residual is
+    below the evaluation error; only plants with a moving root are evaluated.
+    """
+    x = x.copy()
+    active = np.isfinite(x)
+    for _ in range(maxit):
+        rows = np.flatnonzero(np.any(active, axis=1))
+        if rows.size == 0:
+            break
+        z = x[rows]
+        f, df, e = cp.rows(rows).evaluate(z)
+        step = f / (df - f * np.sum(1.0 / _off_diagonal(z, np.inf), axis=2))
+        go = active[rows] & np.isfinite(step) & (np.abs(f) > e)
+        z = np.where(go, z - np.where(go, step, 0.0), z)
+        x[rows] = z
+        active[rows] = go & (np.abs(step) > 2 * _EPS * np.abs(z))
+    return x
+
+
+def _score(y: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """Per plant, the largest relative error bound (to choose between candidate pole sets)."""
+    return np.max(bound / np.maximum(np.abs(y), 2.0 ** -40), axis=1)
+
+
+def _polish(lam: np.ndarray, factors: list[tuple[np.ndarray, ...]], iters: int = _ABERTH_MAXIT
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Newton refinement of closed-loop poles on ``f = sum_t prod_u p_tu(s)`` (blocks evaluated separately).
+    """Refine the eigenvalues ``lam`` (k, m) to the roots of ``f = sum_t prod_b p_tb`` and bound their errors.
 
     ``factors`` lists the terms of the characteristic function, e.g.
-    ``[(d_G, d_P), (n_G, n_P)]``, each polynomial evaluated on its own (the
-    product polynomial is never formed).  A refined pole is kept only if the
-    iteration converged, lowered the residual and stayed within half the
-    distance to the nearest other eigenvalue (so no two poles can merge);
-    otherwise the eigenvalue is kept.  Returns the poles and a first-order
-    error bound ``(|f| + rounding error of f) / |f'|`` for each.
+    ``[(d_G, d_P), (n_G, n_P)]``; each block polynomial is evaluated on its
+    own (the product is never expanded).  In a power-of-two frequency scale
+    per plant: coincident eigenvalues are moved apart, clusters turned
+    (:func:`_turn_clusters`) and all poles refined together (:func:`_aberth`);
+    per plant the refined set is kept if its error bounds
+    (:func:`_inclusion_radii`, :func:`_clusters`) are no worse than those of
+    the eigenvalues.  The bounds of clusters are then also taken from discs
+    about spread points (:func:`_spread_clusters`) where that is tighter,
+    the reported poles staying the more accurate ones.  A pole whose
+    imaginary part is below its bound is reported real (bound grown by
+    ``|Im|``).  Returns the poles and their error bounds (``inf``: none).
     """
-    eps = np.finfo(float).eps
-    nterms = sum(sum(np.shape(c)[-1] for c in t) for t in factors)
-
-    def evaluate(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        f = np.zeros(s.shape, dtype=complex)
-        df = np.zeros(s.shape, dtype=complex)
-        fa = np.zeros(s.shape)
-        for term in factors:
-            vals = [_horner(c, s) for c in term]
-            prod = np.ones(s.shape, dtype=complex)
-            aprod = np.ones(s.shape)
-            for v, _, va in vals:
-                prod = prod * v
-                aprod = aprod * va
-            dprod = np.zeros(s.shape, dtype=complex)
-            for i, (_, dv, _) in enumerate(vals):
-                t = dv
-                for j, (v, _, _) in enumerate(vals):
-                    if j != i:
-                        t = t * v
-                dprod = dprod + t
-            f, df, fa = f + prod, df + dprod, fa + aprod
-        return f, df, 4.0 * nterms * eps * fa
-
     with np.errstate(all="ignore"):
-        f0, df0, e0 = evaluate(lam)
-        x = lam.copy()
-        for _ in range(iters):
-            f, df, _ = evaluate(x)
-            step = f / df
-            good = np.isfinite(step)
-            x = np.where(good, x - np.where(good, step, 0), x)
-            if np.all(~good | (np.abs(step) <= 4 * eps * np.abs(x))):
-                break
-        f1, df1, e1 = evaluate(x)
-        m = lam.shape[1]
-        if m > 1:
-            dist = np.abs(lam[:, :, None] - lam[:, None, :])
-            dist[:, np.arange(m), np.arange(m)] = np.inf
-            sep = dist.min(axis=2)
-        else:
-            sep = np.full(lam.shape, np.inf)
-        ok = (np.isfinite(x) & np.isfinite(f1) & (np.abs(x - lam) <= 0.5 * sep)
-              & (np.abs(f1) <= np.abs(f0)) & (np.abs(df1) > 0))
-        out = np.where(ok, x, lam)
-        bound = np.where(ok, (np.abs(f1) + e1) / np.abs(df1), (np.abs(f0) + e0) / np.abs(df0))
-    bound = np.where(np.isfinite(bound), bound, np.inf)
-    return out, bound
+        mx = np.max(np.abs(lam), axis=1)
+        scale = np.where(np.isfinite(mx) & (mx > 0), 2.0 ** np.round(np.log2(mx)), 1.0)
+        cp = _CharPoly.build(factors, scale)
+        x0 = _separate(lam / scale[:, None])
+        r0 = _inclusion_radii(cp, x0)
+        conn0, b0 = _clusters(x0, r0)
+        x1 = _separate(_aberth(cp, _turn_clusters(x0, conn0), iters))
+        r1 = _inclusion_radii(cp, x1)
+        conn1, b1 = _clusters(x1, r1)
+        use = (np.all(np.isfinite(x1), axis=1) & (_score(x1, b1) <= _score(x0, b0)))[:, None]
+        y, bound, conn = np.where(use, x1, x0), np.where(use, b1, b0), np.where(use[:, :, None], conn1, conn0)
+        xs = _spread_clusters(cp, y, conn)
+        _, bs = _clusters(xs, _inclusion_radii(cp, xs), y)
+        bound = np.where((_score(y, bs) < _score(y, bound))[:, None], bs, bound)
+        real = np.abs(y.imag) <= bound
+        y, bound = np.where(real, y.real + 0j, y), np.where(real, bound + np.abs(y.imag), bound)
+    return y * scale[:, None], bound * scale[:, None]
 
 
 def _eig_poles(rows: list, nc: np.ndarray, dc: np.ndarray, pade_order: int
