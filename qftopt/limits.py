@@ -191,7 +191,10 @@ def loop_asymptotes(rows: Sequence[tuple], nc: np.ndarray, dc: np.ndarray) -> di
     return {end: poly_asymptote(parts["nn"], end) / poly_asymptote(parts["dd"], end) for end in _ENDS}
 
 
-def _stack(rows: Sequence[tuple]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _stack(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(num, den, delay)`` arrays from rational models (``.num``, ``.den``, ``.delay``) or rows."""
+    if hasattr(rows, "num") and hasattr(rows, "den"):
+        return (np.asarray(rows.num, float), np.asarray(rows.den, float), np.asarray(rows.delay, float))
     wn = max(np.size(r[0]) for r in rows)
     wd = max(np.size(r[1]) for r in rows)
     num = np.array([np.pad(np.atleast_1d(r[0]).astype(float), (wn - np.size(r[0]), 0)) for r in rows])

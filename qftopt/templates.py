@@ -259,6 +259,11 @@ class TemplateSet:
         same plants at any frequencies (for families that are neither an
         :class:`UncertainPlant` nor rational, e.g. LTI equivalents of a
         nonlinear plant).
+    response_band : (float, float), optional
+        Frequencies (rad/s) where ``response_fn`` is to be used; outside them
+        the rational ``models`` give the responses (e.g. an LTI equivalent
+        known accurately, or cheaply, only over its fit range).  ``None``:
+        ``response_fn`` everywhere.
 
     Examples
     --------
@@ -281,6 +286,7 @@ class TemplateSet:
     plant: Any = field(default=None, repr=False)
     samples: Any = field(default=None, repr=False)
     response_fn: Any = field(default=None, repr=False)
+    response_band: tuple | None = None
 
     def __post_init__(self) -> None:
         om = _as_design_omega(self.omega)
@@ -457,7 +463,7 @@ class TemplateSet:
         """
         om = np.atleast_1d(np.asarray(omega, dtype=float))
         if self.response_fn is not None:
-            vals = np.asarray(self.response_fn(om), dtype=complex)
+            vals = self._banded_response(om)
         elif self.plant is not None and self.samples is not None:
             vals = self.plant.frequency_response(om, self.samples)
         elif self.models is not None:
@@ -471,6 +477,19 @@ class TemplateSet:
                              "elsewhere")
         if vals.shape != (om.size, self.n_plants):
             raise InputError(f"response has shape {vals.shape}, expected {(om.size, self.n_plants)}")
+        return vals
+
+    def _banded_response(self, om: np.ndarray) -> np.ndarray:
+        """``response_fn`` inside ``response_band``, the rational models outside it."""
+        band = self.response_band
+        if band is None or self.models is None:
+            return np.asarray(self.response_fn(om), dtype=complex)
+        inside = (om >= band[0]) & (om <= band[1])
+        vals = np.empty((om.size, self.n_plants), dtype=complex)
+        if np.any(inside):
+            vals[inside] = np.asarray(self.response_fn(om[inside]), dtype=complex)
+        if np.any(~inside):
+            vals[~inside] = self.models.freqresp(om[~inside], check_finite=False)
         return vals
 
     def nominal_response(self, omega: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -245,7 +245,9 @@ def ltie_templates(omega: Any, *, a_points: int = 9, rel: float = 0.1, extra_sam
     Returns
     -------
     TemplateSet
-        ``response_fn`` evaluates the exact LTIE at any frequency; ``models``
+        ``response_fn`` evaluates the exact LTIE at any frequency up to the top of
+        the fit grid (``response_band``: above it the quadrature is costly and the
+        responses come from the fits, which are asymptotically ``~1/(2 s^2)``); ``models``
         holds the fits; ``fit_report`` (attribute set on the object's
         ``parameters`` names) is available via :func:`fit_quality`.
     """
@@ -282,7 +284,8 @@ def ltie_templates(omega: Any, *, a_points: int = 9, rel: float = 0.1, extra_sam
     names = tuple(labels[0].keys())
     pars = np.array([[lab[n] for n in names] for lab in labels])
     return TemplateSet(omega=om, values=vals_dense[idx], nominal_index=nom, phase_deg=phase, models=models,
-                       parameters=pars, parameter_names=names, response_fn=fam.response)
+                       parameters=pars, parameter_names=names, response_fn=fam.response,
+                       response_band=(0.0, float(grid[-1])) if models is not None else None)
 
 
 def fit_quality(templates: TemplateSet, omega: np.ndarray | None = None) -> FitReport:

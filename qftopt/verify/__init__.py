@@ -107,7 +107,8 @@ def _grid(fam: Family, specs: Sequence[Any], dom: np.ndarray | None, omega: Any,
         def probe(w: np.ndarray) -> np.ndarray:
             return np.nanmax(np.abs(g_eval(w)[:, None] * fam.evaluate(w)), axis=1)
     plan = plan_grid(design_omega=dom, specs=specs, rows=fam.rows, controller=ctrl, prefilter=pf,
-                     poles=stab.poles if stab is not None else [], extra=extra, probe=probe)
+                     poles=stab.poles if stab is not None else [], extra=extra, probe=probe,
+                     models=fam.models)
     if banded:
         return plan, "none"
     if not fam.rows or any(r[0].size > r[1].size for r in fam.rows):
@@ -124,7 +125,7 @@ def _limits(fam: Family, specs: Sequence[Any], ctrl: tuple, pf: tuple | None, mo
         if mode not in ("exact", "models") or getattr(s, "omega", None) is not None:
             out.append({})
             continue
-        out.append(spec_limits(s, fam.rows, ctrl, pf))
+        out.append(spec_limits(s, fam.models, ctrl, pf))
     return out
 
 

@@ -180,7 +180,7 @@ def _box_family(plant: Any, plants: Mapping[str, Any] | str | None, design_omega
 
 def _template_family(obj: Any, dom: np.ndarray | None) -> Family:
     if obj.response_fn is not None:
-        fn, exact = obj.response_fn, False
+        fn, exact = obj.response, False
     elif obj.plant is not None and obj.samples is not None:
         plant, samples = obj.plant, obj.samples
         fn, exact = (lambda w: plant.frequency_response(w, samples, check_finite=False)), True  # noqa: E731

@@ -142,7 +142,7 @@ def _batched_root_magnitudes(coef: np.ndarray) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
-def problem_scales(rows: Sequence[tuple], controller: tuple, prefilter: tuple | None, specs: Sequence[Any],
+def problem_scales(rows: Any, controller: tuple, prefilter: tuple | None, specs: Sequence[Any],
                    poles: Sequence[np.ndarray]) -> np.ndarray:
     """Magnitudes of every pole and zero that shapes the margins (rad/s), nonzero and finite."""
     from ..specs import Tracking
@@ -150,13 +150,11 @@ def problem_scales(rows: Sequence[tuple], controller: tuple, prefilter: tuple | 
     parts = [_root_magnitudes(controller[0]), _root_magnitudes(controller[1])]
     if prefilter is not None:
         parts += [_root_magnitudes(prefilter[0]), _root_magnitudes(prefilter[1])]
-    if rows:
-        wn = max(r[0].size for r in rows)
-        wd = max(r[1].size for r in rows)
-        num = np.array([np.pad(r[0], (wn - r[0].size, 0)) for r in rows])
-        den = np.array([np.pad(r[1], (wd - r[1].size, 0)) for r in rows])
+    if rows is not None and len(rows):
+        from ..limits import _stack
+
+        num, den, taus = _stack(rows)
         parts += [_batched_root_magnitudes(num), _batched_root_magnitudes(den)]
-        taus = np.array([r[2] for r in rows])
         if np.any(taus > 0):
             parts.append(1.0 / taus[taus > 0])
     for spec in specs:
@@ -170,13 +168,13 @@ def problem_scales(rows: Sequence[tuple], controller: tuple, prefilter: tuple | 
     return sc[np.isfinite(sc) & (sc > 0)]
 
 
-def _critical_band(rows: Sequence[tuple], controller: tuple) -> tuple[float, float]:
+def _critical_band(rows: Any, controller: tuple) -> tuple[float, float]:
     """Lowest and highest frequency where the loop asymptotes put some ``|L_k|`` in
     ``[1/_CRITICAL, _CRITICAL]`` (``(inf, 0)`` if no asymptote does)."""
     from ..limits import loop_asymptotes
 
     lo, hi = math.inf, 0.0
-    if not rows:
+    if rows is None or not len(rows):
         return lo, hi
     asym = loop_asymptotes(rows, *controller)
     for end, a in asym.items():
@@ -239,7 +237,7 @@ def _delay_points(rows: Sequence[tuple], lo: float, hi: float) -> tuple[np.ndarr
 
 def plan_grid(*, design_omega: np.ndarray | None, specs: Sequence[Any], rows: Sequence[tuple], controller: tuple,
               prefilter: tuple | None, poles: Sequence[np.ndarray], extra: Any = None,
-              probe: Any = None) -> GridPlan:
+              probe: Any = None, models: Any = None) -> GridPlan:
     """The verification grid of a design (see the module docstring).
 
     Parameters
@@ -248,6 +246,8 @@ def plan_grid(*, design_omega: np.ndarray | None, specs: Sequence[Any], rows: Se
     specs : sequence of Spec
     rows : sequence of (num, den, delay)
         Rational plant models (may be empty).
+    models : RationalModels, optional
+        The same models as arrays (faster than ``rows`` for many plants).
     controller, prefilter : (num, den)
     poles : sequence of ndarray
         Closed-loop poles of the plants.
@@ -275,12 +275,12 @@ def plan_grid(*, design_omega: np.ndarray | None, specs: Sequence[Any], rows: Se
     anchors += [s.omega[[0, -1]] for s in specs if getattr(s, "omega", None) is not None]
     if extra is not None:
         anchors.append(np.atleast_1d(np.asarray(extra, float)))
-    sc = problem_scales(rows, controller, prefilter, specs, poles)
+    sc = problem_scales(models if models is not None else rows, controller, prefilter, specs, poles)
     ref = np.concatenate(anchors + [sc]) if anchors or sc.size else np.array([1.0])
     ref = ref[np.isfinite(ref) & (ref > 0)]
     s_lo, s_hi = float(ref.min()), float(ref.max())
     d_lo, d_hi = s_lo / _DENSE_MARGIN, s_hi * _DENSE_MARGIN
-    c_lo, c_hi = _critical_band(rows, controller)
+    c_lo, c_hi = _critical_band(models if models is not None else rows, controller)
     lo, hi = min(s_lo / _FAR, c_lo), max(s_hi * _FAR, c_hi)
     if probe is not None and not rows:
         lo, hi = _probe_ends(probe, lo, hi)

@@ -142,7 +142,8 @@ class Coverage:
         Grid points (after refinement).
     limits : str
         How ``omega -> 0`` and ``omega -> inf`` were checked for the specs
-        without a band: ``"exact"`` (from the rational models), ``"sampled"``
+        without a band: ``"exact"`` (from the rational models), ``"models"``
+        (from rational models that fit the responses), ``"sampled"``
         (the family has no rational model: the grid ends only), ``"none"``
         (every spec has a band), or ``"grid"`` (an explicit ``omega`` was given).
     frequency : str
@@ -187,6 +188,8 @@ class Coverage:
         True
         """
         lim = {"exact": "the limits omega -> 0 and omega -> inf checked exactly from the rational models",
+               "models": "the limits omega -> 0 and omega -> inf checked from the family's rational models "
+                         "(fits of its responses)",
                "sampled": "no rational model: the limits are not checked beyond the grid ends",
                "none": "every spec has a band",
                "grid": "the given grid only"}.get(self.limits, self.limits)

@@ -176,7 +176,19 @@ def _feedback_matrices(plant: tuple, ctrl: tuple) -> np.ndarray:
 
 
 def plant_rows(models: Any) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    return [(_strip(models.num[i]), _strip(models.den[i]), float(models.delay[i])) for i in range(len(models))]
+    """``[(num, den, delay), ...]`` of rational models, leading zeros stripped.
+
+    Examples
+    --------
+    >>> from qftopt.plant import RationalModels
+    >>> plant_rows(RationalModels(np.array([[0.0, 2.0]]), np.array([[1.0, 1.0]]), np.zeros(1)))[0][0].tolist()
+    [2.0]
+    """
+    num, den = np.asarray(models.num, float), np.asarray(models.den, float)
+    fn = np.where(np.any(num != 0, axis=1), np.argmax(num != 0, axis=1), num.shape[1] - 1)
+    fd = np.argmax(den != 0, axis=1)
+    delay = np.asarray(models.delay, float)
+    return [(num[i, fn[i]:], den[i, fd[i]:], float(delay[i])) for i in range(num.shape[0])]
 
 
 def closed_loop_poles(plant: Any, controller: Any, *, pade_order: int | None = None) -> list[np.ndarray]:
@@ -746,6 +758,10 @@ class FamilyStability:
     nyquist_rhp : ndarray, shape (n_plants,)
         Closed right-half-plane poles by the Nyquist count (``nan`` where not run).
     notes : tuple of str
+    pole_bounds : tuple of ndarray
+        An error bound of every pole in ``poles`` (see :func:`_polish`):
+        the closed-loop poles are within these distances of the reported
+        ones (``inf``: no bound).
     """
 
     status: tuple
@@ -758,6 +774,7 @@ class FamilyStability:
     pade_order: int | None = None
     nyquist_rhp: np.ndarray = field(default_factory=lambda: np.empty(0))
     notes: tuple = ()
+    pole_bounds: tuple = ()
 
     @property
     def unstable(self) -> tuple[int, ...]:
@@ -824,15 +841,9 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
     """
     nc, dc = controller
     n = len(rows)
-    max_re = np.full(n, np.nan)
-    cl_poles: list[np.ndarray] = [np.empty(0, dtype=complex)] * n
-    status: list[bool | None] = [None] * n
     notes: list[str] = []
-    ill_posed: list[int] = []
     improper = [j for j, r in enumerate(rows) if r[0].size > r[1].size]
     delay_plants = [j for j, r in enumerate(rows) if r[2] > 0]
-    nyq = np.full(n, np.nan)
-    disagree: list[int] = []
     if improper:
         notes.append(f"plants {_index_list(improper)} are improper and cannot be realized: stability not decided")
     ok_rows = [j for j in range(n) if j not in set(improper)]
@@ -840,47 +851,112 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
     loopdata = {j: _LoopData(rows[j][0], rows[j][1], rows[j][2], nc, dc) for j in set(check_nyq) | set(delay_plants)}
     used_pade = _delay_pade_order(loopdata, delay_plants, pade_order, w_lo, w_hi, notes)
     poles, pbounds, ill = _eig_poles([rows[j] for j in ok_rows], nc, dc, used_pade or 2)
-    ill_set = {ok_rows[i] for i in ill}
-    dc_inf = nc[0] / dc[0] if nc.size == dc.size else 0.0
-    for i, j in enumerate(ok_rows):
-        if j in ill_set:
-            ill_posed.append(j)
-            status[j] = False
+    ev = _EigenVerdicts.of(rows, ok_rows, poles, pbounds, {ok_rows[i] for i in ill}, nc, dc)
+    nyq = np.full(n, np.nan)
+    _tie_break(ev, rows, nc, dc, loopdata, w_lo, w_hi, nyq, notes)
+    disagree = _cross_check(ev, rows, [j for j in check_nyq if j not in ev.straddle], loopdata, w_lo, w_hi,
+                            nyq, notes)
+    if used_pade is not None:
+        notes.append(f"delays of {len(delay_plants)} plants replaced by order-{used_pade} Padé approximants "
+                     "for the eigenvalues" + ("" if nyquist is False else ", cross-checked by a Nyquist count"))
+    return FamilyStability(tuple(ev.status), ev.max_re, tuple(ev.poles), tuple(sorted(set(ev.ill_posed))),
+                           tuple(improper), tuple(delay_plants), tuple(disagree), used_pade, nyq, tuple(notes),
+                           tuple(ev.bounds))
+
+
+def _pole_verdict(p: np.ndarray, bound: np.ndarray) -> bool | None:
+    """From the poles and their error bounds: True if every ``Re p + bound < 0``; False if some
+    ``Re p >= 0`` (a pole on the imaginary axis is not asymptotically stable); None otherwise (a
+    pole with negative real part within its error bound of the axis: for the Nyquist count)."""
+    if p.size and np.any(p.real >= 0):
+        return False
+    return True if np.all(p.real + bound < 0) else None
+
+
+@dataclass
+class _EigenVerdicts:
+    """Per-plant verdicts of the eigenvalue route (mutable: the Nyquist steps update ``status``)."""
+
+    status: list
+    poles: list
+    bounds: list
+    max_re: np.ndarray
+    ill_posed: list
+    straddle: list
+
+    @classmethod
+    def of(cls, rows: Sequence[tuple], ok_rows: Sequence[int], poles: list, pbounds: list, ill: set,
+           nc: np.ndarray, dc: np.ndarray) -> "_EigenVerdicts":
+        n = len(rows)
+        out = cls([None] * n, [np.empty(0, dtype=complex)] * n, [np.empty(0)] * n, np.full(n, np.nan), [], [])
+        dc_inf = nc[0] / dc[0] if nc.size == dc.size else 0.0
+        for i, j in enumerate(ok_rows):
+            num, den, tau = rows[j]
+            dp_inf = num[0] / den[0] if num.size == den.size else 0.0
+            if j in ill or (tau > 0 and abs(dc_inf * dp_inf) >= 1.0):  # 1 + L(inf) = 0, or a neutral delay loop
+                out.ill_posed.append(j)
+                out.status[j] = False
+                if j in ill:
+                    continue
+            p = poles[i]
+            out.poles[j], out.bounds[j] = p, pbounds[i]
+            out.max_re[j] = float(np.max(p.real)) if p.size else -np.inf
+            if out.status[j] is None:
+                out.status[j] = _pole_verdict(p, pbounds[i])
+                if out.status[j] is None:
+                    out.straddle.append(j)
+        return out
+
+
+def _tie_break(ev: _EigenVerdicts, rows: Sequence[tuple], nc: np.ndarray, dc: np.ndarray, loopdata: dict,
+               w_lo: float, w_hi: float, nyq: np.ndarray, notes: list) -> None:
+    """Decide the plants whose poles all have negative real parts but some error bound reaches
+    the imaginary axis by the Nyquist count: 0 stable, > 0 unstable, inconclusive undecided."""
+    decided = []
+    for j in ev.straddle:
+        if j not in loopdata:
+            loopdata[j] = _LoopData(rows[j][0], rows[j][1], rows[j][2], nc, dc)
+        z, why = _nyquist_rhp(loopdata[j], w_lo, w_hi)
+        p, b = ev.poles[j], ev.bounds[j]
+        k = int(np.argmax(p.real + b))
+        if z is None:
+            notes.append(f"plant {j}: pole {complex(p[k]):.6g} has error bound {float(b[k]):.2g}, reaching the "
+                         f"imaginary axis, and the Nyquist count is inconclusive ({why}): stability undecided")
             continue
-        p = poles[i]
-        cl_poles[j] = p
-        max_re[j] = float(np.max(p.real)) if p.size else -np.inf
-        # a pole counts as stable only if its real part is negative beyond its error bound
-        slack = pbounds[i] + _STAB_RTOL * (np.max(np.abs(p)) if p.size else 0.0)
-        stab = bool(np.all(p.real < -slack))
-        if rows[j][2] > 0:
-            dp_inf = rows[j][0][0] / rows[j][1][0] if rows[j][0].size == rows[j][1].size else 0.0
-            if abs(dc_inf * dp_inf) >= 1.0:
-                ill_posed.append(j)
-                status[j] = False
-                continue
-        status[j] = stab
-    for j in check_nyq:
-        if status[j] is False and j in ill_posed:
+        nyq[j] = z
+        ev.status[j] = z == 0
+        decided.append(j)
+        if z:
+            notes.append(f"plant {j}: every pole has a negative real part but pole {complex(p[k]):.6g} is within "
+                         f"its error bound {float(b[k]):.2g} of the axis; the Nyquist count finds {z} in the "
+                         "closed right half-plane: unstable")
+    if decided:
+        notes.append(f"plants {_index_list(decided)}: a pole within its error bound of the imaginary axis; "
+                     "decided by the Nyquist count")
+
+
+def _cross_check(ev: _EigenVerdicts, rows: Sequence[tuple], check: Sequence[int], loopdata: dict, w_lo: float,
+                 w_hi: float, nyq: np.ndarray, notes: list) -> list[int]:
+    """Nyquist count of the plants ``check``; a delayed plant whose count is inconclusive or
+    disagrees with its Padé eigenvalues becomes undecided.  Returns the disagreements."""
+    disagree = []
+    for j in check:
+        if j in ev.ill_posed:
             continue
         z, why = _nyquist_rhp(loopdata[j], w_lo, w_hi)
         if z is None:
             if rows[j][2] > 0:
-                status[j] = None
+                ev.status[j] = None
                 notes.append(f"plant {j}: Nyquist check inconclusive ({why})")
             continue
         nyq[j] = z
-        if (z == 0) != bool(status[j]):
+        if (z == 0) != bool(ev.status[j]):
             disagree.append(j)
             if rows[j][2] > 0:
-                status[j] = None
+                ev.status[j] = None
     if disagree:
         notes.append(f"eigenvalue and Nyquist verdicts disagree for plants {_index_list(disagree)}")
-    if used_pade is not None:
-        notes.append(f"delays of {len(delay_plants)} plants replaced by order-{used_pade} Padé approximants "
-                     "for the eigenvalues" + ("" if nyquist is False else ", cross-checked by a Nyquist count"))
-    return FamilyStability(tuple(status), max_re, tuple(cl_poles), tuple(sorted(set(ill_posed))), tuple(improper),
-                           tuple(delay_plants), tuple(disagree), used_pade, nyq, tuple(notes))
+    return disagree
 
 
 def prefilter_stable(num: np.ndarray, den: np.ndarray) -> bool:
