@@ -162,7 +162,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
     problem = load_problem(args.problem)
     G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"))
-    v = verify(problem.plant, problem.specs, G, design_omega=problem.omega)
+    v = verify(problem.plant, problem.specs, G, design_omega=problem.omega, extra_omega=problem.verify_omega)
     print(v.summary())
     if args.json:
         write_json(args.json, to_jsonable(v.to_dict()))

@@ -35,8 +35,9 @@ Problem file reference
     name = "..."                              # optional label for reports
     description = "..."                       # optional free text
     verify_frequencies = { min = 0.01, max = 1000, points = 500 }
-                                              # optional dense verification grid (rad/s):
-                                              # a list, or log-spaced {min, max, points}
+                                              # optional frequencies (rad/s) added to the
+                                              # verification's own coverage (never replacing
+                                              # it): a list, or log-spaced {min, max, points}
     reduce_templates = false                  # optional; keep only the template points
                                               # that can matter (TemplateSet.reduced)
 
@@ -892,7 +893,8 @@ class Problem:
     name, description : str, optional
         Labels for reports.
     verify_omega : ndarray, optional
-        Dense verification grid (rad/s), or None to let the verifier choose.
+        Frequencies (rad/s) added to the verification's own coverage
+        (``verify(..., extra_omega=...)``), or None.
     reduce_templates : bool, default False
         Whether :attr:`templates` keeps only the points that can matter
         (:meth:`TemplateSet.reduced`).

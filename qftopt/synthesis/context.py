@@ -40,7 +40,7 @@ class RunContext:
     ...                  progress=msgs.append)
     >>> ctx.out_of_time("the pre-solve"), ctx.time_limit_hit
     (True, 'the pre-solve')
-    >>> ctx.say("hello"); msgs[0].startswith("  hello [")
+    >>> ctx.say("hello"); msgs[-1].startswith("  hello [")
     True
     """
 

@@ -1,0 +1,40 @@
+"""Steps 1 and 2 of the synthesis: the specs' feasibility at the design frequencies, and one
+:class:`~qftopt.problem.DesignProblem` per structure variant on a shared constraint pool."""
+from __future__ import annotations
+
+from typing import Sequence
+
+from ..controllers import ControllerStructure
+from ..exceptions import InfeasibleSpecError
+from ..problem import DesignProblem, build_pool
+from ..specs import Spec
+from ..templates import TemplateSet
+from .context import RunContext
+
+__all__ = ["check_design_frequencies", "variant_problems"]
+
+
+def check_design_frequencies(ctx: RunContext, templates: TemplateSet,
+                             specs: Sequence[Spec]) -> InfeasibleSpecError | None:
+    """The exact bounds at every design frequency: the error naming an infeasible spec and
+    frequency, or None when every design frequency admits some loop value."""
+    from ..bounds import compute_bounds
+
+    with ctx.timed("build_s"):
+        try:
+            compute_bounds(templates, specs)
+        except InfeasibleSpecError as exc:
+            return exc
+    return None
+
+
+def variant_problems(ctx: RunContext, templates: TemplateSet, specs: Sequence[Spec],
+                     structure: ControllerStructure) -> list[DesignProblem]:
+    """One problem per real/complex split of ``structure`` (only ``structure`` itself with
+    ``explore_pairs=False`` or real roots), all on the same constraint pool."""
+    s = ctx.settings
+    with ctx.timed("build_s"):
+        pool = build_pool(templates, specs, per_decade=s.per_decade)
+        variants = structure.variants() if s.explore_pairs and structure.complex_pairs else [structure]
+        return [DesignProblem(templates, specs, v, s.objective, pool=pool, stability=s.stability)
+                for v in variants]
