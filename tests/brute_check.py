@@ -100,6 +100,11 @@ class BruteTracking:
     """Tracking spread ``max_k |T_k| / min_k |T_k| <= |Tu| / |Tl|`` on ``band``.
 
     ``lower``/``upper`` are ``(num, den)`` coefficient lists, highest power first.
+
+    >>> plant = BrutePlant(lambda k: [k], lambda k: [1.0, 1.0], {"k": (1.0, 2.0)})
+    >>> res = brute_check(plant, [BruteTracking(([1], [1]), ([2], [1]), band=(0.1, 10))], ([1.0], [1.0]))
+    >>> round(res.margin("tracking"), 4)     # 20 log10(2 |10j+2| / |10j+3|) - 20 log10 2, at 10 rad/s
+    -0.2039
     """
 
     lower: tuple[Sequence[float], Sequence[float]]
@@ -237,24 +242,27 @@ def pade(order: int) -> np.ndarray:
                      / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k)) for k in range(n + 1)])
 
 
-def _roots_batched(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Roots of every row of ``c`` (n, deg+1) via companion eigenvalues; returns (roots, ill_posed)."""
+def _roots_batched(c: np.ndarray, sigma: np.ndarray | None = None) -> np.ndarray:
+    """Roots of every row of ``c`` (n, deg+1) via companion-matrix eigenvalues (vectorized).
+
+    ``sigma`` (n,) rescales the variable, ``s = sigma x``, before the eigenvalue
+    problem (a Padé factor in ``tau s`` is best solved in ``x = tau s``).
+    Leading zeros must have been removed by the caller (rows of one degree).
+    """
     c = np.asarray(c, dtype=float)
-    scale = np.max(np.abs(c), axis=1, keepdims=True)
-    scale[scale == 0] = 1.0
-    c = c / scale
-    lead = c[:, 0]
-    ill = np.abs(lead) < 1e-13
-    # rows whose leading coefficient vanished: drop leading zeros consistently by flagging them
-    lead = np.where(ill, 1.0, lead)
-    d = c.shape[1] - 1
-    if d == 0:
-        return np.empty((c.shape[0], 0), complex), ill
-    comp = np.zeros((c.shape[0], d, d))
-    comp[:, 0, :] = -c[:, 1:] / lead[:, None]
+    n, d1 = c.shape
+    d = d1 - 1
+    if d <= 0:
+        return np.empty((n, 0), complex)
+    if sigma is not None:
+        c = c * sigma[:, None] ** np.arange(d, -1, -1)[None, :]
+    c = c / c[:, :1]
+    comp = np.zeros((n, d, d))
+    comp[:, 0, :] = -c[:, 1:]
     if d > 1:
         comp[:, np.arange(1, d), np.arange(d - 1)] = 1.0
-    return np.linalg.eigvals(comp), ill
+    r = np.linalg.eigvals(comp)
+    return r if sigma is None else r * sigma[:, None]
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -339,7 +347,8 @@ class _Family:
                 out[k] = np.where(den > 0, v / np.where(den > 0, den, 1.0), np.where(v == 0, 0.0, np.inf))
         return out
 
-    def char_poly(self, params: Mapping[str, np.ndarray], n: int, pade_order: int) -> np.ndarray:
+    def char_poly(self, params: Mapping[str, np.ndarray], n: int, pade_order: int):
+        """``(d_G d_P, n_G n_P)`` (times the Padé denominator / numerator with a delay), padded alike."""
         nPc, dPc = self.coeffs(params, (n,))
         nG = np.broadcast_to(self.nG, (n, self.nG.size))
         dG = np.broadcast_to(self.dG, (n, self.dG.size))
@@ -354,7 +363,9 @@ class _Family:
             pn = (c * (-tau[:, None]) ** k)[:, ::-1]
             A = _polymul(A, pd)
             B = _polymul(B, pn)
-        return _polyadd(A, B)
+        n = max(A.shape[1], B.shape[1])
+        pad = lambda x: np.concatenate([np.zeros((x.shape[0], n - x.shape[1])), x], axis=1)  # noqa: E731
+        return pad(A), pad(B)
 
 
 def _log_grid(lo: float, hi: float, per_decade: int) -> np.ndarray:
@@ -457,7 +468,17 @@ def brute_check(plant: BrutePlant, specs: Sequence[BruteSpec | BruteTracking],
     if stability:
         if plant.delay is not None:
             notes.append(f"stability of delayed plants from a Padé approximant of order {pade_order}")
-        roots, ill = _roots_batched(fam.char_poly(pset, n_pl, pade_order))
+        A, B = fam.char_poly(pset, n_pl, pade_order)
+        cp = A + B
+        ref = np.abs(A[:, 0]) + np.abs(B[:, 0])
+        if np.any(ref == 0):
+            raise ValueError("the degree of d_G d_P + n_G n_P drops for some plants: not supported")
+        # ill-posed (1 + L(inf) = 0): the leading coefficient cancels
+        ill = np.abs(cp[:, 0]) <= 1e-12 * ref
+        cp = np.where(ill[:, None], np.concatenate([np.ones((n_pl, 1)), cp[:, 1:]], axis=1), cp)
+        taus = fam.tau(pset, (n_pl,))
+        sigma = np.where(taus > 0, 1.0 / np.where(taus > 0, taus, 1.0), 1.0) if plant.delay is not None else None
+        roots = _roots_batched(cp, sigma)
         re = np.max(roots.real, axis=1) if roots.shape[1] else np.full(n_pl, -np.inf)
         re = np.where(ill, np.inf, re)
         i = int(np.argmax(re))

@@ -55,6 +55,7 @@ __all__ = ["verify", "Verification", "SpecCheck", "NominalMargins", "WorstCase",
 
 _SEARCH_STARTS = 3          # local searches per spec (from its worst refined peaks)
 _SEARCH_WINDOW_DB = 3.0     # ... that are within this of the spec's worst or of the tolerance
+_VIOLATED_DB = 0.5          # a spec violated by more than this on the samples gets one search only
 _LIMIT_PROXY = 1e-6         # the search of a limit evaluates at omega_min * this (omega_max / this)
 
 
@@ -135,9 +136,11 @@ def _search_starts(fam: Family, peaks: list[Peak], lim: dict, worst: float, tol_
     within a few dB of its worst margin or of the tolerance."""
     unc = [fam.samples.names.index(k) for k in fam.plant.uncertain_names]
     floor = min(worst, tol_db) - _SEARCH_WINDOW_DB
+    # a spec that the samples already violate clearly needs one search (for the counterexample), not three
+    n_max = 1 if worst > tol_db + _VIOLATED_DB else _SEARCH_STARTS
     starts: list[SearchStart] = []
     for p in peaks:
-        if len(starts) >= _SEARCH_STARTS or not np.isfinite(p.margin_db) or p.margin_db < floor:
+        if len(starts) >= n_max or not np.isfinite(p.margin_db) or p.margin_db < floor:
             continue
         th = fam.samples.values[p.plant, unc]
         th_low = fam.samples.values[p.plant_low, unc] if spread and p.plant_low >= 0 else None
