@@ -21,9 +21,9 @@ from .stability import plant_rows
 __all__ = ["Family", "family_of", "dense_samples", "sampling_options"]
 
 _SAMPLING_KEYS = ("method", "points", "samples", "seed")
-_INTERIOR_BUDGET = 2500     # interior grid: about this many plants at most ...
+_INTERIOR_BUDGET = 1000     # interior grid: about this many plants at most ...
 _INTERIOR_MAX_POINTS = 20   # ... and at most this many points per parameter
-_EDGE_BUDGET = 1500         # points on the edges of the box, about
+_EDGE_BUDGET = 1000         # points on the edges of the box, about
 _EDGE_MAX_POINTS = 65       # points per edge at most
 
 
@@ -124,9 +124,10 @@ def dense_samples(plant: Any) -> tuple[Any, int, int]:
     """The default dense set of a box: its edges and an interior grid.
 
     Every edge of the box gets ``m`` equally spaced points (vertices
-    included; ``m`` from a budget of about 1500 edge points, at most 65 an
+    included; ``m`` from a budget of about 1000 edge points, at most 65 an
     edge), the interior a full grid of ``n`` points a parameter (``n`` at
-    most 20, about 2500 plants at most).
+    most 20, about 1000 plants at most, at least 3): the worst-case search
+    looks between them.
 
     Returns
     -------

@@ -17,9 +17,10 @@ frequencies and the spec bands.  It is
 * refined around every lightly damped closed-loop pole (``zeta < 0.05``),
   where a resonance can fall between grid points;
 * for plants with a delay, linear (``Delta omega tau = 0.05``) where the
-  delay turns the phase faster than the log grid resolves, up to a cap
-  beyond which the margins are bounded with the worst phase
-  (``|1 + L| >= ||L| - 1|``).
+  delay turns the phase faster than the log grid resolves, while some
+  ``|L_k| >= 0.01`` (and for 20000 points at most); beyond, the closed-loop
+  margins of the delayed plants are bounded with the worst phase
+  (``|1 + L| >= ||L| - 1|``, within 0.09 dB of the truth for ``|L| <= 0.01``).
 
 All log points lie on the lattice ``10^(k/200)`` (``10^(k/20)`` sparse), so
 two verifications of nearby controllers share most frequencies (families with
@@ -48,6 +49,7 @@ _REFINE_ZETA = 0.05       # refine near closed-loop poles lighter damped than th
 _MAX_RESONANCES = 400
 _DELAY_STEP = 0.05        # linear delay grid: omega * tau_max step (rad)
 _DELAY_MAX_POINTS = 20000
+_DELAY_LEVEL = 100.0      # linear delay grid while some |L| >= 1/_DELAY_LEVEL
 
 
 @dataclass(frozen=True)
@@ -168,9 +170,9 @@ def problem_scales(rows: Any, controller: tuple, prefilter: tuple | None, specs:
     return sc[np.isfinite(sc) & (sc > 0)]
 
 
-def _critical_band(rows: Any, controller: tuple) -> tuple[float, float]:
+def _critical_band(rows: Any, controller: tuple, level: float = _CRITICAL) -> tuple[float, float]:
     """Lowest and highest frequency where the loop asymptotes put some ``|L_k|`` in
-    ``[1/_CRITICAL, _CRITICAL]`` (``(inf, 0)`` if no asymptote does)."""
+    ``[1/level, level]`` (``(inf, 0)`` if no asymptote does)."""
     from ..limits import loop_asymptotes
 
     lo, hi = math.inf, 0.0
@@ -184,7 +186,7 @@ def _critical_band(rows: Any, controller: tuple) -> tuple[float, float]:
             continue
         la, qq = a.log_a[fin], q[fin]
         # |L| = exp(la) omega^q reaches 1/_CRITICAL (falling) or _CRITICAL (rising) at these frequencies
-        target = np.where((qq < 0) == (end == "inf"), -math.log(_CRITICAL), math.log(_CRITICAL))
+        target = np.where((qq < 0) == (end == "inf"), -math.log(level), math.log(level))
         w = np.exp((target - la) / qq)
         w = w[np.isfinite(w) & (w > 0)]
         if w.size:
@@ -292,7 +294,11 @@ def plan_grid(*, design_omega: np.ndarray | None, specs: Sequence[Any], rows: Se
              lattice(d_hi, hi, SPARSE_PER_DECADE) if hi > d_hi else []]
     parts += [a for a in anchors]
     res = _resonance_points(poles, lo, hi)
-    dly, phase_free = _delay_points(rows, lo, min(hi, c_hi if c_hi > 0 else hi))
+    # the delay phase matters while |L| >= 0.01; beyond, the worst phase bounds |N/(1+L)| within 0.09 dB
+    d_hi = _critical_band(models if models is not None else rows, controller, _DELAY_LEVEL)[1]
+    dly, phase_free = _delay_points(rows, lo, min(hi, d_hi if d_hi > 0 else hi))
+    if dly.size and d_hi > 0 and math.isinf(phase_free):
+        phase_free = float(dly[-1])
     grid = np.unique(np.concatenate([np.asarray(p, float) for p in parts] + [res, dly]))
     grid = grid[(grid > 0) & np.isfinite(grid)]
     desc = (f"200 per decade over [{d_lo:.3g}, {d_hi:.3g}] rad/s (a decade beyond every pole, zero and delay "
