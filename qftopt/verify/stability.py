@@ -8,15 +8,22 @@ deliberately not used: at high order (or high gain) its coefficients lose the
 information the roots depend on.  Plants are grouped by state dimension and
 each group's closed-loop matrices are stacked into one ``(n_plants, m, m)``
 array for a single :func:`numpy.linalg.eigvals` call (LAPACK ``geev``, which
-also balances).  Eigenvalues of such matrices can still be ill-conditioned (a
-high-gain controller around a double integrator: condition numbers ~1e10), so
-each one is then polished by Newton's method on ``d_G d_P + n_G n_P`` with
-every block polynomial evaluated on its own (the product is never expanded),
-and carries an error bound; a pole counts as stable only if its real part is
-negative beyond that bound.  A pure delay is replaced by a diagonal Padé
-approximant (realized as its own block in series with the plant), and the
-result is cross-checked by an independent Nyquist count of the encirclements
-of ``-1``.  Frequency-domain margins alone never prove stability.
+also balances).  Eigenvalues of such matrices can still be badly wrong (a
+high-gain controller around a double integrator: condition numbers ~1e11,
+a complex pair returned as two real eigenvalues), so they are only starting
+points: all poles of a plant are refined together by the Aberth-Ehrlich
+iteration (Newton with implicit deflation) on ``d_G d_P + n_G n_P``, every
+block polynomial evaluated on its own (the product is never expanded), and
+each pole gets a rigorous error bound from Gerschgorin discs of the
+Weierstrass corrections, valid for clusters and multiple poles too
+(:func:`_polish`).  A plant is stable if every pole's real part is below
+minus its bound, unstable if some real part is >= 0 (a pole on the axis is
+not asymptotically stable), and otherwise (a bound reaching the axis) the
+Nyquist count decides, or the plant stays undecided.  A pure delay is
+replaced by a diagonal Padé approximant (realized as its own block in series
+with the plant), and the result is cross-checked by an independent Nyquist
+count of the encirclements of ``-1``.  Frequency-domain margins alone never
+prove stability.
 """
 from __future__ import annotations
 
@@ -33,6 +40,7 @@ __all__ = ["closed_loop_poles", "pade_coefficients", "family_stability", "Family
 
 _STAB_RTOL = 1e3 * np.finfo(float).eps  # |Re p| below this x max|p| is "on the axis"
 _AXIS_RTOL = 1e-8          # open-loop root on the jw axis (Nyquist indentation) if |Re| <= this x |root|
+_AXIS_POLE_MIN_GAIN = 10.0  # ... and |L| must exceed this at the grid points next to it
 _PADE_TOL_DEG = 1.0        # Padé order: phase error below this ...
 _PADE_FACTOR = 3.0         # ... up to this multiple of the highest gain-one frequency
 _PADE_MAX = 20
@@ -198,8 +206,9 @@ def closed_loop_poles(plant: Any, controller: Any, *, pade_order: int | None = N
     series) and the controller are realized separately in scaled
     controller-canonical form and connected; the poles are the eigenvalues of
     the closed-loop state matrix, computed group-wise (plants of equal state
-    dimension stacked into one array), then Newton-polished on the
-    separately evaluated block polynomials.
+    dimension stacked into one array), then refined together (Aberth-Ehrlich
+    iteration) on the separately evaluated block polynomials; see
+    :func:`family_stability` for their error bounds and the verdicts.
 
     Parameters
     ----------
@@ -261,13 +270,14 @@ def _horner(coef: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     if coef.ndim == 1:
         coef = np.broadcast_to(coef, (s.shape[0], coef.size))
     a = np.abs(s)
-    p = np.broadcast_to(coef[:, :1], s.shape).astype(complex)
-    pa = np.broadcast_to(np.abs(coef[:, :1]), s.shape).astype(float)
+    ca = np.abs(coef)
+    p = np.zeros(s.shape, dtype=complex) + coef[:, :1]
+    pa = np.zeros(s.shape) + ca[:, :1]
     dp = np.zeros(s.shape, dtype=complex)
-    for c in coef[:, 1:].T:
+    for i in range(1, coef.shape[1]):
         dp = dp * s + p
-        p = p * s + c[:, None]
-        pa = pa * a + np.abs(c)[:, None]
+        p = p * s + coef[:, i:i + 1]
+        pa = pa * a + ca[:, i:i + 1]
     return p, dp, pa
 
 
@@ -284,7 +294,7 @@ def _horner(coef: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
 # iteration (Newton's method with implicit deflation of the other roots) on
 # the separately evaluated blocks, and every pole gets a rigorous inclusion.
 _ABERTH_MAXIT = 80
-_CLUSTER_TURN = 0.4   # rad: the starting points of a cluster are turned by this about its centre
+_CLUSTER_TURN = 0.4   # rad: fallback start, a cluster turned by this about its centre
 _EPS = float(np.finfo(float).eps)
 
 
@@ -381,27 +391,31 @@ def _inclusion_radii(cp: _CharPoly, x: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(r) & np.isfinite(x), r, np.inf)
 
 
-def _clusters(x: np.ndarray, r: np.ndarray, y: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Connected components of the discs ``(x_i, r_i)`` and the error bound of every reported pole ``y_i``.
-
-    Returns ``conn`` (k, m, m), ``conn[:, i, j]`` if discs i and j lie in one
-    component, and ``bound`` (k, m): the largest ``|y_i - x_j| + r_j`` over
-    the component of disc i (``y = x`` by default).  The ``q`` discs of a
-    component hold ``q`` roots of ``f``, each within ``bound_i`` of every
-    ``y_i`` of the component, so the bound also holds at (nearly) multiple
-    roots, where a first-order Newton bound ``|f| / |f'|`` is meaningless.
-    """
-    y = x if y is None else y
+def _components(x: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Connected components of the discs ``(x_i, r_i)``: ``conn[:, i, j]`` (k, m, m) if discs i and j
+    lie in one component (transitive closure of the overlaps by repeated squaring)."""
     m = x.shape[1]
     conn = (np.abs(_off_diagonal(x, 0.0)) <= r[:, :, None] + r[:, None, :]) | np.eye(m, dtype=bool)
-    for _ in range(max(m, 1).bit_length() + 1):  # transitive closure by repeated squaring
+    for _ in range(max(m, 1).bit_length() + 1):
         new = conn @ conn
         if np.array_equal(new, conn):
             break
         conn = new
+    return conn
+
+
+def _reach(conn: np.ndarray, x: np.ndarray, r: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Error bound of every reported pole ``y_i``: the largest ``|y_i - x_j| + r_j`` over the component of disc i.
+
+    The ``q`` discs of a component hold ``q`` roots of ``f`` (see
+    :func:`_inclusion_radii`), each within ``bound_i`` of *every* ``y_i`` of
+    the component, whatever the ``y_i``: so the reported poles may be any
+    estimates, and the bound also holds at (nearly) multiple roots, where a
+    first-order Newton bound ``|f| / |f'|`` is meaningless.
+    """
     reach = np.abs(y[:, :, None] - x[:, None, :]) + r[:, None, :]
     bound = np.max(np.where(conn, reach, 0.0), axis=2)
-    return conn, np.where(np.isfinite(bound), bound, np.inf)
+    return np.where(np.isfinite(bound), bound, np.inf)
 
 
 def _centres(x: np.ndarray, conn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -414,12 +428,16 @@ def _spread_clusters(cp: _CharPoly, x: np.ndarray, conn: np.ndarray) -> np.ndarr
     """Each cluster of ``q >= 2`` points replaced by a regular q-gon about its centre ``c``.
 
     Its radius ``rho = ((|f(c)| + e(c)) / (|lead| prod_{j outside} |c - x_j|))^(1/q)``
-    is where ``|f|`` rises above the evaluation error near a q-fold root
-    (``prod_outside`` estimates ``|f^(q)(c)| / q!``).  Points closer together
-    than that (eigenvalues of a multiple pole are often far more accurate
-    than the polynomial can certify) give huge Weierstrass corrections; on the
-    q-gon they give discs of radius ~ ``m rho``, i.e. the classical
-    ``(q! (|f| + e) / |f^(q)|)^(1/q)`` accuracy of a q-fold root.
+    (``lead prod_outside`` estimates ``f^(q)(c) / q!``) is the distance from
+    ``c`` of the cluster's roots if they nearly coincide, and at least where
+    ``|f|`` rises above the evaluation error ``e``.  As starting points of the
+    iteration the q-gon reaches roots far from poor eigenvalues (a complex
+    pair returned as two real eigenvalues; eigenvalues stuck at open-loop
+    poles); as disc centres it gives discs of radius ~ ``m rho``, i.e. the
+    classical ``(q! (|f| + e) / |f^(q)|)^(1/q)`` accuracy of a q-fold root,
+    where points closer together than that (eigenvalues of a multiple pole
+    are often more accurate than the polynomial can certify) would give huge
+    Weierstrass corrections.
     """
     size, centre = _centres(x, conn)
     f, _, e = cp.evaluate(centre)
@@ -431,22 +449,32 @@ def _spread_clusters(cp: _CharPoly, x: np.ndarray, conn: np.ndarray) -> np.ndarr
 
 
 def _turn_clusters(x: np.ndarray, conn: np.ndarray) -> np.ndarray:
-    """Starting points: each cluster (component of >= 2 discs) turned by ``_CLUSTER_TURN`` about its centre.
+    """Each cluster (component of >= 2 discs) turned by ``_CLUSTER_TURN`` about its centre.
 
-    Turning breaks the conjugate symmetry of real starting points (the
-    iteration on a real polynomial would otherwise never leave the real axis,
-    so two real eigenvalues could not become the complex pair they
-    approximate) without changing the spread of the cluster.
+    The fallback start where a cluster's q-gon radius is not finite: turning
+    breaks the conjugate symmetry of real starting points (the iteration on a
+    real polynomial would otherwise never leave the real axis, so two real
+    eigenvalues could not become the complex pair they approximate).
     """
     size, centre = _centres(x, conn)
     return np.where(size > 1, centre + (x - centre) * np.exp(1j * _CLUSTER_TURN), x)
 
 
-def _aberth(cp: _CharPoly, x: np.ndarray, maxit: int) -> np.ndarray:
-    """Simultaneous Aberth-Ehrlich iteration ``x_i -= f / (f' - f sum_{j != i} 1 / (x_i - x_j))``.
+def _aberth_step(cp: _CharPoly, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``f(x)``, its rounding bound and the Aberth-Ehrlich step ``f / (f' - f sum_{j != i} 1 / (x_i - x_j))``."""
+    f, df, e = cp.evaluate(x)
+    return f, e, f / (df - f * np.sum(1.0 / _off_diagonal(x, np.inf), axis=2))
 
-    A root stops once its step is at the rounding level or its residual is
-    below the evaluation error; only plants with a moving root are evaluated.
+
+def _aberth(cp: _CharPoly, x: np.ndarray, maxit: int, final: int = 2) -> np.ndarray:
+    """Simultaneous Aberth-Ehrlich iteration (Newton's method with implicit deflation of the other roots).
+
+    A root stops once its step is at the rounding level or its residual
+    below the evaluation error bound; only plants with a moving root are
+    evaluated.  ``final`` more steps are then taken by every root whose step
+    is small against its distance to the others (simple roots: the error
+    bound is pessimistic, and these steps reach their last digits), each
+    kept only if it lowers that root's residual.
     """
     x = x.copy()
     active = np.isfinite(x)
@@ -455,18 +483,97 @@ def _aberth(cp: _CharPoly, x: np.ndarray, maxit: int) -> np.ndarray:
         if rows.size == 0:
             break
         z = x[rows]
-        f, df, e = cp.rows(rows).evaluate(z)
-        step = f / (df - f * np.sum(1.0 / _off_diagonal(z, np.inf), axis=2))
+        f, e, step = _aberth_step(cp.rows(rows), z)
         go = active[rows] & np.isfinite(step) & (np.abs(f) > e)
-        z = np.where(go, z - np.where(go, step, 0.0), z)
+        z = _separate(np.where(go, z - np.where(go, step, 0.0), z))  # large steps can merge close points
         x[rows] = z
         active[rows] = go & (np.abs(step) > 2 * _EPS * np.abs(z))
-    return x
+    best, best_f = x, np.full(x.shape, np.inf)
+    for _ in range(final + 1):
+        f, _, step = _aberth_step(cp, x)
+        better = np.abs(f) < best_f
+        best, best_f = np.where(better, x, best), np.where(better, np.abs(f), best_f)
+        sep = np.min(np.abs(_off_diagonal(x, np.inf)), axis=2) if x.shape[1] > 1 else np.full(x.shape, np.inf)
+        x = np.where(np.isfinite(step) & (np.abs(step) < 0.1 * sep), x - step, x)
+    return best
 
 
 def _score(y: np.ndarray, bound: np.ndarray) -> np.ndarray:
-    """Per plant, the largest relative error bound (to choose between candidate pole sets)."""
-    return np.max(bound / np.maximum(np.abs(y), 2.0 ** -40), axis=1)
+    """Per plant, the sum of the logarithms of the relative error bounds (to choose between
+    candidate pole sets: every pole counts, not only the worst)."""
+    return np.sum(np.log(np.maximum(bound, 2.0 ** -1074) / np.maximum(np.abs(y), 2.0 ** -40)), axis=1)
+
+
+def _pick_estimates(sets: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Per plant, the candidate pole set ``(points, radii)`` whose own inclusion discs are the
+    smallest (:func:`_score` of the radii: a component's bound cannot tell estimates apart), and
+    the components of its discs: ``(points, conn)``."""
+    best = None
+    for x, r in sets:
+        cand = (x, r, _score(x, r))
+        if best is not None:
+            better = cand[2] < best[2]
+            cand = tuple(np.where(better.reshape((-1,) + (1,) * (c.ndim - 1)), c, o) for c, o in zip(cand, best))
+        best = cand
+    return best[0], _components(best[0], best[1])
+
+
+def _tightest_discs(discs: list[tuple[np.ndarray, np.ndarray]], y: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per plant, the inclusion discs ``(centres, radii)`` giving the estimates ``y`` the tightest
+    bounds (:func:`_reach`): ``(bound, centres, radii, conn)``."""
+    best = None
+    for x, r in discs:
+        conn = _components(x, r)
+        b = _reach(conn, x, r, y)
+        cand = (b, x, r, conn, _score(y, b))
+        if best is not None:
+            better = cand[4] < best[4]
+            cand = tuple(np.where(better.reshape((-1,) + (1,) * (c.ndim - 1)), c, o) for c, o in zip(cand, best))
+        best = cand
+    return best[:4]
+
+
+def _cluster_centres(y: np.ndarray, x: np.ndarray, r: np.ndarray, conn: np.ndarray, lam: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Size, centre and spread of the component of every disc.
+
+    From the eigenvalues ``lam`` in its discs if there are as many as discs
+    (a backward-stable eigensolver keeps the mean of a cluster, a
+    well-conditioned quantity, accurate), else from the estimates ``y`` of
+    the component; the spread is the largest distance of those from the centre.
+    """
+    size, centre = _centres(y, conn)
+    spread = np.max(np.where(conn, np.abs(y[:, None, :] - centre[:, :, None]), 0.0), axis=2)
+    inside = np.abs(lam[:, :, None] - x[:, None, :]) <= r[:, None, :]     # (k, eigenvalue, disc)
+    own = conn @ np.swapaxes(inside, 1, 2)                                # (k, disc i, eigenvalue)
+    n_own = own.sum(axis=2)
+    mean = np.sum(np.where(own, lam[:, None, :], 0.0), axis=2) / np.maximum(n_own, 1)
+    eig_spread = np.max(np.where(own, np.abs(lam[:, None, :] - mean[:, :, None]), 0.0), axis=2)
+    use = n_own == size
+    return size, np.where(use, mean, centre), np.where(use, eig_spread, spread)
+
+
+def _merge_unresolved(cp: _CharPoly, y: np.ndarray, x: np.ndarray, r: np.ndarray, conn: np.ndarray,
+                      lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Report an unresolved cluster as a multiple pole at its centre; returns the poles and their bounds.
+
+    A cluster (:func:`_cluster_centres`) spread less than a quarter of its
+    noise radius ``(e(c) / (|lead| prod_outside |c - y_j|))^(1/q)`` is rounding
+    noise about a (nearly) multiple root: its centre is the better estimate
+    of each of its poles, and keeps a tiny stable cluster near the imaginary
+    axis from being reported on the wrong side of it.  (Wider clusters are
+    distinct roots the pessimistic rounding bound cannot separate, e.g. a
+    high-order plant given by its coefficients: their estimates stay.)  The
+    bounds (:func:`_reach`) hold for any estimate.
+    """
+    size, centre, spread = _cluster_centres(y, x, r, conn, lam)
+    _, _, e = cp.evaluate(centre)
+    far = np.where(conn, 0.0, np.log(np.abs(centre[:, :, None] - y[:, None, :])))
+    noise = np.exp((np.log(e) - np.log(np.abs(cp.lead))[:, None] - np.sum(far, axis=2)) / size)
+    merge = (size > 1) & np.isfinite(centre) & (spread <= 0.25 * noise)
+    y = np.where(merge, centre, y)
+    return y, _reach(conn, x, r, y)
 
 
 def _polish(lam: np.ndarray, factors: list[tuple[np.ndarray, ...]], iters: int = _ABERTH_MAXIT
@@ -476,15 +583,17 @@ def _polish(lam: np.ndarray, factors: list[tuple[np.ndarray, ...]], iters: int =
     ``factors`` lists the terms of the characteristic function, e.g.
     ``[(d_G, d_P), (n_G, n_P)]``; each block polynomial is evaluated on its
     own (the product is never expanded).  In a power-of-two frequency scale
-    per plant: coincident eigenvalues are moved apart, clusters turned
-    (:func:`_turn_clusters`) and all poles refined together (:func:`_aberth`);
-    per plant the refined set is kept if its error bounds
-    (:func:`_inclusion_radii`, :func:`_clusters`) are no worse than those of
-    the eigenvalues.  The bounds of clusters are then also taken from discs
-    about spread points (:func:`_spread_clusters`) where that is tighter,
-    the reported poles staying the more accurate ones.  A pole whose
-    imaginary part is below its bound is reported real (bound grown by
-    ``|Im|``).  Returns the poles and their error bounds (``inf``: none).
+    per plant: coincident eigenvalues are moved apart, the clusters of their
+    inclusion discs replaced by q-gons (:func:`_spread_clusters`) and all
+    poles refined together (:func:`_aberth`).  Per plant, the eigenvalues or
+    the refined poles are reported, whichever have the smaller inclusion
+    discs (:func:`_inclusion_radii`, :func:`_pick_estimates`); the bounds
+    (:func:`_reach`) come from the tightest of those discs and of discs about
+    the reported clusters spread out (:func:`_tightest_discs`); an unresolved cluster
+    is reported as a multiple pole at its centre (:func:`_merge_unresolved`).
+    A pole whose imaginary part is below its bound is reported real (bound
+    grown by ``|Im|``).  Returns the poles and their error bounds (``inf``:
+    none).
     """
     with np.errstate(all="ignore"):
         mx = np.max(np.abs(lam), axis=1)
@@ -492,15 +601,16 @@ def _polish(lam: np.ndarray, factors: list[tuple[np.ndarray, ...]], iters: int =
         cp = _CharPoly.build(factors, scale)
         x0 = _separate(lam / scale[:, None])
         r0 = _inclusion_radii(cp, x0)
-        conn0, b0 = _clusters(x0, r0)
-        x1 = _separate(_aberth(cp, _turn_clusters(x0, conn0), iters))
-        r1 = _inclusion_radii(cp, x1)
-        conn1, b1 = _clusters(x1, r1)
-        use = (np.all(np.isfinite(x1), axis=1) & (_score(x1, b1) <= _score(x0, b0)))[:, None]
-        y, bound, conn = np.where(use, x1, x0), np.where(use, b1, b0), np.where(use[:, :, None], conn1, conn0)
-        xs = _spread_clusters(cp, y, conn)
-        _, bs = _clusters(xs, _inclusion_radii(cp, xs), y)
-        bound = np.where((_score(y, bs) < _score(y, bound))[:, None], bs, bound)
+        conn0 = _components(x0, r0)
+        x1 = _separate(_aberth(cp, _spread_clusters(cp, _turn_clusters(x0, conn0), conn0), iters))
+        discs = [(x0, r0), (x1, _inclusion_radii(cp, x1))]
+        y, conn_y = _pick_estimates(discs)
+        if np.any(conn_y.sum(axis=2) > 1):
+            xs = _spread_clusters(cp, y, conn_y)
+            discs.append((xs, _inclusion_radii(cp, xs)))
+        bound, x, r, conn = _tightest_discs(discs, y)
+        if np.any(conn.sum(axis=2) > 1):
+            y, bound = _merge_unresolved(cp, y, x, r, conn, x0)
         real = np.abs(y.imag) <= bound
         y, bound = np.where(real, y.real + 0j, y), np.where(real, bound + np.abs(y.imag), bound)
     return y * scale[:, None], bound * scale[:, None]
@@ -698,6 +808,11 @@ def _nyquist_rhp(ld: _LoopData, w_lo: float, w_hi: float) -> tuple[int | None, s
         order = np.argsort(w2)
         w = w2[order]
         f = np.concatenate([f, 1.0 + ld.loop(new)])[order]
+    for w0, _ in ld.axis:  # the indentation argument needs |L| large on both sides of the pole
+        k = np.searchsorted(w, w0)
+        if 0 < k < w.size and min(abs(f[k - 1] - 1.0), abs(f[k] - 1.0)) < _AXIS_POLE_MIN_GAIN:
+            return None, (f"open-loop pole at {w0:.6g}j taken to be on the imaginary axis, but |L| stays "
+                          "small next to it (a pole just off the axis?)")
     d = np.angle(f[1:] / f[:-1])
     if np.any(np.abs(d) > np.pi / 2):
         worst = np.abs(d)
@@ -815,6 +930,15 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
                      ) -> FamilyStability:
     """Closed-loop stability of plants ``rows = [(num, den, delay), ...]`` with one controller.
 
+    Every plant's poles come with error bounds (:func:`_polish`).  The verdict
+    agrees with them: ``True`` if every ``Re p + bound < 0``; ``False`` if some
+    ``Re p >= 0`` (a pole on the imaginary axis is not asymptotically
+    stable), or the loop is ill-posed; otherwise (all real parts negative, a
+    bound reaching the axis) the Nyquist count decides (0: stable, > 0:
+    unstable) or, if inconclusive, the plant is undecided (``None``) with a
+    note naming the pole and its bound.  A delayed plant whose Nyquist count
+    disagrees with its Padé eigenvalues is undecided.
+
     Parameters
     ----------
     rows : sequence of (num, den, delay)
@@ -826,8 +950,9 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
     pade_order : int, optional
         Padé order of the delays (default: chosen from the loop bandwidth).
     nyquist : bool, optional
-        Nyquist count for every plant (True), none (False), or the delayed
-        plants only (None).
+        Nyquist cross-check for every plant (True), none (False), or the
+        delayed plants only (None).  The tie-breaking count above is run
+        whenever it is needed.
 
     Returns
     -------
@@ -836,8 +961,16 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
     Examples
     --------
     >>> fs = family_stability([(np.array([1.0]), np.array([1.0, -1.0]), 0.0)], (np.array([2.0]), np.array([1.0])))
-    >>> fs.status, float(fs.max_real_pole[0])
-    ((True,), -1.0)
+    >>> fs.status, float(fs.max_real_pole[0]), bool(fs.pole_bounds[0][0] < 1e-13)
+    ((True,), -1.0, True)
+
+    A double pole with a negligible controller gain is a cluster; its bound
+    is about the square root of the rounding level, not infinite:
+
+    >>> fs = family_stability([(np.array([1.0]), np.array([1.0, 2.0, 1.0]), 0.0)],
+    ...                       (np.array([1e-20]), np.array([1.0])))
+    >>> fs.status, bool(np.all(np.abs(fs.poles[0] + 1) < 1e-6)), bool(fs.pole_bounds[0].max() < 1e-5)
+    ((True,), True, True)
     """
     nc, dc = controller
     n = len(rows)
@@ -864,13 +997,23 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
                            tuple(ev.bounds))
 
 
-def _pole_verdict(p: np.ndarray, bound: np.ndarray) -> bool | None:
-    """From the poles and their error bounds: True if every ``Re p + bound < 0``; False if some
-    ``Re p >= 0`` (a pole on the imaginary axis is not asymptotically stable); None otherwise (a
-    pole with negative real part within its error bound of the axis: for the Nyquist count)."""
-    if p.size and np.any(p.real >= 0):
-        return False
-    return True if np.all(p.real + bound < 0) else None
+def _pole_verdicts(poles: list[np.ndarray], bounds: list[np.ndarray]) -> tuple[list, np.ndarray]:
+    """Per plant, from its poles and their error bounds: True if every ``Re p + bound < 0``;
+    False if some ``Re p >= 0`` (a pole on the imaginary axis is not asymptotically stable);
+    None otherwise (a pole with negative real part within its error bound of the axis: for the
+    Nyquist count).  Also the largest real parts (``-inf`` without poles)."""
+    sizes = np.array([p.size for p in poles], dtype=int)
+    unstable, stable = np.zeros(sizes.size, bool), np.ones(sizes.size, bool)
+    max_re = np.full(sizes.size, -np.inf)
+    full = sizes > 0
+    if np.any(full):
+        re = np.concatenate([p.real for p in poles])
+        b = np.concatenate(bounds)
+        at = (np.cumsum(sizes) - sizes)[full]
+        unstable[full] = np.logical_or.reduceat(re >= 0, at)
+        stable[full] = np.logical_and.reduceat(re + b < 0, at)
+        max_re[full] = np.maximum.reduceat(re, at)
+    return [False if u else True if s else None for u, s in zip(unstable, stable)], max_re
 
 
 @dataclass
@@ -890,6 +1033,7 @@ class _EigenVerdicts:
         n = len(rows)
         out = cls([None] * n, [np.empty(0, dtype=complex)] * n, [np.empty(0)] * n, np.full(n, np.nan), [], [])
         dc_inf = nc[0] / dc[0] if nc.size == dc.size else 0.0
+        verdicts, max_re = _pole_verdicts(poles, pbounds)
         for i, j in enumerate(ok_rows):
             num, den, tau = rows[j]
             dp_inf = num[0] / den[0] if num.size == den.size else 0.0
@@ -898,12 +1042,10 @@ class _EigenVerdicts:
                 out.status[j] = False
                 if j in ill:
                     continue
-            p = poles[i]
-            out.poles[j], out.bounds[j] = p, pbounds[i]
-            out.max_re[j] = float(np.max(p.real)) if p.size else -np.inf
+            out.poles[j], out.bounds[j], out.max_re[j] = poles[i], pbounds[i], max_re[i]
             if out.status[j] is None:
-                out.status[j] = _pole_verdict(p, pbounds[i])
-                if out.status[j] is None:
+                out.status[j] = verdicts[i]
+                if verdicts[i] is None:
                     out.straddle.append(j)
         return out
 
