@@ -44,6 +44,7 @@ _AXIS_POLE_MIN_GAIN = 10.0  # ... and |L| must exceed this at the grid points ne
 _PADE_TOL_DEG = 1.0        # Padé order: phase error below this ...
 _PADE_FACTOR = 3.0         # ... up to this multiple of the highest gain-one frequency
 _PADE_MAX = 20
+_NYQUIST_DELAYED = 24      # Nyquist cross-check of at most this many delayed plants (nearest to instability)
 
 
 def pade_coefficients(tau: float, order: int) -> tuple[np.ndarray, np.ndarray]:
@@ -902,27 +903,48 @@ class FamilyStability:
         return tuple(j for j, s in enumerate(self.status) if s is None)
 
 
-def _delay_pade_order(loopdata: dict, delay_plants: Sequence[int], pade_order: int | None, w_lo: float,
-                      w_hi: float, notes: list) -> int | None:
+def _delay_pade_order(rows: Sequence[tuple], delay_plants: Sequence[int], nc: np.ndarray, dc: np.ndarray,
+                      pade_order: int | None, w_lo: float, w_hi: float, notes: list) -> int | None:
     """The Padé order for the delays: given, or the smallest with <= 1 deg phase error up to
-    three times the highest gain-one frequency of the delayed loops."""
+    three times the highest gain-one frequency of the delayed loops (one vectorized scan)."""
     if not delay_plants:
         return None
     if pade_order is not None:
         if int(pade_order) < 1:
             raise InputError(f"pade_order must be >= 1, got {pade_order!r}")
         return int(pade_order)
-    x_max = 0.0
-    for j in delay_plants:
-        ld = loopdata[j]
-        lo, hi = ld.frequency_range(w_lo, w_hi)
-        wg = _gain_one_frequency(lambda w: ld.loop(w, delay=False), lo, hi)
-        x_max = max(x_max, _PADE_FACTOR * wg * ld.tau)
+    taus = np.array([rows[j][2] for j in delay_plants])
+    lo = min(w_lo, 1.0 / taus.max()) * 1e-3
+    hi = max(w_hi, 1.0 / taus.min()) * 1e3
+    w = np.logspace(np.log10(lo), np.log10(hi), 3000)
+    s = 1j * w
+    with np.errstate(all="ignore"):
+        g = np.abs(np.polyval(nc, s) / np.polyval(dc, s))
+        mag = np.stack([g * np.abs(np.polyval(rows[j][0], s) / np.polyval(rows[j][1], s)) for j in delay_plants])
+    above = mag >= 1.0
+    last = np.where(above.any(axis=1), w.size - 1 - np.argmax(above[:, ::-1], axis=1), -1)
+    wg = np.where(last >= 0, w[np.maximum(last, 0)], 0.0)
+    x_max = float(np.max(_PADE_FACTOR * wg * taus))
     order, err = _choose_pade_order(x_max)
     if err > _PADE_TOL_DEG:
         notes.append(f"Padé order {order} has a {err:.2g} deg phase error up to omega*tau = "
                      f"{x_max:.3g}: the Padé stability verdict is approximate")
     return order
+
+
+def _nyquist_plants(rows: Sequence[tuple], ok_rows: Sequence[int], nyquist: bool | None,
+                    max_re: np.ndarray) -> list[int]:
+    """Plants for the Nyquist cross-check: every one (True), none (False), or (None) the delayed
+    plants whose Padé closed loops are nearest to instability (at most ``_NYQUIST_DELAYED``)."""
+    if nyquist is True:
+        return list(ok_rows)
+    if nyquist is False:
+        return []
+    delayed = [j for j in ok_rows if rows[j][2] > 0]
+    if len(delayed) <= _NYQUIST_DELAYED:
+        return delayed
+    mr = np.where(np.isnan(max_re[delayed]), np.inf, max_re[delayed])
+    return sorted(int(delayed[i]) for i in np.argsort(-mr)[:_NYQUIST_DELAYED])
 
 
 def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.ndarray], *, w_lo: float = 1.0,
@@ -950,8 +972,9 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
     pade_order : int, optional
         Padé order of the delays (default: chosen from the loop bandwidth).
     nyquist : bool, optional
-        Nyquist cross-check for every plant (True), none (False), or the
-        delayed plants only (None).  The tie-breaking count above is run
+        Nyquist cross-check for every plant (True), none (False), or (None)
+        the delayed plants, the 24 nearest to instability (by their Padé
+        poles) when there are more.  The tie-breaking count above is run
         whenever it is needed.
 
     Returns
@@ -980,18 +1003,23 @@ def family_stability(rows: Sequence[tuple], controller: tuple[np.ndarray, np.nda
     if improper:
         notes.append(f"plants {_index_list(improper)} are improper and cannot be realized: stability not decided")
     ok_rows = [j for j in range(n) if j not in set(improper)]
-    check_nyq = [j for j in ok_rows if (nyquist is None and rows[j][2] > 0) or nyquist is True]
-    loopdata = {j: _LoopData(rows[j][0], rows[j][1], rows[j][2], nc, dc) for j in set(check_nyq) | set(delay_plants)}
-    used_pade = _delay_pade_order(loopdata, delay_plants, pade_order, w_lo, w_hi, notes)
+    used_pade = _delay_pade_order(rows, [j for j in delay_plants if j in set(ok_rows)], nc, dc, pade_order,
+                                  w_lo, w_hi, notes)
     poles, pbounds, ill = _eig_poles([rows[j] for j in ok_rows], nc, dc, used_pade or 2)
     ev = _EigenVerdicts.of(rows, ok_rows, poles, pbounds, {ok_rows[i] for i in ill}, nc, dc)
+    check_nyq = _nyquist_plants(rows, ok_rows, nyquist, ev.max_re)
+    loopdata = {j: _LoopData(rows[j][0], rows[j][1], rows[j][2], nc, dc) for j in check_nyq}
     nyq = np.full(n, np.nan)
     _tie_break(ev, rows, nc, dc, loopdata, w_lo, w_hi, nyq, notes)
     disagree = _cross_check(ev, rows, [j for j in check_nyq if j not in ev.straddle], loopdata, w_lo, w_hi,
                             nyq, notes)
     if used_pade is not None:
+        n_chk = sum(1 for j in check_nyq if rows[j][2] > 0)
         notes.append(f"delays of {len(delay_plants)} plants replaced by order-{used_pade} Padé approximants "
-                     "for the eigenvalues" + ("" if nyquist is False else ", cross-checked by a Nyquist count"))
+                     "for the eigenvalues" + ("" if not n_chk else
+                                              f", cross-checked by a Nyquist count for {n_chk} of them"
+                                              + (" (those nearest to instability)" if n_chk < len(delay_plants)
+                                                 else "")))
     return FamilyStability(tuple(ev.status), ev.max_re, tuple(ev.poles), tuple(sorted(set(ev.ill_posed))),
                            tuple(improper), tuple(delay_plants), tuple(disagree), used_pade, nyq, tuple(notes),
                            tuple(ev.bounds))
