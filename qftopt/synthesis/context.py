@@ -56,9 +56,16 @@ class RunContext:
     best_objective: float = math.inf
     #: what the run is doing now (the heartbeat says it)
     activity: str = ""
-    #: the step during which the time limit was reached (None: not reached)
+    #: the step that the time limit kept from starting (None: the limit was not reached)
     time_limit_hit: str | None = None
-    _last_message: float = field(default=-math.inf, repr=False)
+    #: what was running when the time limit was noticed, and when (s since the start)
+    time_limit_during: str = ""
+    time_limit_at: float = math.nan
+    _last_message: float = field(default=math.nan, repr=False)
+
+    def __post_init__(self) -> None:
+        if math.isnan(self._last_message):
+            self._last_message = self.t_start
 
     # ------------------------------------------------------------------ time
     @property
@@ -83,9 +90,15 @@ class RunContext:
         d = self.deadline
         if d is None or time.perf_counter() < d:
             return False
-        self.time_limit_hit = where
-        self.say(f"time limit of {self.settings.time_limit:g} s reached before {where}: no new work is started")
+        self.time_limit_hit, self.time_limit_during, self.time_limit_at = where, self.activity, self.elapsed()
+        self.say(f"time limit reached: {self.time_limit_message()}; no new work is started")
         return True
+
+    def time_limit_message(self) -> str:
+        """Where the time limit was reached: the last step that ran and the step not started."""
+        last = f"last step: {self.time_limit_during}; " if self.time_limit_during else ""
+        return (f"time limit of {self.settings.time_limit:g} s reached after {self.time_limit_at:.3g} s "
+                f"({last}not started: {self.time_limit_hit})")
 
     @contextlib.contextmanager
     def timed(self, key: str) -> Iterator[None]:

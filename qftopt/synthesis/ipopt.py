@@ -3,6 +3,11 @@
 ``casadi`` is imported here only. One :class:`IpoptModel` is built per active
 set and reused for every start point (the NLP is the same, only ``x0``
 differs); IPOPT's return statuses are mapped to :class:`~qftopt.synthesis.Status`.
+
+A model built with a ``deadline`` stops IPOPT there (``max_wall_time`` at
+construction and an iteration callback for every later solve; such a stop
+has status ``max_iter``); with ``on_iteration`` it reports every iteration
+(progress heartbeats during long solves).
 """
 from __future__ import annotations
 
@@ -69,6 +74,67 @@ class _CasadiOps:
             ca.exp, ca.log, ca.cos, ca.sin, ca.atan2, ca.sqrt)
 
 
+def _take(v: Any, idx: Any) -> Any:
+    """Entries ``idx`` of the CasADi column vector ``v``, always as a column.
+
+    ``v[list]`` treats a 1x1 symbol as a row vector and returns a *row*
+    (``tmax[[0, 0]]`` is 1x2 when one tracking frequency is active): index
+    rows and column explicitly.
+    """
+    rows = [int(i) for i in np.asarray(idx).ravel()]
+    if v.shape[1] != 1:
+        raise ValueError(f"expected a column vector, got shape {v.shape}")
+    return v[rows, 0]
+
+
+_CALLBACK_CLASS: Any = None
+
+
+def _iteration_callback(ca: Any, nx: int, ng: int, deadline: float | None, on_iteration: Any) -> Any:
+    """An IPOPT iteration callback (a ``casadi.Callback``) that stops the solve at ``deadline``
+    (``time.perf_counter()`` value) and passes ``(iteration, objective)`` to ``on_iteration``."""
+    global _CALLBACK_CLASS
+    if _CALLBACK_CLASS is None:
+        class IterationCallback(ca.Callback):
+            def __init__(self, nx: int, ng: int, deadline: float | None, on_iteration: Any) -> None:
+                ca.Callback.__init__(self)
+                self.sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng}
+                self.deadline, self.on_iteration = deadline, on_iteration
+                self.iteration, self.timed_out = 0, False
+                self.i_f = list(ca.nlpsol_out()).index("f")
+                self.construct("qft_iteration", {})
+
+            def get_n_in(self) -> int:
+                return ca.nlpsol_n_out()
+
+            def get_n_out(self) -> int:
+                return 1
+
+            def get_name_in(self, i: int) -> str:
+                return ca.nlpsol_out(i)
+
+            def get_name_out(self, i: int) -> str:
+                return "ret"
+
+            def get_sparsity_in(self, i: int) -> Any:
+                return ca.Sparsity.dense(self.sizes.get(ca.nlpsol_out(i), 0), 1)
+
+            def eval(self, arg: Any) -> list:
+                self.iteration += 1
+                if self.deadline is not None and time.perf_counter() >= self.deadline:
+                    self.timed_out = True
+                    return [1]  # IPOPT stops: User_Requested_Stop
+                if self.on_iteration is not None:
+                    try:
+                        self.on_iteration(self.iteration, float(arg[self.i_f]))
+                    except Exception:  # progress reporting never breaks a solve
+                        pass
+                return [0]
+
+        _CALLBACK_CLASS = IterationCallback
+    return _CALLBACK_CLASS(nx, ng, deadline, on_iteration)
+
+
 def _poly_jw(ca: Any, coef: np.ndarray, w: Any) -> tuple[Any, Any]:
     """Real and imaginary parts of ``sum c_i (j w)^(n-i)`` for a symbolic ``w``."""
     n = coef.size - 1
@@ -98,11 +164,17 @@ class IpoptModel:
     ``[root_range[0] * min(design omega), root_range[1] * max(design omega)]``:
     minimizing ``k_hf`` otherwise pushes zeros of a biproper controller beyond
     any bound (``lim G(s)`` falls while the gain over the band does not).
+
+    ``deadline`` (a ``time.perf_counter()`` value): IPOPT gets the time left
+    as ``max_wall_time`` and every solve stops at the deadline (status
+    ``max_iter``). ``on_iteration(iteration, objective)`` is called at every
+    IPOPT iteration (progress of long solves).
     """
 
     def __init__(self, problem: DesignProblem, active: ActiveSet, x_ref: np.ndarray, *,
                  backoff_db: float = 1e-3, penalty: float = 100.0, options: dict | None = None,
-                 stability_plants: Any = None, root_range: tuple = (1e-2, 10.0), mapped: bool = False):
+                 stability_plants: Any = None, root_range: tuple = (1e-2, 10.0), mapped: bool = False,
+                 deadline: float | None = None, on_iteration: Any = None):
         import casadi as ca
 
         t0 = time.perf_counter()
@@ -156,8 +228,8 @@ class IpoptModel:
             fi, pi = np.nonzero(m)
             if fi.size == 0:
                 continue
-            lgi = lg[pos[fi].tolist()]
-            pgi = pg[pos[fi].tolist()]
+            lgi = _take(lg, pos[fi])
+            pgi = _take(pg, pos[fi])
             if isinstance(spec, Tracking):
                 t = cl_rows(lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], "L")
                 freqs, inv = np.unique(fi, return_inverse=True)
@@ -166,7 +238,7 @@ class IpoptModel:
                 extra += [tmax, tmin]
                 sc = tracking_scale(dl[freqs])   # rows scaled by 1/delta (see tracking_scale)
                 sc_r = sc[inv]
-                g_parts += [(t - tmax[inv.tolist()]) * sc_r, (tmin[inv.tolist()] - t) * sc_r,
+                g_parts += [(t - _take(tmax, inv)) * sc_r, (_take(tmin, inv) - t) * sc_r,
                             (tmax - tmin - slack) * sc]
                 n_r = fi.size
                 lbg += [-np.inf] * (2 * n_r) + [-np.inf] * freqs.size
@@ -245,6 +317,13 @@ class IpoptModel:
                 "ipopt.bound_relax_factor": 0.0}
         for k, v in (options or {}).items():
             opts[k if k.startswith("ipopt.") or k in ("print_time",) else f"ipopt.{k}"] = v
+        self._callback = None
+        if deadline is not None:
+            left = max(deadline - time.perf_counter(), 1e-3)
+            opts["ipopt.max_wall_time"] = min(float(opts.get("ipopt.max_wall_time", left)), left)
+        if deadline is not None or on_iteration is not None:
+            self._callback = _iteration_callback(ca, int(w.numel()), int(g.numel()), deadline, on_iteration)
+            opts["iteration_callback"] = self._callback
         self.solver = ca.nlpsol("qft", "ipopt", {"x": w, "f": f, "g": g}, opts)
         self._g = ca.Function("g", [w], [g])
         self.lbg = np.array(lbg, dtype=float)
@@ -296,6 +375,9 @@ class IpoptModel:
         elastic violation (0 for the hard phase).
         """
         t0 = time.perf_counter()
+        cb = self._callback
+        if cb is not None:
+            cb.iteration, cb.timed_out = 0, False
         x0 = np.clip(np.asarray(x0, float), self.lbx[:self.nx], self.ubx[:self.nx])
         w0 = np.r_[x0, self._initial_aux(x0), 0.0]
         w0[-1] = self._initial_slack(w0) if elastic else 0.0
@@ -324,8 +406,12 @@ class IpoptModel:
             xs, slack = w[:self.nx], float(w[-1])
             obj = float(sol["f"]) - self.penalty * slack
             w0 = w
+            if (cb is not None and cb.timed_out) or ipst == "Maximum_WallTime_Exceeded":
+                break  # the deadline: no further phase
             if name == "elastic" and slack > 1e-3:
                 ipst = "Infeasible_Problem_Detected" if map_status(ipst).startswith("optimal") else ipst
                 break  # the least violation is positive: infeasible from this start
         status = map_status(ipst) if not ipst.startswith("exception") else "error"
+        if cb is not None and cb.timed_out:
+            ipst, status = "Time_Limit_Reached (User_Requested_Stop)", "max_iter"
         return SolveOutcome(xs, obj, status, ipst, iters, time.perf_counter() - t0, slack)

@@ -109,7 +109,7 @@ def _columns(problem: DesignProblem, active) -> np.ndarray:
 
 def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarray, lower: np.ndarray,
              upper: np.ndarray, *, backoff_db: float = 1e-3, rho: float = 100.0, max_iter: int = 200,
-             max_rounds: int = 8) -> PresolveOutcome:
+             max_rounds: int = 8, deadline: float | None = None) -> PresolveOutcome:
     """Elastic SLSQP from ``x0`` on the worst-plant pool rows and the Routh rows of ``stability_plants``.
 
     Cutting planes over the plants: the rows take their maximum over a subset
@@ -117,7 +117,8 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
     after each SLSQP run the whole pool is checked, the plants that are worst
     where it is violated or nearly active join the subset, the plants whose
     closed loop is unstable join the stability set, and SLSQP continues from
-    the point reached (at most ``max_rounds`` runs).
+    the point reached (at most ``max_rounds`` runs; no new run once the
+    ``time.perf_counter()`` value ``deadline`` is passed).
 
     Examples
     --------
@@ -142,7 +143,10 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
     grad = np.zeros(n + 1)
     grad[0], grad[n] = 1.0, rho
     back = problem.row_backoff(backoff_db)
-    for _ in range(max_rounds):
+    for rnd in range(max_rounds):
+        if rnd and deadline is not None and time.perf_counter() >= deadline:
+            msg = "time limit reached"
+            break
         routh = _Routh(problem, x, plants)
         cache: dict = {}
 

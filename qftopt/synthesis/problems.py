@@ -1,4 +1,4 @@
-"""Steps 1 and 2 of the synthesis: the specs' feasibility at the design frequencies, and one
+"""Step 1 of the synthesis: the specs' feasibility at the design frequencies, and one
 :class:`~qftopt.problem.DesignProblem` per structure variant on a shared constraint pool."""
 from __future__ import annotations
 

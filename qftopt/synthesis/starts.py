@@ -1,4 +1,4 @@
-"""Step 3 of the synthesis: deterministic starting points for every structure variant.
+"""Step 2 of the synthesis: deterministic starting points for every structure variant.
 
 Root placements split at 4 positions of the (widened) log design band x 2
 spreads, each with its best stabilizing gain (a vectorized scan of ``ln k``,

@@ -1,0 +1,109 @@
+"""Step 3 of the synthesis: the solves from the starts.
+
+* **Pre-solve + polish** (``presolve=True``, the default): every start is
+  moved by the SLSQP pre-solve (:mod:`qftopt.synthesis.presolve`); the points
+  that meet the whole pool (and a warm start that already does) are
+  candidates, and IPOPT polishes the ``polish`` best of them (over all
+  variants) with the requested objective.
+* **IPOPT multistart** (the fallback when no start pre-solves to a feasible
+  point, or with ``presolve=False``): cutting-plane IPOPT from the raw starts
+  of every variant.
+
+Both return :class:`~qftopt.synthesis.candidates.Candidate` objects, in the
+order they were found.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .candidates import Candidate
+from .context import RunContext, variant_label
+from .cutting_planes import run_ipopt
+from .ipopt import SolveOutcome
+from .presolve import presolve
+from .starts import VariantStarts
+
+__all__ = ["multistart", "presolve_starts", "polish", "ipopt_multistart"]
+
+
+def multistart(ctx: RunContext, variants: list[VariantStarts]) -> list[Candidate]:
+    """Every solver outcome from the starts of every variant."""
+    outcomes: list[Candidate] = []
+    if ctx.settings.presolve:
+        pre = presolve_starts(ctx, variants, outcomes)
+        if pre:
+            polish(ctx, pre, outcomes)
+            return outcomes
+        if ctx.time_limit_hit is None:
+            ctx.say("no pre-solved start meets the pool: IPOPT multistart from the raw starts")
+    ipopt_multistart(ctx, variants, outcomes)
+    return outcomes
+
+
+def presolve_starts(ctx: RunContext, variants: list[VariantStarts], outcomes: list[Candidate]) -> list[Candidate]:
+    """Pre-solve every start; add the distinct feasible points (and a warm start that meets the pool
+    as it is: the result is never worse than it) to ``outcomes``; return them (to polish)."""
+    s = ctx.settings
+    found: list[Candidate] = []
+    for vs in variants:
+        prob, label = vs.problem, variant_label(vs.problem.structure)
+        if ctx.out_of_time(f"the pre-solve of {label}"):
+            break
+        ctx.n_starts += len(vs.points)
+        xw = vs.warm
+        if xw is not None and prob.worst_margin(xw) <= s.pool_tol_db and \
+                (not prob.groups or prob.closed_loop_poles_max_real(xw) < -prob.stability_margin):
+            o = SolveOutcome(xw, prob.objective_value(xw), "optimal_inaccurate", "warm start", 0, 0.0)
+            c = Candidate.of(prob, o)
+            outcomes.append(c)
+            found.append(c)
+            ctx.note_objective(o.objective)
+        lo, hi = s.root_bounds(prob)
+        pres = []
+        with ctx.timed("solve_s"):
+            for i, x0 in enumerate(vs.points):
+                if i and ctx.out_of_time(f"the pre-solve of start {i + 1}/{len(vs.points)} of {label}"):
+                    break
+                ctx.doing(f"{label}: pre-solve of start {i + 1}/{len(vs.points)}")
+                # stability rows for the plants nearest to instability at the start; the pre-solve
+                # adds any plant whose closed loop it makes unstable
+                pres.append(presolve(prob, x0, prob.nearly_unstable_plants(x0), lo, hi, backoff_db=s.backoff_db,
+                                     deadline=ctx.deadline))
+        feas = sorted((p for p in pres if p.feasible), key=lambda p: prob.objective_value(p.x))
+        picked: list = []
+        for p in feas:
+            if all(np.max(np.abs(p.x - q.x)) > 1e-3 for q in picked):
+                picked.append(p)
+        for p in picked:
+            o = SolveOutcome(p.x, prob.objective_value(p.x), "optimal_inaccurate",
+                             f"presolve (SLSQP): {p.message}", p.iterations, p.time_s)
+            c = Candidate(prob, o, float(p.worst_margin))
+            outcomes.append(c)
+            found.append(c)
+            ctx.note_objective(o.objective)
+        ctx.say(f"{label}: pre-solve {len(feas)}/{len(pres)} feasible"
+                + (f", best objective {prob.objective_value(picked[0].x):.5g}" if picked else ""))
+    return found
+
+
+def polish(ctx: RunContext, found: list[Candidate], outcomes: list[Candidate]) -> None:
+    """IPOPT (exact per-plant formulation, the requested objective) from the ``polish`` best
+    pre-solved points of any variant."""
+    for c in sorted(found, key=lambda c: c.outcome.objective)[:ctx.settings.polish]:
+        if ctx.out_of_time(f"the IPOPT polish of {variant_label(c.problem.structure)}"):
+            return
+        final = run_ipopt(ctx, c.problem, [c.outcome.x], near=True, what="IPOPT polish")
+        outcomes.extend(Candidate.of(c.problem, o) for o in final)
+
+
+def ipopt_multistart(ctx: RunContext, variants: list[VariantStarts], outcomes: list[Candidate]) -> None:
+    """Cutting-plane IPOPT from the raw starts of every variant (slower, more robust)."""
+    for vs in variants:
+        if not ctx.settings.presolve:
+            ctx.n_starts += len(vs.points)
+        if not vs.points:
+            continue
+        if ctx.out_of_time(f"the IPOPT multistart of {variant_label(vs.problem.structure)}"):
+            return
+        final = run_ipopt(ctx, vs.problem, vs.points, near=False, what="IPOPT multistart")
+        outcomes.extend(Candidate.of(vs.problem, o) for o in final)

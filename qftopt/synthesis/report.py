@@ -1,0 +1,90 @@
+"""Step 6 of the synthesis: the run's :class:`~qftopt.synthesis.result.SynthesisResult`.
+
+A success carries the verified controller. A failure says where and why: the
+spec and frequency that no controller can meet (bounds check), the
+least-violating candidate's worst pool violations (``binding``), the
+verification that every candidate failed, or the time limit and the step
+during which it was reached (status ``max_iter``).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..controllers import ControllerStructure
+from ..exceptions import InfeasibleSpecError
+from .candidates import Candidate, is_feasible, summarize
+from .context import RunContext
+from .result import Status, SynthesisResult, binding_from_margins, describe_binding, make_result
+from .verification import Checked
+
+__all__ = ["infeasible_specs_result", "success_result", "failure_result"]
+
+
+def _common(ctx: RunContext, outcomes: list[Candidate] | None = None) -> dict[str, Any]:
+    return {"objective": ctx.settings.objective, "timings": ctx.finish_timings(), "backend": ctx.settings.backend,
+            **ctx.counters(), **({} if outcomes is None else {"candidates": summarize(outcomes)})}
+
+
+def infeasible_specs_result(ctx: RunContext, structure: ControllerStructure,
+                            exc: InfeasibleSpecError) -> SynthesisResult:
+    """No loop value meets the specs at some design frequency (from the exact bounds)."""
+    return make_result(success=False, status=Status.INFEASIBLE, message=f"no controller can meet the specs: {exc}",
+                       structure=structure, x=None, verification=None, objective_value=math.nan,
+                       binding=[{"spec": ", ".join(exc.specs), "kind": ", ".join(exc.specs),
+                                 "omega": exc.omega, "margin_db": math.inf}], **_common(ctx))
+
+
+def success_result(ctx: RunContext, verified: Checked, outcomes: list[Candidate],
+                   on_design_set: bool) -> SynthesisResult:
+    """The verified controller (status ``optimal`` when IPOPT certified it, else ``optimal_inaccurate``)."""
+    prob, x, v = verified.problem, verified.x, verified.verification
+    common = _common(ctx, outcomes)
+    ctx.say(f"verified: k_hf = {prob.structure.hf_gain(x):.4g}, worst margin {v.worst_margin_db:.3g} dB")
+    where = ("" if not on_design_set else
+             " (on the design plants: the templates have no plant to sample densely and no "
+             "verification= set was given)")
+    st = Status.OPTIMAL if verified.status == "optimal" else Status.OPTIMAL_INACCURATE
+    return make_result(success=True, status=st, message=f"verified: {v.message}{where}", structure=prob.structure,
+                       x=x, verification=v, objective_value=float(prob.objective_value(x)), **common)
+
+
+def failure_result(ctx: RunContext, structure: ControllerStructure, outcomes: list[Candidate],
+                   best_fail: Checked | None) -> SynthesisResult:
+    """No verified controller: the least-violating verified candidate, else the least-violating
+    outcome and what binds there, else nothing. With the time limit reached the status is
+    ``max_iter`` and the message says during which step."""
+    common = _common(ctx, outcomes)
+    limit = ctx.time_limit_hit
+    prefix = "" if limit is None else f"{ctx.time_limit_message()}: "
+    if best_fail is not None:
+        prob, x, v = best_fail.problem, best_fail.x, best_fail.verification
+        return make_result(success=False, status=Status.VERIFICATION_FAILED if limit is None else Status.MAX_ITER,
+                           message=f"{prefix}no candidate passed verification: {v.message}",
+                           structure=prob.structure, x=x, verification=v,
+                           objective_value=float(prob.objective_value(x)), **common)
+    if not outcomes:
+        return make_result(success=False, status=Status.ERROR if limit is None else Status.MAX_ITER,
+                           message=f"{prefix}no solver run completed", structure=structure, x=None,
+                           verification=None, objective_value=math.nan, **common)
+    # the least-violating outcome names what binds
+    best = min(outcomes, key=lambda c: c.pool_margin)
+    prob, o = best.problem, best.outcome
+    binding = binding_from_margins(prob, o.x)
+    if limit is not None:
+        n_ok = sum(is_feasible(c, ctx.settings.pool_tol_db) for c in outcomes)
+        why = (f"{n_ok} candidate(s) meet the constraint pool, none verified yet" if n_ok else
+               f"no feasible {structure.label} controller found yet"
+               + (f" ({describe_binding(binding)})" if binding else ""))
+        return make_result(success=False, status=Status.MAX_ITER, message=prefix + why, structure=prob.structure,
+                           x=o.x, verification=None, objective_value=float(o.objective), binding=binding, **common)
+    unstable = prob.groups and prob.closed_loop_poles_max_real(o.x) >= 0
+    why = describe_binding(binding) or ("closed-loop stability of the template plants"
+                                        if unstable else "the solver did not converge")
+    statuses = {c.outcome.status for c in outcomes}
+    status = Status.INFEASIBLE if ("infeasible" in statuses or binding) else (
+        Status.MAX_ITER if "max_iter" in statuses else Status.ERROR)
+    return make_result(success=False, status=status, message=f"no feasible {structure.label} controller found: {why}",
+                       structure=prob.structure, x=o.x, verification=None, objective_value=float(o.objective),
+                       binding=binding, **common)
+
