@@ -36,7 +36,7 @@ import numpy as np
 
 from .controllers import ControllerStructure
 from .exceptions import InputError, SpecError
-from .specs import ClosedLoopBound, Spec, Tracking
+from .specs import ClosedLoopBound, RobustStability, Spec, Tracking
 from .templates import TemplateSet
 from .verify import log_grid
 
@@ -66,6 +66,9 @@ class ConstraintPool:
         ``ln W`` of each closed-loop spec on ``omega`` (``None`` for tracking).
     delta_db : list of ndarray or None
         Allowed tracking spread (dB) on ``omega`` (``None`` for other specs).
+    extra_specs : tuple of Spec
+        Rows the pool adds to the problem's specs (:class:`RollOff`); their
+        ``applies``, ``weight_log`` and ``delta_db`` come last.
     """
 
     omega: np.ndarray
@@ -75,6 +78,7 @@ class ConstraintPool:
     applies: list
     weight_log: list
     delta_db: list
+    extra_specs: tuple = ()
 
     @property
     def n_omega(self) -> int:
@@ -85,9 +89,48 @@ class ConstraintPool:
         return self.log_mag.shape[1]
 
 
+class RollOff(RobustStability):
+    """``|L_k / (1 + L_k)| <= 0.5`` at the top of the pool's grid, for every plant: the loop
+    crosses over inside the pool (``|L| <= 1`` there).
+
+    Without it, when no loop of a structure meets a band-less spec inside the
+    pool, the cheapest pool-feasible controller is one whose crossover lies
+    above the pool, where no row sees it: each refinement adds the frequency
+    that verification finds, and the next solve moves the crossover further
+    up.  Beyond the pool (a decade above every controller root and every
+    design frequency) a strictly proper loop only falls.
+
+    Examples
+    --------
+    >>> RollOff().describe()
+    'roll_off: |L/(1+L)| <= 0.5 at the highest pool frequency (the loop must cross over inside the pool)'
+    """
+
+    kind = "roll_off"
+
+    def __init__(self, bound: float = 0.5, omega: Any = None):
+        super().__init__(bound, omega)
+
+    def describe(self) -> str:
+        return (f"roll_off: |L/(1+L)| <= {self.bound.value:g} at the highest pool frequency "
+                "(the loop must cross over inside the pool)")
+
+
 def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: float = 40.0,
-               extra_omega: Any = None) -> ConstraintPool:
-    """Constraint pool of a problem (design frequencies + dense grid, all plants).
+               extra_omega: Any = None, wide_per_decade: float | None = None,
+               wide_decades: float = 3.0, roll_off: bool = False) -> ConstraintPool:
+    """Constraint pool of a problem (design frequencies + log grids, all plants).
+
+    The grid holds ``per_decade`` points a decade from a decade below to a
+    decade above the design frequencies and, when some spec has no band
+    (it holds on the whole axis), ``wide_per_decade`` (default
+    ``per_decade``) points a decade out to ``wide_decades`` (3) decades
+    beyond them: a decade past the controller roots' search range
+    (``root_range``, ``[0.01 min(omega), 10 max(omega)]``), so that an
+    optimizer that parks a root at the edge of its range still sees the
+    loop it makes there.  ``extra_omega`` are added (counterexamples of a
+    failed verification).  ``roll_off`` adds the :class:`RollOff` rows at
+    the highest pool frequency (for loops that are strictly proper).
 
     Examples
     --------
@@ -104,6 +147,13 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
         templates.response(dense[:1])
     except InputError:
         dense = np.zeros(0)  # frequency-response data: design frequencies only
+    top = dense[-1] if dense.size else None
+    if dense.size and any(spec.omega is None for spec in specs) and wide_decades > 1:
+        wpd = per_decade if wide_per_decade is None else wide_per_decade
+        lo, hi = np.log10(design.min()) - wide_decades, np.log10(design.max()) + wide_decades
+        wide = np.logspace(lo, hi, int(np.ceil(wpd * (hi - lo))) + 1)
+        dense = np.union1d(dense, wide[(wide < dense[0]) | (wide > dense[-1])])
+        top = wide[-1]
     if extra_omega is not None:
         dense = np.union1d(dense, np.asarray(extra_omega, dtype=float))
     omega = np.union1d(design, dense)
@@ -121,8 +171,11 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
     ref = np.radians(templates.phase_deg[templates.index_of(omega[i0])])
     ph += 2 * np.pi * np.round((ref - ph[i0]) / (2 * np.pi))[None, :]
     applies, wlog, delta = [], [], []
-    for spec in specs:
-        if spec.omega is None:
+    extra = (RollOff(),) if roll_off and dense.size and any(spec.omega is None for spec in specs) else ()
+    for spec in list(specs) + list(extra):
+        if isinstance(spec, RollOff):
+            m = np.isclose(omega, top, rtol=1e-12, atol=0.0)
+        elif spec.omega is None:
             m = np.ones(omega.size, dtype=bool)
         else:
             m = spec.applies(omega, design=False) | spec.applies(omega, design=True)
@@ -139,7 +192,7 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
             delta.append(None)
         else:
             raise SpecError(f"synthesis does not support spec kind {spec.kind!r}")
-    return ConstraintPool(omega, is_design, np.log(np.abs(vals)), ph, applies, wlog, delta)
+    return ConstraintPool(omega, is_design, np.log(np.abs(vals)), ph, applies, wlog, delta, extra)
 
 
 # ------------------------------------------------------------------ loop formulas
@@ -370,6 +423,9 @@ class DesignProblem:
             spec.check_frequencies(self.templates.omega)
         if self.pool is None:
             self.pool = build_pool(self.templates, self.specs)
+        self.specs = [sp for sp in self.specs if not isinstance(sp, RollOff)] + list(self.pool.extra_specs)
+        if len(self.specs) != len(self.pool.applies):
+            raise InputError(f"the constraint pool was built for {len(self.pool.applies)} specs, not {len(self.specs)}")
         if self.stability and not self.groups:
             self.groups = stability_groups(self.templates, self.pade_order)
         if self.stability_margin is None:

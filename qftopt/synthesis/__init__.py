@@ -45,8 +45,8 @@ from ..templates import TemplateSet
 from .candidates import rank_candidates
 from .context import RunContext
 from .multistart import multistart
-from .problems import check_design_frequencies, variant_problems
-from .report import failure_result, infeasible_specs_result, success_result
+from .problems import check_design_frequencies, check_limits, variant_problems
+from .report import failure_result, infeasible_limits_result, infeasible_specs_result, success_result
 from .result import Status, SynthesisResult
 from .settings import OPTIONS, Settings
 from .starts import variant_starts
@@ -131,14 +131,31 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     >>> res.success, res.verification.stable, bool(res.verification.worst_margin_db <= 0)
     (True, True, True)
     """
+    from threadpoolctl import threadpool_limits
+
+    # one BLAS thread: the problems are small (threads only add overhead), and the pre-solve's SLSQP
+    # iterates must not depend on the summation order of a threaded BLAS (measured: with two OpenBLAS
+    # threads no Example 2 start pre-solved and the run fell back to the 4x slower IPOPT multistart)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _synthesize(templates, specs, structure, backend=backend, objective=objective, options=options,
+                           warm_start=warm_start, verification=verification, raise_on_failure=raise_on_failure,
+                           progress=progress)
+
+
+def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: ControllerStructure, *, backend: str,
+                objective: str, options: dict | None, warm_start: Any, verification: Any, raise_on_failure: bool,
+                progress: Callable[[str], None] | None) -> SynthesisResult:
+    """The steps of :func:`synthesize`."""
     t_start = time.perf_counter()
     _check_arguments(templates, structure, backend)
     ctx = RunContext(Settings.from_options(options, objective=objective, backend=backend), progress, t_start)
     specs = list(specs)
     # 1. the specs at the design frequencies; one problem per structure variant
     infeasible = check_design_frequencies(ctx, templates, specs)
-    if infeasible is not None:
-        res = infeasible_specs_result(ctx, structure, infeasible)
+    limits = check_limits(ctx, templates, specs, structure) if infeasible is None else []
+    if infeasible is not None or limits:
+        res = (infeasible_specs_result(ctx, structure, infeasible) if infeasible is not None
+               else infeasible_limits_result(ctx, structure, limits))
         if raise_on_failure:
             raise SynthesisError(res.message, res) from None
         return res

@@ -61,6 +61,8 @@ class RunContext:
     #: what was running when the time limit was noticed, and when (s since the start)
     time_limit_during: str = ""
     time_limit_at: float = math.nan
+    #: why refinements could not restore feasibility (one line each, for the failure message)
+    refine_failures: list = field(default_factory=list)
     _last_message: float = field(default=math.nan, repr=False)
 
     def __post_init__(self) -> None:

@@ -125,7 +125,8 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
     >>> import qftopt as qft
     >>> p = qft.UncertainPlant.from_expression("k/(s*(s+2))", {"k": (1, 4)}, nominal={"k": 1})
     >>> ts = qft.TemplateSet.from_plant(p, [0.5, 2.0, 10.0], points=4)
-    >>> prob = DesignProblem(ts, [qft.RobustStability(1.3)], qft.ControllerStructure(1, 1))
+    >>> prob = DesignProblem(ts, [qft.RobustStability(1.3), qft.Sensitivity(0.5, omega=[0.5])],
+    ...                      qft.ControllerStructure(1, 1))
     >>> lo, hi = prob.structure.bounds(5e-3, 100.0)
     >>> x0 = prob.structure.spread_start(0.2, 30.0, gain=1.0)
     >>> out = presolve(prob, x0, prob.initial_stability_plants(), lo, hi)

@@ -1,5 +1,6 @@
-"""Step 1 of the synthesis: the specs' feasibility at the design frequencies, and one
-:class:`~qftopt.problem.DesignProblem` per structure variant on a shared constraint pool."""
+"""Step 1 of the synthesis: the specs' feasibility at the design frequencies and in the limits
+omega -> 0 and omega -> inf, and one :class:`~qftopt.problem.DesignProblem` per structure
+variant on a shared constraint pool."""
 from __future__ import annotations
 
 from typing import Sequence
@@ -11,7 +12,7 @@ from ..specs import Spec
 from ..templates import TemplateSet
 from .context import RunContext
 
-__all__ = ["check_design_frequencies", "variant_problems"]
+__all__ = ["check_design_frequencies", "check_limits", "rolls_off", "variant_problems"]
 
 
 def check_design_frequencies(ctx: RunContext, templates: TemplateSet,
@@ -26,6 +27,31 @@ def check_design_frequencies(ctx: RunContext, templates: TemplateSet,
         except InfeasibleSpecError as exc:
             return exc
     return None
+
+
+def check_limits(ctx: RunContext, templates: TemplateSet, specs: Sequence[Spec],
+                 structure: ControllerStructure) -> list:
+    """Band-less specs that no controller of ``structure`` can meet as omega -> 0 or inf
+    (:func:`qftopt.limits.structural_violations` on the template plants' rational models)."""
+    from ..limits import structural_violations
+
+    if templates.models is None:
+        return []
+    with ctx.timed("build_s"):
+        return structural_violations(specs, templates.models, structure)
+
+
+def rolls_off(templates: TemplateSet, structure: ControllerStructure) -> bool:
+    """Whether every loop of ``structure`` with the template plants is strictly proper (then the
+    pool asks it to cross over inside the pool: :class:`~qftopt.problem.RollOff`)."""
+    if structure.relative_degree >= 1:
+        return True
+    models = templates.models
+    if models is None:
+        return False
+    from ..verify.stability import plant_rows
+
+    return all(r[0].size < r[1].size for r in plant_rows(models))
 
 
 def variant_problems(ctx: RunContext, templates: TemplateSet, specs: Sequence[Spec],

@@ -1,12 +1,13 @@
 """Refinement after a failed verification: the failure's frequencies and plants join the
 problem, and the candidate is solved again from where it is.
 
-The violating frequencies (and, for a failing spec, every verification
-frequency within 0.05 dB of active) are added to a pool twice as dense as the
-candidate's previous one (an optimizer re-solved on the old grid plus the
-failing points moves the violation into the neighbouring gap); the offending
-plants of the verification set (the worst plant of each failing spec, the
-extremes of ``|T|`` at its worst frequency, and the unstable ones) join the
+The verification's counterexamples come back: their frequencies (and the
+grid points where a spec is violated or, for a failing spec, within 0.05 dB
+of active) join a pool twice as dense as the candidate's previous one (an
+optimizer re-solved on the old grid plus the failing points moves the
+violation into the neighbouring gap); their plants (the worst plant of each
+failing spec, sampled or found by the worst-case search between the samples,
+both plants of a tracking spread, and every unstable one) join the
 templates. The re-solve: for ``hf_gain`` the pre-solve (which the candidate
 came from), IPOPT's cutting planes if it cannot restore feasibility; for the
 other objectives IPOPT (elastic first, the candidate violates the new rows).
@@ -45,10 +46,19 @@ class Trial:
 
 
 def verification_failures(v: Any, near_db: float = 0.05) -> np.ndarray:
-    """Frequencies of the dense grid where the verification found a violation, and, for the
-    specs that failed, where they are within ``near_db`` of active (the re-solve would move
-    the violation into the neighbouring gap of the pool otherwise)."""
+    """Frequencies to add to the pool after a failed verification ``v``: every counterexample's
+    frequency (a limit stands for the grid's end: ``omega -> 0`` is its lowest point, ``inf`` its
+    highest), the grid points where a spec is violated, and, for the specs that failed, where they
+    are within ``near_db`` of active (the re-solve would move the violation into the
+    neighbouring gap of the pool otherwise)."""
     out = []
+    for w in v.counterexamples:
+        if w.omega == 0.0:
+            out.append(float(v.omega[0]))
+        elif np.isinf(w.omega):
+            out.append(float(v.omega[-1]))
+        elif w.omega > 0:
+            out.append(float(w.omega))
     for c in v.specs:
         if c.omega is None or c.margin_db is None or not np.size(c.omega):
             continue
@@ -56,66 +66,54 @@ def verification_failures(v: Any, near_db: float = 0.05) -> np.ndarray:
         failed = np.isfinite(c.worst_margin_db) and c.worst_margin_db > v.tol_db
         bad = np.flatnonzero(m > (-near_db if failed else v.tol_db))
         if bad.size:
-            # the worst point and a few around each violated stretch
             out.extend(np.asarray(c.omega)[bad].tolist())
-        if np.isfinite(c.worst_margin_db) and c.worst_margin_db > v.tol_db:
-            out.append(float(c.at_omega))
     return np.unique(np.array(out, dtype=float))
 
 
 class VerificationFamily:
-    """The verification plant set, for picking the plants to add on a failure."""
+    """The plant family the candidates are verified on, and how its counterexamples become
+    template plants.
+
+    For a box (an :class:`~qftopt.plant.UncertainPlant`) a counterexample is a parameter
+    point (a sampled plant or one found by the worst-case search): it joins the templates as
+    a new sample of the plant. For a sampled family (a :class:`~qftopt.templates.TemplateSet`
+    given as ``verification=``) it is a plant index of that set.
+    """
 
     def __init__(self, obj: Any, templates: TemplateSet, verify_kw: dict):
         from ..plant import UncertainPlant
 
         self.obj = obj
-        self.samples = None
-        if isinstance(obj, UncertainPlant):
-            from ..verify import _sampling_options
-
-            o = _sampling_options(obj, verify_kw.get("plants", "dense"))
-            method = o.pop("method")
-            if method == "dense":   # the verification's default family (edges and an interior grid)
-                from ..verify.family import dense_samples
-
-                self.samples = dense_samples(obj)[0]
-            else:
-                self.samples = obj.sample(method, **o)
+        self.box = isinstance(obj, UncertainPlant)
         self.is_design_set = obj is templates
         self.added: set[int] = set()
 
-    def response(self, omega: np.ndarray) -> np.ndarray:
-        if self.samples is not None:
-            return self.obj.frequency_response(omega, self.samples, check_finite=False)
-        return self.obj.response(omega)
-
-    def offending(self, v: Any, specs: Sequence[Spec], G: Any) -> np.ndarray:
-        """Plants of the verification set that bind where it failed: the unstable ones and,
-        at each failing spec's worst frequency, the worst plant and the extremes of |T|."""
+    def counterexample_plants(self, v: Any) -> list:
+        """The plants where ``v`` failed: each counterexample's plant (both plants of a tracking
+        spread), the unstable checked plants and the unstable plants the search visited; as
+        parameter dicts (box) or plant indices (sampled family)."""
         if self.is_design_set:
-            return np.zeros(0, dtype=int)
-        idx = set(int(k) for k in v.unstable_plants)
-        for spec, c in zip(specs, v.specs):
-            if not (np.isfinite(c.worst_margin_db) and c.worst_margin_db > v.tol_db):
-                continue
-            idx.add(int(c.at_plant))
-            w = np.array([float(c.at_omega)])
-            P = self.response(w)
-            Gw = complex(np.asarray(G(1j * w[0])))
-            L = Gw * P
-            with np.errstate(all="ignore"):
-                T = np.abs(L / (1 + L)).ravel()
-                idx.update((int(np.nanargmax(T)), int(np.nanargmin(T))))
-                idx.add(int(np.nanargmax(spec.margin_db(w, L, P, Gw * np.ones_like(P)).ravel())))
-        return np.array(sorted(idx), dtype=int)
+            return []
+        if self.box:
+            pts = [p for w in v.counterexamples for p in (w.parameters, w.parameters_low) if p]
+            pts += [v.parameters_of(j) for j in v.unstable_plants]
+            pts += list(v.unstable_parameters)
+            return [p for p in pts if p]
+        idx = [j for w in v.counterexamples for j in (w.plant, w.plant_low) if j is not None and j >= 0]
+        return sorted(set(idx) | set(int(j) for j in v.unstable_plants))
 
-    def merge(self, templates: TemplateSet, plants: np.ndarray) -> TemplateSet | None:
-        """``templates`` with the given verification plants added (None if nothing new)."""
-        if self.samples is not None and templates.plant is not None and templates.samples is not None:
+    def merge(self, templates: TemplateSet, plants: list) -> TemplateSet | None:
+        """``templates`` with the counterexample plants added (None if nothing new)."""
+        if not plants:
+            return None
+        if self.box and templates.plant is not None and templates.samples is not None:
             have = templates.samples.as_dicts()
-            family = self.samples.as_dicts()
-            new = [d for d in (family[i] for i in plants if 0 <= i < len(family)) if d not in have]
+            names = templates.plant.uncertain_names
+            new = []
+            for p in plants:
+                d = {k: float(p[k]) for k in names if k in p}
+                if not any(all(np.isclose(h[k], d[k], rtol=1e-12, atol=1e-15) for k in d) for h in have + new):
+                    new.append(d)
             if not new:
                 return None
             return TemplateSet.from_plant(templates.plant, templates.omega, sampling="list", points=have + new)
@@ -126,6 +124,21 @@ class VerificationFamily:
             self.added.update(new)
             return templates.with_plants_of(self.obj, new)
         return None
+
+
+def _needs_roll_off(trial: Trial, v: Any, specs: Sequence[Spec]) -> bool:
+    """Ask the loop to cross over inside the pool (:class:`~qftopt.problem.RollOff`) once a
+    band-less spec fails more than a decade above the design band, where an optimizer that
+    cannot meet it inside the pool would move the crossover out of the pool's sight; and
+    only for loops that are strictly proper (a biproper loop cannot roll off)."""
+    from .problems import rolls_off
+
+    if trial.problem.pool.extra_specs:
+        return True
+    top = 10.0 * float(np.max(trial.templates.omega))
+    escaped = any(w.omega > top and getattr(specs[w.spec_index], "omega", 0) is None
+                  for w in v.counterexamples if w.spec_index < len(specs))
+    return escaped and rolls_off(trial.templates, trial.problem.structure)
 
 
 def refine(ctx: RunContext, trial: Trial, v: Any, family: VerificationFamily, specs: Sequence[Spec]) -> bool:
@@ -141,10 +154,8 @@ def refine(ctx: RunContext, trial: Trial, v: Any, family: VerificationFamily, sp
     if ctx.out_of_time(f"refinement {ctx.refinements + 1} ({variant_label(trial.problem.structure)})"):
         return False
     with ctx.timed("build_s"):
-        G = trial.problem.structure.to_tf(trial.x)
         extra = verification_failures(v)
-        new_plants = family.offending(v, specs, G)
-        merged = family.merge(trial.templates, new_plants) if new_plants.size else None
+        merged = family.merge(trial.templates, family.counterexample_plants(v))
     if extra.size == 0 and merged is None:
         return False
     ctx.refinements += 1
@@ -157,6 +168,7 @@ def refine(ctx: RunContext, trial: Trial, v: Any, family: VerificationFamily, sp
         # the failure lies between pool frequencies: the refined pool is twice as dense (an
         # optimizer re-solved on the old grid plus the failing points moves into the next gap)
         pool = build_pool(cur_templates, specs, per_decade=s.per_decade * 2 ** trial.refinements,
+                          wide_per_decade=s.per_decade, roll_off=_needs_roll_off(trial, v, specs),
                           extra_omega=np.union1d(trial.problem.pool.omega, extra))
         trial.problem = DesignProblem(cur_templates, specs, trial.problem.structure, s.objective, pool=pool,
                                       stability=trial.problem.stability)
@@ -190,5 +202,50 @@ def resolve(ctx: RunContext, trial: Trial) -> bool:
     if final and final[-1].status.startswith("optimal"):
         trial.x, trial.status, trial.objective = final[-1].x, final[-1].status, final[-1].objective
         return True
+    _note_failed_resolve(ctx, trial, final[-1].x if final else x)
     return False
+
+
+def _note_failed_resolve(ctx: RunContext, trial: Trial, x: np.ndarray) -> None:
+    """Record why the refined problem has no feasible point from the candidate: its worst pool
+    violations there, and the controller roots that sit at the bounds of their search range."""
+    from .result import binding_from_margins, describe_binding
+
+    prob = trial.problem
+    rows, kinds = [], set()
+    for r in binding_from_margins(prob, x, limit=20):    # the worst violation of each spec
+        if r["kind"] not in kinds:
+            kinds.add(r["kind"])
+            rows.append(r)
+    why = describe_binding(rows) or "no stable point meets the refined pool"
+    pinned = roots_at_bounds(prob, x, ctx.settings.root_bounds(prob))
+    ctx.refine_failures.append(f"with the counterexamples added ({variant_label(prob.structure)}), no feasible "
+                               f"point was found from the candidate: {why}" + (f"; {pinned}" if pinned else ""))
+
+
+def roots_at_bounds(problem: DesignProblem, x: np.ndarray, bounds: tuple) -> str:
+    """Which controller roots of ``x`` sit at the bounds of their search range (``""`` if none).
+
+    Examples
+    --------
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("1/(s*(s+1))", {})
+    >>> prob = DesignProblem(qft.TemplateSet.from_plant(p, [1.0, 10.0]), [qft.RobustStability(1.2)],
+    ...                      qft.ControllerStructure(1, 1))
+    >>> lo, hi = prob.structure.bounds(0.01, 100.0)
+    >>> roots_at_bounds(prob, np.array([0.0, 0.0, np.log(100.0)]), (lo, hi))
+    'root magnitude 100 rad/s at the upper end of its search range [0.01, 100] rad/s (option root_range)'
+    """
+    lo, hi = bounds
+    x = np.asarray(x, float)
+    damp = set(int(i) for i in problem.structure.damping_indices())
+    out = []
+    for i in range(1, x.size):
+        if i in damp:
+            continue
+        for side, b in (("lower", lo[i]), ("upper", hi[i])):
+            if abs(x[i] - b) <= 1e-6 * max(1.0, abs(b)):
+                out.append(f"root magnitude {np.exp(x[i]):.4g} rad/s at the {side} end of its search range "
+                           f"[{np.exp(lo[i]):.4g}, {np.exp(hi[i]):.4g}] rad/s (option root_range)")
+    return "; ".join(dict.fromkeys(out))
 

@@ -18,7 +18,7 @@ from .context import RunContext
 from .result import Status, SynthesisResult, binding_from_margins, describe_binding, make_result
 from .verification import Checked
 
-__all__ = ["infeasible_specs_result", "success_result", "failure_result"]
+__all__ = ["infeasible_specs_result", "infeasible_limits_result", "success_result", "failure_result"]
 
 
 def _common(ctx: RunContext, outcomes: list[Candidate] | None = None) -> dict[str, Any]:
@@ -33,6 +33,16 @@ def infeasible_specs_result(ctx: RunContext, structure: ControllerStructure,
                        structure=structure, x=None, verification=None, objective_value=math.nan,
                        binding=[{"spec": ", ".join(exc.specs), "kind": ", ".join(exc.specs),
                                  "omega": exc.omega, "margin_db": math.inf}], **_common(ctx))
+
+
+def infeasible_limits_result(ctx: RunContext, structure: ControllerStructure, violations: list) -> SynthesisResult:
+    """A band-less spec that every controller of the structure violates as omega -> 0 or inf."""
+    msg = "; ".join(v.message() for v in violations)
+    return make_result(success=False, status=Status.INFEASIBLE, message=f"no controller can meet the specs: {msg}",
+                       structure=structure, x=None, verification=None, objective_value=math.nan,
+                       binding=[{"spec": v.kind, "kind": v.kind, "omega": 0.0 if v.end == "0" else math.inf,
+                                 "margin_db": v.margin_db, "limit": f"omega -> {v.end}", "plant": v.plant}
+                                for v in violations], **_common(ctx))
 
 
 def success_result(ctx: RunContext, verified: Checked, outcomes: list[Candidate],
@@ -59,8 +69,15 @@ def failure_result(ctx: RunContext, structure: ControllerStructure, outcomes: li
     prefix = "" if limit is None else f"{ctx.time_limit_message()}: "
     if best_fail is not None:
         prob, x, v = best_fail.problem, best_fail.x, best_fail.verification
+        from .refine import roots_at_bounds
+
+        more = list(dict.fromkeys(ctx.refine_failures))[:2]
+        pinned = roots_at_bounds(prob, x, ctx.settings.root_bounds(prob))
+        if pinned:
+            more.append(f"the best candidate has its {pinned}")
+        tail = "" if not more else " The structure could not be repaired: " + "; ".join(more) + "."
         return make_result(success=False, status=Status.VERIFICATION_FAILED if limit is None else Status.MAX_ITER,
-                           message=f"{prefix}no candidate passed verification: {v.message}",
+                           message=f"{prefix}no candidate passed verification: {v.message}{tail}",
                            structure=prob.structure, x=x, verification=v,
                            objective_value=float(prob.objective_value(x)), **common)
     if not outcomes:

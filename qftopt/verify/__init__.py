@@ -445,7 +445,17 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         nyquist_rhp=stab.nyquist_rhp if stab else np.full(n, np.nan),
         nyquist_disagreements=stab.disagreements if stab else (), prefilter_stable=pf_ok,
         dense=fam.response is not None, closed_loop_poles=stab.poles if stab else tuple(np.empty(0) for _ in range(n)),
-        notes=tuple(notes), worst_cases=worst_cases, coverage=coverage, unstable_parameters=tuple(unstable_visited))
+        notes=tuple(notes), worst_cases=worst_cases, coverage=coverage, unstable_parameters=tuple(unstable_visited),
+        **_parameter_table(fam))
+
+
+def _parameter_table(fam: Family) -> dict:
+    """``parameter_names`` and ``plant_parameters`` of a box family (empty otherwise)."""
+    if fam.plant is None or fam.samples is None:
+        return {}
+    names = fam.plant.uncertain_names
+    cols = [fam.samples.names.index(k) for k in names]
+    return {"parameter_names": tuple(names), "plant_parameters": np.array(fam.samples.values[:, cols])}
 
 
 def _keep_worst(cands: list[WorstCase], tol_db: float, limit: int = 6) -> list[WorstCase]:

@@ -387,6 +387,10 @@ class Verification:
     unstable_parameters : tuple of dict
         Parameter values of plants visited by the worst-case search whose
         closed loop is unstable (not part of ``unstable_plants``).
+    parameter_names : tuple of str
+        The uncertain parameters (box families).
+    plant_parameters : ndarray or None
+        Their values for every checked plant, shape (n_plants, n_uncertain).
 
     Examples
     --------
@@ -424,6 +428,8 @@ class Verification:
     worst_cases: tuple[WorstCase, ...] = ()
     coverage: Coverage | None = None
     unstable_parameters: tuple[dict, ...] = ()
+    parameter_names: tuple[str, ...] = ()
+    plant_parameters: np.ndarray | None = field(default=None, repr=False)
 
     def __repr__(self) -> str:
         return (f"Verification(success={self.success}, feasible={self.feasible}, stable={self.stable}, "
@@ -437,6 +443,20 @@ class Verification:
     def counterexamples(self) -> tuple[WorstCase, ...]:
         """The worst cases that violate their spec by more than ``tol_db``."""
         return tuple(w for w in self.worst_cases if w.violated(self.tol_db))
+
+    def parameters_of(self, plant: int) -> dict | None:
+        """Uncertain parameter values of checked plant ``plant`` (None when unknown).
+
+        Examples
+        --------
+        >>> import qftopt as qft
+        >>> p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+        >>> qft.verify(p, [qft.Sensitivity(2.0)], 1.0, design_omega=[1.0], plants={"points": 3}).parameters_of(2)
+        {'k': 2.0}
+        """
+        if self.plant_parameters is None or not 0 <= plant < self.n_plants:
+            return None
+        return {k: float(v) for k, v in zip(self.parameter_names, self.plant_parameters[plant])}
 
     # ------------------------------------------------------------------ exports
     def to_dict(self) -> dict:
