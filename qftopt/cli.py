@@ -122,8 +122,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
     syn = dict(problem.synthesis or {})
     backend = args.backend or syn.get("backend", "ipopt")
     objective = args.objective or syn.get("objective", "hf_gain")
+    options = dict(syn.get("options") or {})
+    if problem.verify_omega is not None:   # added to the verification's own coverage
+        options["verify"] = {**dict(options.get("verify") or {}), "extra_omega": problem.verify_omega}
     res = synthesize(problem.templates, problem.specs, structure, backend=backend, objective=objective,
-                     options=syn.get("options") or None, raise_on_failure=False,
+                     options=options or None, raise_on_failure=False,
                      progress=lambda m: print(m, flush=True))
     _print_result(res)
     if args.json:

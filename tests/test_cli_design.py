@@ -60,3 +60,21 @@ def test_design_errors(tmp_path, capsys):
     assert "improper" in capsys.readouterr().err
     assert main(["verify", str(prob), "--num", "x y", "--den", "1 1"]) != 0
     assert "--num" in capsys.readouterr().err
+
+
+def test_verify_frequencies_are_added_to_the_coverage(tmp_path):
+    # issue 8: the problem file's verify_frequencies were parsed and then ignored by design and verify
+    prob = tmp_path / "servo.toml"
+    prob.write_text(SERVO.replace("frequencies = [0.5, 2.0, 10.0]",
+                                  "frequencies = [0.5, 2.0, 10.0]\nverify_frequencies = [0.123456, 77.7]"))
+    out = tmp_path / "design.json"
+    assert main(["design", str(prob), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    cov = d["verification"]["coverage"]
+    assert cov["extra_omega"] == [0.123456, 77.7]
+    assert cov["omega_range"][0] < 1e-3 and cov["omega_range"][1] > 1e4      # added to, not replacing, the coverage
+    num = " ".join(str(c) for c in d["controller"]["num"])
+    den = " ".join(str(c) for c in d["controller"]["den"])
+    vj = tmp_path / "verify.json"
+    assert main(["verify", str(prob), "--num", num, "--den", den, "--json", str(vj)]) == 0
+    assert json.loads(vj.read_text())["coverage"]["extra_omega"] == [0.123456, 77.7]

@@ -115,11 +115,7 @@ class SynthesisResult:
             "structure": self.structure.to_dict(), "controller": ctrl, "hf_gain": self.hf_gain,
             "hf_gain_db": self.hf_gain_db, "relative_degree": self.relative_degree, "crossover": self.crossover,
             "prefilter": None,
-            "verification": None if v is None else {
-                "feasible": v.feasible, "stable": v.stable, "success": v.success,
-                "worst_margin_db": v.worst_margin_db,
-                "specs": [{"kind": c.kind, "worst_margin_db": c.worst_margin_db, "at_omega": c.at_omega}
-                          for c in v.specs]},
+            "verification": None if v is None else _verification_block(v),
             "timings": dict(self.timings), "n_starts": self.n_starts, "n_solves": self.n_solves,
             "rounds": self.rounds, "refinements": self.refinements, "binding": list(self.binding),
         }
@@ -131,6 +127,18 @@ class SynthesisResult:
         from ..plotting import plot_verification
 
         return plot_verification(self.verification, ax=ax, **kwargs)
+
+
+def _verification_block(v: Any) -> dict:
+    """The ``verification`` block of ``qftopt design --json``: the verdicts, each spec's worst
+    margin with where (frequency, plant, its parameters), the worst cases and the coverage."""
+    d = v.to_dict()
+    keep = ("success", "feasible", "stable", "worst_margin_db", "worst_cases", "coverage", "n_plants", "n_omega",
+            "omega_range", "unstable_plants", "unstable_parameters", "max_real_pole", "message", "notes")
+    out = {k: d[k] for k in keep}
+    out["specs"] = [{k: c[k] for k in ("kind", "description", "ok", "worst_margin_db", "at_omega", "at_plant",
+                                       "at_parameters", "band", "limits_db")} for c in d["specs"]]
+    return out
 
 
 def make_result(*, success: bool, status: Status, message: str, structure: ControllerStructure, x: Any,

@@ -431,7 +431,9 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     ss = [s for s in searches if s is not None]
     coverage = Coverage((float(grid[0]), float(grid[-1])), int(grid.size), limit_mode, plan.description, fam.kind,
                         fam.n_plants, fam.n_edge, fam.n_interior, sum(s.starts for s in ss),
-                        sum(s.evaluations for s in ss), n_visited, float(sum(s.time_s for s in ss)))
+                        sum(s.evaluations for s in ss), n_visited, float(sum(s.time_s for s in ss)),
+                        extra_omega=() if extra_omega is None or omega is not None else
+                        tuple(float(w) for w in np.atleast_1d(np.asarray(extra_omega, float))))
     message = _message(checks, feasible, stable, unstable, unproven, stab, pf_ok, fam.n_plants, int(grid.size),
                        assumed, unstable_visited, coverage)
     n = fam.n_plants

@@ -162,6 +162,8 @@ class Coverage:
     search_s : float
         Time of the worst-case search (s).
     notes : tuple of str
+    extra_omega : tuple of float
+        Frequencies added on request (``verify_frequencies``), all in the grid.
     """
 
     omega_range: tuple
@@ -177,6 +179,7 @@ class Coverage:
     search_plants: int = 0
     search_s: float = 0.0
     notes: tuple = ()
+    extra_omega: tuple = ()
 
     def describe(self) -> str:
         """A short paragraph: the frequency range, the limits, the plants, the search.
@@ -193,8 +196,9 @@ class Coverage:
                "sampled": "no rational model: the limits are not checked beyond the grid ends",
                "none": "every spec has a band",
                "grid": "the given grid only"}.get(self.limits, self.limits)
+        extra = f", with the {len(self.extra_omega)} verify_frequencies" if self.extra_omega else ""
         txt = (f"Frequencies: {self.n_omega} points in [{self.omega_range[0]:.3g}, {self.omega_range[1]:.3g}] "
-               f"rad/s ({self.frequency}); {lim}. ")
+               f"rad/s ({self.frequency}{extra}); {lim}. ")
         if self.family == "box":
             txt += (f"Plants: {self.n_plants} of the parameter box ({self.n_edge_plants} on its edges, "
                     f"{self.n_interior_plants} inside), then a worst-case search: {self.search_starts} local "
@@ -214,7 +218,8 @@ class Coverage:
                 "family": self.family, "n_plants": int(self.n_plants), "n_edge_plants": int(self.n_edge_plants),
                 "n_interior_plants": int(self.n_interior_plants), "search_starts": int(self.search_starts),
                 "search_evaluations": int(self.search_evaluations), "search_plants": int(self.search_plants),
-                "search_s": float(self.search_s), "notes": list(self.notes), "text": self.describe()}
+                "search_s": float(self.search_s), "notes": list(self.notes),
+                "extra_omega": [float(w) for w in self.extra_omega], "text": self.describe()}
 
 
 @dataclass(frozen=True, eq=False)
