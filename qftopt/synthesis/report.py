@@ -55,6 +55,10 @@ def success_result(ctx: RunContext, verified: Checked, outcomes: list[Candidate]
              " (on the design plants: the templates have no plant to sample densely and no "
              "verification= set was given)")
     st = Status.OPTIMAL if verified.status == "optimal" else Status.OPTIMAL_INACCURATE
+    lo, _ = ctx.settings.root_bounds(prob)
+    if x[0] <= lo[0] + 1e-6:
+        where += (f" The gain is at the lower end of its range (k_hf = {prob.structure.hf_gain(x):.3g}): the specs "
+                  "ask for no feedback (no performance spec binds).")
     return make_result(success=True, status=st, message=f"verified: {v.message}{where}", structure=prob.structure,
                        x=x, verification=v, objective_value=float(prob.objective_value(x)), **common)
 
