@@ -45,6 +45,10 @@ def run_case(name, templates, specs, structure, repeat, **kw):
             "family_stable": None if v is None else bool(v.stable),
             "n_verify_omega": None if v is None else int(len(v.omega)),
             "n_verify_plants": None if v is None else int(v.n_plants),
+            "verify_range": None if v is None or v.coverage is None else list(v.coverage.omega_range),
+            "search_s": None if v is None or v.coverage is None else v.coverage.search_s,
+            "search_plants": None if v is None or v.coverage is None else v.coverage.search_plants,
+            "refinements": res.refinements,
             "zeros": [] if res.controller is None else [complex(z) for z in res.controller.zeros()],
             "poles": [] if res.controller is None else [complex(p) for p in res.controller.poles()],
             "first_wall_s": rows[0][0], "wall_median_s": statistics.median(t for t, _ in rows),
@@ -55,8 +59,9 @@ def run_case(name, templates, specs, structure, repeat, **kw):
 
 def _table(rows: list[dict]) -> list[str]:
     lines = ["| case | structure | found variant (zero/pole pairs) | status | k_hf (dB) | crossover (rad/s) "
-             "| worst margin (dB) | family stable | first run (s) | wall median (s) | build | solve | verify |",
-             "|---|---|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|"]
+             "| worst margin (dB) | family stable | first run (s) | wall median (s) | build | solve | verify "
+             "| verify share |",
+             "|---|---|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         wm = r["worst_margin_db"]
         var = r["variant"]
@@ -70,7 +75,7 @@ def _table(rows: list[dict]) -> list[str]:
             f"| {r['case']} | {r['structure']} | {found} | {r['status']} | {kdb} | {wc} | "
             f"{'-' if wm is None else f'{wm:.4f}'} | {fam} | {r['first_wall_s']:.2f} | "
             f"{r['wall_median_s']:.2f} | {r['build_median_s']:.2f} | {r['solve_median_s']:.2f} | "
-            f"{r['verify_median_s']:.2f} |")
+            f"{r['verify_median_s']:.2f} | {100 * r['verify_median_s'] / max(r['wall_median_s'], 1e-12):.0f}% |")
     fails = [r for r in rows if not r["success"]]
     if fails:
         lines += [""] + [f"* {r['case']} {r['structure']}: {r['message']}" for r in fails]
@@ -101,6 +106,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.tables:
         _structures_md(json.loads((RESULTS / "fjr_structures.json").read_text()))
+        _synthesis_md(json.loads((RESULTS / "synthesis.json").read_text()))
         return
     RESULTS.mkdir(exist_ok=True)
     out = []
@@ -137,6 +143,22 @@ def main() -> None:
             print(out[-1], flush=True)
     if out:
         (RESULTS / "synthesis.json").write_text(json.dumps(out, indent=2, default=str))
+        _synthesis_md(out)
+    if args.structures:
+        rows = []
+        for p in range(1, 5):
+            for z in range(0, min(p, 3) + 1):
+                row = run_case("fjr", ts, specs, qft.ControllerStructure(z, p), 1, warm_start=G if (z, p) == (2, 2)
+                               else None, verification=dense_ts)
+                rows.append(row)
+                print(row, flush=True)
+        (RESULTS / "fjr_structures.json").write_text(json.dumps(rows, indent=2, default=str))
+        _structures_md(rows)
+
+
+def _synthesis_md(out: list[dict]) -> None:
+    """``synthesis.md`` from the rows of ``synthesis.json``."""
+    if out:
         lines = ["# Synthesis benchmark", "",
                  "Same process, same TemplateSet for the repeats; the first run also computes (and caches) "
                  "the plants' responses on the dense pool and verification grids.", ""] + _table(out)
@@ -152,16 +174,6 @@ def main() -> None:
             lines += ["", "Ratios measured in this run:", ""] + ratios
         (RESULTS / "synthesis.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
-    if args.structures:
-        rows = []
-        for p in range(1, 5):
-            for z in range(0, min(p, 3) + 1):
-                row = run_case("fjr", ts, specs, qft.ControllerStructure(z, p), 1, warm_start=G if (z, p) == (2, 2)
-                               else None, verification=dense_ts)
-                rows.append(row)
-                print(row, flush=True)
-        (RESULTS / "fjr_structures.json").write_text(json.dumps(rows, indent=2, default=str))
-        _structures_md(rows)
 
 
 if __name__ == "__main__":
