@@ -471,7 +471,8 @@ class DesignProblem:
                 out.append(M)
         return out
 
-    def pool_constraints(self, x: Any, plants: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def pool_constraints(self, x: Any, plants: Any = None, freqs: Any = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Worst margin over the plants of every (spec, pool frequency), with its gradient.
 
         One row per spec and frequency where it applies: closed-loop specs give
@@ -482,7 +483,8 @@ class DesignProblem:
         (:func:`qftopt.synthesis.presolve`) with dense few-variable SQP.
 
         ``plants`` restricts the maximum (and the tracking spread) to those
-        plant indices (default: every pool plant).
+        plant indices (default: every pool plant); ``freqs`` (a boolean mask
+        over the pool frequencies) restricts the rows to those frequencies.
 
         Returns
         -------
@@ -512,7 +514,8 @@ class DesignProblem:
             cols = np.asarray(plants, dtype=int)
             mag, cos_p, sin_p, log_mag = mag[:, cols], cos_p[:, cols], sin_p[:, cols], log_mag[:, cols]
         vals, jacs, which = [], [], []
-        used = np.flatnonzero(np.any(np.array(pool.applies), axis=0))
+        fmask = np.ones(pool.n_omega, dtype=bool) if freqs is None else np.asarray(freqs, dtype=bool)
+        used = np.flatnonzero(np.any(np.array(pool.applies), axis=0) & fmask)
         pos = np.full(pool.n_omega, -1)
         pos[used] = np.arange(used.size)
         with np.errstate(all="ignore"):
@@ -525,7 +528,7 @@ class DesignProblem:
                 return -DB * (uu + cc) * uu / dd, DB * uu * ss / dd
 
             for i, (spec, m, wl, dl) in enumerate(zip(self.specs, pool.applies, pool.weight_log, pool.delta_db)):
-                idx = np.flatnonzero(m)
+                idx = np.flatnonzero(m & fmask)
                 if idx.size == 0:
                     continue
                 r = pos[idx]
@@ -557,14 +560,15 @@ class DesignProblem:
         J[~np.isfinite(J)] = 0.0
         return v, J, np.concatenate(which) if which else np.zeros(0, dtype=int)
 
-    def row_backoff(self, backoff_db: float) -> np.ndarray:
-        """Per-row tightening of :meth:`pool_constraints` matching the backends: ``backoff_db``
-        for closed-loop rows, ``min(backoff_db, delta/10)`` dB for tracking rows (in their
-        ``1/delta`` scaling)."""
+    def row_backoff(self, backoff_db: float, freqs: Any = None) -> np.ndarray:
+        """Per-row tightening of :meth:`pool_constraints` (same ``freqs``) matching the backends:
+        ``backoff_db`` for closed-loop rows, ``min(backoff_db, delta/10)`` dB for tracking rows
+        (in their ``1/delta`` scaling)."""
         out = []
         pool = self.pool
+        fmask = np.ones(pool.n_omega, dtype=bool) if freqs is None else np.asarray(freqs, dtype=bool)
         for spec, m, dl in zip(self.specs, pool.applies, pool.delta_db):
-            idx = np.flatnonzero(m)
+            idx = np.flatnonzero(m & fmask)
             if isinstance(spec, Tracking):
                 d = dl[idx]
                 out.append(tracking_backoff(backoff_db, d) * tracking_scale(d))

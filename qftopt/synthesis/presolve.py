@@ -107,6 +107,29 @@ def _columns(problem: DesignProblem, active) -> np.ndarray:
     return np.flatnonzero(cols)
 
 
+def _rows_of(active) -> np.ndarray:
+    """Pool frequencies that appear in an ActiveSet (any spec, any plant)."""
+    out = None
+    for m in active.masks:
+        r = m.any(axis=1)
+        out = r if out is None else out | r
+    return out
+
+
+def _frequencies(problem: DesignProblem, x: np.ndarray, window_db: float = 3.0) -> np.ndarray:
+    """The pool frequencies whose rows the pre-solve starts with: the design frequencies, the
+    dense part of the pool (a decade around the design band) and, beyond it, where some spec is
+    within ``window_db`` of active at ``x`` (the rest joins as it gets violated: SLSQP stalls on
+    many nearly identical rows, e.g. |T| ~ 1 at every low frequency of a wide pool)."""
+    pool = problem.pool
+    lo, hi = problem.omega_band
+    freqs = pool.is_design | ((pool.omega >= lo / 10 * (1 - 1e-9)) & (pool.omega <= hi * 10 * (1 + 1e-9)))
+    for M in problem.margins(x):
+        with np.errstate(invalid="ignore"):
+            freqs |= np.nanmax(np.where(np.isnan(M), -np.inf, M), axis=1) > -window_db
+    return freqs
+
+
 def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarray, lower: np.ndarray,
              upper: np.ndarray, *, backoff_db: float = 1e-3, rho: float = 100.0, max_iter: int = 200,
              max_rounds: int = 8, deadline: float | None = None) -> PresolveOutcome:
@@ -140,22 +163,24 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
     n = x.size
     plants = np.asarray(stability_plants, dtype=int)
     cols = _columns(problem, problem.initial_active(x))
+    freqs = _frequencies(problem, x)
     iters, msg = 0, ""
     grad = np.zeros(n + 1)
     grad[0], grad[n] = 1.0, rho
-    back = problem.row_backoff(backoff_db)
     for rnd in range(max_rounds):
+        back = problem.row_backoff(backoff_db, freqs)
         if rnd and deadline is not None and time.perf_counter() >= deadline:
             msg = "time limit reached"
             break
         routh = _Routh(problem, x, plants)
         cache: dict = {}
 
-        def pool_rows(z: np.ndarray, cols: np.ndarray = cols) -> tuple[np.ndarray, np.ndarray]:
+        def pool_rows(z: np.ndarray, cols: np.ndarray = cols, freqs: np.ndarray = freqs
+                      ) -> tuple[np.ndarray, np.ndarray]:
             key = z.tobytes()
             if key not in cache:
                 cache.clear()
-                v, J, _ = problem.pool_constraints(z[:n], plants=cols)
+                v, J, _ = problem.pool_constraints(z[:n], plants=cols, freqs=freqs)
                 cache[key] = (v, J)
             return cache[key]
 
@@ -188,6 +213,9 @@ def presolve(problem: DesignProblem, x0: np.ndarray, stability_plants: np.ndarra
         new_cols = np.setdiff1d(_columns(problem, add), cols)
         if worst > 0 and new_cols.size:
             cols, grow = np.union1d(cols, new_cols), True
+        new_freqs = _rows_of(add) & ~freqs
+        if worst > 0 and np.any(new_freqs):
+            freqs, grow = freqs | new_freqs, True
         if not grow:
             break
     worst = problem.worst_margin(x)
