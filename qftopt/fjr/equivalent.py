@@ -97,6 +97,12 @@ def _multiplier_values(params: tuple[FJRParameters, ...], nominal: FJRParameters
     return MY, MS, np.broadcast_to(D, MY.shape)
 
 
+#: ``L[sin y_a](j omega)`` by output ``a`` and frequency, shared by every family: the transform
+#: depends on the acceptable output only, and the design, verification and report families
+#: share their outputs (a 9-point log grid of ``a`` is every other point of a 17-point one)
+_SIN_TRANSFORMS: dict = {}
+
+
 @dataclass(frozen=True, eq=False)
 class LTIEFamily:
     """The LTIE plants of the robot for a set of acceptable outputs and parameter sets.
@@ -121,7 +127,7 @@ class LTIEFamily:
     nominal: FJRParameters = FJRParameters()
     kp: float = 1.0
     kd: float = 1.0
-    _cache: dict = field(default_factory=dict, repr=False)
+    _cache: dict = field(default_factory=lambda: _SIN_TRANSFORMS, repr=False)
 
     @property
     def n_plants(self) -> int:

@@ -464,7 +464,14 @@ def _keep_worst(cands: list[WorstCase], tol_db: float, limit: int = 6) -> list[W
     """The worst point of a spec and every violating one (at most ``limit``)."""
     if not cands:
         return []
-    out = [cands[0]] + [c for c in cands[1:] if c.violated(tol_db)]
+    out: list[WorstCase] = []
+    seen: set = set()
+    for c in [cands[0]] + [c for c in cands[1:] if c.violated(tol_db)]:
+        key = (round(math.log10(c.omega), 4) if 0 < c.omega < math.inf else c.omega, c.plant, c.plant_low,
+               None if c.parameters is None else tuple(round(v, 9) for v in c.parameters.values()))
+        if key not in seen:
+            seen.add(key)
+            out.append(c)
     return out[:limit]
 
 
