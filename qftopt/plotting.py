@@ -1153,7 +1153,8 @@ def plot_time_series(t: Any, series: dict, ax: Any = None, *, ylabel: str = "", 
 
 
 def plot_verification(verification: Any, ax: Any = None, *, title: str | None = None) -> Any:
-    """Worst margin over plants of every spec against frequency (dense verification grid).
+    """Worst margin over plants of every spec against frequency (the verification grid), with the
+    design-frequency margins (dots) and the worst point found (a cross: refined or searched).
 
     Parameters
     ----------
@@ -1178,17 +1179,29 @@ def plot_verification(verification: Any, ax: Any = None, *, title: str | None = 
     'log'
     """
     ax = _new_axes(ax, figsize=(8.0, 4.0))
+    lows, highs = [], []
     for row in verification.specs:
         om = np.asarray(row.omega, dtype=float)
         m = np.asarray(row.margin_db, dtype=float)
         if om.size == 0:
             continue
         line, = ax.semilogx(om, np.clip(m, -200.0, 200.0), lw=1.2, label=f"{row.kind} (worst {row.worst_margin_db:+.2f} dB)")
+        fin = m[np.isfinite(m)]
+        if fin.size:
+            lows.append(float(fin.min()))
+            highs.append(float(fin.max()))
         dm = row.design_margins_db
         if dm:
             ax.plot(list(dm.keys()), np.clip(list(dm.values()), -200.0, 200.0), ls="none", marker="o",
                     color=line.get_color(), markersize=5)
+        w = row.at_omega
+        if np.isfinite(row.worst_margin_db) and 0 < w < np.inf:       # the worst point found (refined / searched)
+            ax.plot([w], [np.clip(row.worst_margin_db, -200.0, 200.0)], ls="none", marker="x", ms=9, mew=2,
+                    color=line.get_color())
     ax.axhline(0.0, color="crimson", lw=1.0, ls="--", label="margin 0 (violated above)")
+    if lows:   # the part near the bound matters: the asymptotic roll-off is clipped at 60 dB below it
+        top = max(5.0, max(highs) + 5.0)
+        ax.set_ylim(max(min(lows) - 5.0, min(top - 80.0, -60.0)), top)
     ax.grid(True, which="both", color="0.9", lw=0.5)
     ax.set_xlabel("Frequency (rad/s)")
     ax.set_ylabel("Worst margin over plants (dB)")

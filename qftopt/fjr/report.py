@@ -1,7 +1,7 @@
 """The flexible-joint-robot case study end to end: ``qftopt fjr``.
 
 LTIE templates and the paper's specs -> bounds -> verification of every design
-(the paper's hand design, and automatic designs when given) on a dense grid
+(the paper's hand design, and automatic designs when given) on the whole frequency axis
 and every template plant -> nonlinear validation (step family against the
 tolerances, Table 1 with sin(8t), Monte Carlo over the ±10 % box) ->
 ``report.md``, ``report.json`` and figures.
@@ -301,7 +301,7 @@ def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
         cs.figures[f"sin8_{tag}"] = save_figure(fig, cs.out / f"sin8_{tag}.png")
         plt.close(fig)
     for d in cs.designs:
-        ax = plot_verification(d["_v"], title=f"{d['name']}: worst margins on the dense grid")
+        ax = plot_verification(d["_v"], title=f"{d['name']}: worst margins over the whole axis")
         tag = d["name"].replace(" ", "_").replace("/", "-")
         cs.figures[f"margins_{tag}"] = save_figure(ax.figure, cs.out / f"margins_{tag}.png")
         plt.close(ax.figure)
@@ -367,7 +367,7 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
         t = time.perf_counter()
         all_designs += list(design_hook(templates, specs, step))
         cs.timings["automatic_designs"] = time.perf_counter() - t
-    step("verification of every design on the dense grid and every template plant ...")
+    step("verification of every design on the whole frequency axis and every template plant ...")
     t = time.perf_counter()
     for d in all_designs:
         row = _verify_design(templates, specs, d)
@@ -430,7 +430,7 @@ def _write_report(cs: CaseStudy, templates, specs) -> None:
           "* Template height (dB) per design frequency: " + ", ".join(f"{x:.2f}" for x in p["template_height_db"]),
           ""]
     L += ["## Designs", "",
-          "| design | source | k_hf | k_hf (dB) | crossover (rad/s) | worst margin, dense grid (dB) | "
+          "| design | source | k_hf | k_hf (dB) | crossover (rad/s) | worst margin, whole axis (dB) | "
           "closed loops stable | verdict |", "|---|---|---:|---:|---:|---:|---|---|"]
     for d in cs.designs:
         v = d["_v"]
@@ -520,6 +520,7 @@ _CONVENTIONS = """* Signs of the integral manifold and corrective term derived f
 * LTIE: P(jw) = Y(jw)/U0(jw) with U0 from the exact Laplace-domain inverse dynamics; the only
   non-rational term L[sin y] is computed by quadrature with its final value split off
   (`qftopt.fjr.equivalent`, `qftopt.ltie`).
-* Tracking is imposed at the design frequencies (0.1 to 1000 rad/s) and verified on that band of the
-  dense grid; robust stability at every frequency of the dense grid (0.01 to 1e4 rad/s).
+* Tracking is imposed at the design frequencies (0.1 to 1000 rad/s) and verified on that band; robust
+  stability on the whole axis: a grid that follows the loop (four decades beyond every pole and zero)
+  and the limits omega -> 0 and inf from the rational fits (`docs/verification.md`).
 * ||e||2 is the continuous L2 norm over [0, 5 s]; e is measured against the raw reference sin(8t)."""
