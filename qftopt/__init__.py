@@ -41,9 +41,10 @@ from .specs import (
 from .bounds import BoundSet, FrequencyBound, compute_bounds
 from .io import Problem, load_problem, to_jsonable, write_json
 from .verify import NominalMargins, SpecCheck, Verification, verify
-from .controllers import ControllerStructure, PrefilterStructure, lead_lag, pid
+from .controllers import ControllerStructure, lead_lag, pid
 from .problem import DesignProblem
 from .synthesis import Status, SynthesisResult, synthesize
+from .prefilter import PrefilterResult, PrefilterStructure, synthesize_prefilter
 
 __version__ = "0.1.0"
 
@@ -62,6 +63,8 @@ def __getattr__(name: str):
 __all__ = [
     "ControllerStructure",
     "PrefilterStructure",
+    "PrefilterResult",
+    "synthesize_prefilter",
     "lead_lag",
     "pid",
     "DesignProblem",

@@ -33,7 +33,7 @@ import numpy as np
 
 from .exceptions import InputError
 
-__all__ = ["ControllerStructure", "PrefilterStructure", "lead_lag", "pid"]
+__all__ = ["ControllerStructure", "lead_lag", "pid"]
 
 
 def _nonneg_int(value: Any, name: str) -> int:
@@ -465,5 +465,3 @@ def pid(*, filtered: bool = True) -> ControllerStructure:
     return ControllerStructure(1, 0, integrators=1)
 
 
-PrefilterStructure = ControllerStructure
-"""Prefilters use the same stable, minimum-phase parametrization."""

@@ -476,9 +476,11 @@ def _keep_worst(cands: list[WorstCase], tol_db: float, limit: int = 6) -> list[W
 
 
 def _nominal(fam: Family, grid: np.ndarray, L0: np.ndarray, g_eval: Any) -> NominalMargins:
-    """Classical margins of the nominal loop (its rational model when exact, else its response)."""
+    """Classical margins of the nominal loop (information only): from its rational model when it has
+    one (for a family whose models fit its responses, the fit: the crossings are refined by bisection,
+    and an expensive response, e.g. an LTI equivalent by quadrature, would cost seconds per point)."""
     nom = fam.nominal_index
-    if fam.exact_models and fam.rows[nom][0].size <= fam.rows[nom][1].size:
+    if fam.rows and fam.rows[nom][0].size <= fam.rows[nom][1].size:
         num0, den0, tau0 = fam.rows[nom]
 
         def p_eval(w: np.ndarray) -> np.ndarray:

@@ -1,0 +1,523 @@
+"""The second degree of freedom: automatic prefilter synthesis (:func:`synthesize_prefilter`).
+
+The loop ``G`` makes the closed-loop family ``T_k = L_k/(1 + L_k)`` tight enough
+(the tracking *spread*); the prefilter ``F`` then puts every ``F T_k`` between the
+tolerances: ``|Tl| <= |F T_k| <= |Tu|`` on the tracking band, for every plant.
+
+With the poles of ``F`` fixed, ``|F(j omega)|^2`` is linear in the coefficients
+of the numerator's spectral polynomial (:mod:`.spectral`), and per frequency
+only ``min_k |T_k|`` and ``max_k |T_k|`` matter: the tolerances are a linear
+programme (:mod:`.lp`, cvxpy + Clarabel) whose solution is factored into a
+stable, minimum-phase, proper ``F``.  The poles are searched over a grid of
+scales (from the band's lower end to 30 times its upper end) of real poles
+(log-spaced over a spread) and of complex pairs (a damping), each candidate
+costing one small LP.  Objectives:
+
+* ``"margin"``: the largest fraction ``t`` of the room (the gap between the
+  tolerance ratio and the spread, at every frequency) kept as margin;
+* ``"bandwidth"``: least ``|F|^2`` over the two decades above the band where
+  the tolerances are imposed (the roll-off of the paper's F3), at a fixed
+  margin fraction;
+* ``"effort"``: least peak over frequency of ``max_k |F G/(1 + L_k)|`` (the
+  reference-to-input gain of the worst plant), at a fixed margin fraction.
+
+``bandwidth=`` imposes the tolerances only up to that frequency (the paper's
+F2, a gain that meets them up to 8 rad/s).  The DC gain is the one the
+tolerances imply (their ratio to ``T_k(0)``).  The result is verified with
+:func:`qftopt.verify` (the dense grid, the worst-case plant search for a
+parameter box, the prefilter's stability); a counterexample's frequency
+and plant join the LP and it is solved again.  A tracking spec that no ``F``
+can meet (the spread of ``|T_k|`` exceeds the tolerance ratio somewhere) is
+reported as infeasible, naming the frequency.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..exceptions import InputError, SpecError, SynthesisError
+from ..specs import Tracking
+from .spectral import (closed_loop_family, nonnegative_on_axis, pole_pairs, real_poles, spectral_basis,
+                       spectral_factor)
+
+__all__ = ["PrefilterStructure", "PrefilterResult", "synthesize_prefilter", "PREFILTER_OBJECTIVES"]
+
+PREFILTER_OBJECTIVES = ("margin", "bandwidth", "effort")
+_OPTIONS = {"margin_fraction": 0.25, "per_decade": 40, "max_refinements": 3, "scales": 24,
+            "spreads": (1.0, 2.0, 4.0), "dampings": (0.5, 0.8), "verify": {}}
+
+
+@dataclass(frozen=True)
+class PrefilterStructure:
+    """A prefilter ``F(s) = N(s)/D(s)`` with ``zeros`` finite zeros and ``poles`` poles.
+
+    Parameters
+    ----------
+    zeros, poles : int
+        Degrees of ``N`` and ``D`` (``zeros <= poles``: proper).
+    poles_at : sequence of float, optional
+        Fixed pole magnitudes (rad/s; real poles at ``-p``); default: searched.
+
+    Examples
+    --------
+    >>> PrefilterStructure(0, 4).label
+    '0/4'
+    >>> PrefilterStructure(1, 2, poles_at=(10.0, 20.0)).denominator().tolist()
+    [1.0, 30.0, 200.0]
+    """
+
+    zeros: int = 0
+    poles: int = 2
+    poles_at: tuple | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("zeros", "poles"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise InputError(f"PrefilterStructure: {name} must be a non-negative integer, got {v!r}")
+        if self.zeros > self.poles:
+            raise InputError(f"PrefilterStructure {self.zeros}/{self.poles}: more zeros than poles is improper")
+        if self.poles_at is not None:
+            p = tuple(float(x) for x in self.poles_at)
+            if len(p) != self.poles or not all(math.isfinite(x) and x > 0 for x in p):
+                raise InputError(f"PrefilterStructure: poles_at must hold {self.poles} positive pole magnitudes "
+                                 f"(rad/s), got {self.poles_at!r}")
+            object.__setattr__(self, "poles_at", p)
+
+    @property
+    def label(self) -> str:
+        return f"{self.zeros}/{self.poles}"
+
+    def denominator(self) -> np.ndarray:
+        """``D(s)`` of the fixed poles (monic, highest power first)."""
+        if self.poles_at is None:
+            raise InputError("PrefilterStructure: the poles are not fixed")
+        return np.real(np.poly(-np.array(self.poles_at))) if self.poles else np.array([1.0])
+
+    def to_dict(self) -> dict:
+        return {"zeros": int(self.zeros), "poles": int(self.poles),
+                "poles_at": None if self.poles_at is None else list(self.poles_at)}
+
+
+@dataclass(frozen=True, eq=False)
+class PrefilterResult:
+    """Result of :func:`synthesize_prefilter` (like :class:`~qftopt.synthesis.SynthesisResult`).
+
+    Attributes
+    ----------
+    success : bool
+        The prefilter passed :func:`qftopt.verify` (tolerances on the band,
+        every plant, the worst-case search; ``F`` stable).
+    status : Status
+    message : str
+    prefilter : control.TransferFunction or None
+    structure : PrefilterStructure
+        With the poles found.
+    margin_fraction : float
+        The fraction of the room kept as margin by the LP (``t``).
+    worst_margin_db : float
+        The verification's worst tracking margin (dB; negative = met).
+    objective, objective_value : str, float
+    band : (float, float)
+        Where the tolerances are imposed (rad/s).
+    verification : Verification or None
+    timings : dict
+    refinements : int
+    """
+
+    success: bool
+    status: Any
+    message: str
+    prefilter: Any
+    structure: PrefilterStructure
+    margin_fraction: float
+    worst_margin_db: float
+    objective: str
+    objective_value: float
+    band: tuple
+    verification: Any
+    timings: dict
+    refinements: int = 0
+    candidates: list = field(default_factory=list)
+
+    def __bool__(self) -> bool:
+        return self.success
+
+    def __repr__(self) -> str:
+        return (f"PrefilterResult(success={self.success}, status={self.status.value!r}, structure="
+                f"{self.structure.label!r}, worst_margin_db={self.worst_margin_db:.4g})")
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (the ``prefilter`` block of ``qftopt design --json``)."""
+        F = self.prefilter
+        v = self.verification
+        return {"status": self.status.value, "success": self.success, "message": self.message,
+                "structure": self.structure.to_dict(),
+                "num": None if F is None else np.asarray(F.num[0][0], float).tolist(),
+                "den": None if F is None else np.asarray(F.den[0][0], float).tolist(),
+                "margin_fraction": self.margin_fraction, "worst_margin_db": self.worst_margin_db,
+                "objective": self.objective, "objective_value": self.objective_value,
+                "band": [float(self.band[0]), float(self.band[1])], "refinements": self.refinements,
+                "verification": None if v is None else {"success": v.success, "feasible": v.feasible,
+                                                        "worst_margin_db": v.worst_margin_db,
+                                                        "prefilter_stable": v.prefilter_stable,
+                                                        "message": v.message},
+                "timings": dict(self.timings)}
+
+
+# ----------------------------------------------------------------------------- the steps
+def _check(tracking: Any, objective: str, options: dict | None) -> dict:
+    if not isinstance(tracking, Tracking):
+        raise SpecError(f"synthesize_prefilter needs a qft.Tracking spec, got {type(tracking).__name__}")
+    if objective not in PREFILTER_OBJECTIVES:
+        raise InputError(f"objective must be one of {PREFILTER_OBJECTIVES}, got {objective!r}")
+    opts = dict(_OPTIONS)
+    bad = set(options or {}) - set(opts)
+    if bad:
+        raise InputError(f"unknown prefilter option(s) {sorted(bad)}; known: {sorted(opts)}")
+    opts.update(options or {})
+    return opts
+
+
+def _lp_family(obj: Any, design_omega: Any) -> Any:
+    """The plants the LP sees: a box densely sampled, else the family's own plants."""
+    from ..plant import UncertainPlant
+    from ..templates import TemplateSet
+    from ..verify.family import family_of
+
+    box = isinstance(obj, UncertainPlant) or (isinstance(obj, TemplateSet) and obj.plant is not None)
+    return family_of(obj, "dense" if box else None, design_omega)
+
+
+@dataclass
+class _Rows:
+    """Tolerance rows of the LP: frequencies and the allowed interval of ``|F|^2``."""
+
+    omega: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    room_db: np.ndarray
+
+
+def _rows(fam: Any, ctrl: tuple, spec: Tracking, omega: np.ndarray, extra_T: list) -> _Rows:
+    """``lo = (|Tl| / min_k |T_k|)^2`` and ``hi = (|Tu| / max_k |T_k|)^2`` at ``omega`` (plus the
+    extra plants' ``T``), and the room ``20 log10(|Tu/Tl|) - spread`` in dB."""
+    T = np.abs(closed_loop_family(fam, ctrl, omega))
+    for f in extra_T:
+        T = np.hstack([T, np.abs(f(omega))])
+    tmin, tmax = T.min(axis=1), T.max(axis=1)
+    l, u = spec.tolerances(omega)
+    room = 20 * np.log10(u / l) - 20 * np.log10(tmax / tmin)
+    lo, hi = (l / tmin) ** 2, (u / tmax) ** 2
+    # no room (e.g. at DC with Tl(0) = Tu(0)): the centre.  The DC row (below the band) always takes the
+    # centre, the DC gain the tolerances imply, whatever the spread of T_k(0) there
+    tight = (room < 1e-9) | (omega < omega.min() * (1 + 1e-12))
+    c = np.sqrt(lo * hi)
+    return _Rows(omega, np.where(tight, c, lo), np.where(tight, c, np.maximum(hi, lo)), room)
+
+
+def _band(spec: Tracking, design_omega: Any, bandwidth: float | None) -> tuple[float, float]:
+    om = spec.omega if spec.omega is not None else (None if design_omega is None else np.asarray(design_omega))
+    if om is None:
+        raise InputError("the tracking spec has no band and no design frequencies were given")
+    lo, hi = float(np.min(om)), float(np.max(om))
+    if bandwidth is not None:
+        if not (math.isfinite(bandwidth) and bandwidth > lo):
+            raise InputError(f"bandwidth must be a frequency above the band's lower end {lo:g} rad/s, "
+                             f"got {bandwidth!r}")
+        hi = min(hi, float(bandwidth))
+    return lo, hi
+
+
+def _grid(band: tuple, per_decade: float, design_omega: Any, extra: Any = None) -> np.ndarray:
+    lo, hi = band
+    n = int(math.ceil(per_decade * math.log10(hi / lo))) + 1
+    parts = [np.geomspace(lo, hi, max(n, 2)), [lo * 1e-4]]          # and a DC proxy
+    if design_omega is not None:
+        d = np.asarray(design_omega, float)
+        parts.append(d[(d >= lo) & (d <= hi)])
+    if extra is not None:
+        e = np.asarray(extra, float)
+        parts.append(e[(e >= lo * (1 - 1e-9)) & (e <= hi * (1 + 1e-9))])
+    return np.unique(np.concatenate([np.asarray(p, float) for p in parts]))
+
+
+def _pole_sets(structure: PrefilterStructure, band: tuple, opts: dict) -> list[np.ndarray]:
+    if structure.poles_at is not None or structure.poles == 0:
+        return [structure.denominator() if structure.poles else np.array([1.0])]
+    lo, hi = band
+    scales = np.geomspace(lo, 30.0 * hi, int(opts["scales"]))
+    sets = [real_poles(float(sc), structure.poles, float(sp)) for sc in scales for sp in opts["spreads"]]
+    if structure.poles >= 2:    # complex pairs: a prefilter may need to peak (|F| > |F(0)|)
+        sets += [pole_pairs(float(sc), structure.poles, float(z)) for sc in scales for z in opts["dampings"]]
+    return sets
+
+
+def _costs(objective: str, fam: Any, ctrl: tuple, band: tuple, m: int, D: np.ndarray) -> dict:
+    """The LP cost of the cost objectives for denominator ``D``."""
+    lo, hi = band
+    if objective == "bandwidth":
+        w = np.geomspace(hi, 100.0 * hi, 40)
+        return {"cost": spectral_basis(w, m, D).sum(axis=0)}
+    w = np.geomspace(lo / 10.0, 100.0 * hi, 200)
+    s = 1j * w
+    G = np.polyval(ctrl[0], s) / np.polyval(ctrl[1], s)
+    with np.errstate(all="ignore"):
+        c = np.max(np.abs(G[:, None] / (1.0 + G[:, None] * fam.evaluate(w))) ** 2, axis=1)
+    return {"effort": spectral_basis(w, m, D) * c[:, None]}
+
+
+def _solve_pole_set(rows: _Rows, D: np.ndarray, m: int, objective: str, t_req: float | None, costs: dict | None,
+                    pos_grid: np.ndarray, t_min: float = 0.0) -> tuple[Any, float]:
+    """One pole set: the LP's best margin fraction, or the least cost at ``t_req``; (outcome, score)."""
+    from .lp import MagnitudeLP
+
+    lp = MagnitudeLP(spectral_basis(rows.omega, m, D), rows.lo, rows.hi, spectral_basis(pos_grid, m, D))
+    if objective == "margin" or costs is None:
+        out = lp.maximize_margin(t_min)
+        return out, (-out.t if out.ok else math.inf)
+    out = lp.minimize(t_req, **costs)
+    return out, (out.value if out.ok else math.inf)
+
+
+def _pos_grid(band: tuple) -> np.ndarray:
+    return np.concatenate([[0.0], np.geomspace(band[0] * 1e-3, band[1] * 1e4, 300)])
+
+
+def _search_poles(rows: _Rows, structure: PrefilterStructure, band: tuple, opts: dict
+                  ) -> tuple[Any, np.ndarray, float, list]:
+    """The pole sets of the grid ranked by the LP's margin fraction (elastic: the least violation
+    when no pole set meets every row).  Returns the best (outcome, D, t), and the log."""
+    m = structure.zeros
+    pos = _pos_grid(band)
+    log, ranked = [], []
+    for D in _pole_sets(structure, band, opts):
+        out, _ = _solve_pole_set(rows, D, m, "margin", None, None, pos, t_min=-50.0)
+        log.append({"poles": (-np.roots(D)).real.tolist() if D.size > 1 else [], "t": out.t, "status": out.status})
+        if out.ok:
+            ranked.append((out.t, out, D))
+    ranked.sort(key=lambda it: -it[0])
+    return ranked, log
+
+
+def _shape(rows: _Rows, structure: PrefilterStructure, band: tuple, ranked: list, opts: dict
+           ) -> tuple[Any, np.ndarray, float]:
+    """Poles and zeros together (:func:`~qftopt.prefilter.shape.refine_roots`) from the LP's best pole
+    sets: ``(F, D, mu)``; with fixed poles, the LP's best."""
+    if structure.poles_at is not None or structure.poles == 0 or not ranked:
+        if not ranked:
+            return None, np.array([1.0]), math.nan
+        t, out, D = ranked[0]
+        F = _factor(out, D)
+        return F, D, t
+    from .shape import refine_roots
+
+    starts = [F for F in (_factor(out, D) for _, out, D in ranked[:2]) if F is not None]
+    F, mu, _ = refine_roots(rows, structure.zeros, structure.poles, starts, band)
+    t0, out0, D0 = ranked[0]
+    if F is None or not mu > t0:
+        return _factor(out0, D0), D0, t0
+    return F, np.asarray(F.den[0][0], float), mu
+
+
+def _cost_step(rows: _Rows, structure: PrefilterStructure, band: tuple, objective: str, fam: Any, ctrl: tuple,
+               D: np.ndarray, t: float, opts: dict) -> tuple[Any, float, float]:
+    """With the poles found, the least cost at margin fraction ``min(margin_fraction, 0.9 t)``:
+    ``(F, t_used, cost)`` (the margin design when the cost LP fails)."""
+    t_req = min(float(opts["margin_fraction"]), 0.9 * t)
+    out, _ = _solve_pole_set(rows, D, structure.zeros, objective, t_req,
+                             _costs(objective, fam, ctrl, band, structure.zeros, D), _pos_grid(band))
+    if not out.ok:
+        return None, t, math.nan
+    return _factor(out, D), t_req, out.value
+
+
+def _factor(out: Any, D: np.ndarray) -> Any:
+    """``F = N/D`` with ``N`` the spectral factor of the LP's ``R`` (None if ``R`` dips below 0)."""
+    import control
+
+    ok, _ = nonnegative_on_axis(out.x)
+    if not ok:
+        return None
+    N = spectral_factor(out.x)
+    return control.tf(N, D)
+
+
+def _verify_prefilter(obj: Any, spec: Tracking, ctrl_tf: Any, F: Any, design_omega: Any, kw: dict) -> Any:
+    from ..verify import verify
+
+    kw = dict(kw)
+    from ..plant import UncertainPlant
+    from ..templates import TemplateSet
+
+    if isinstance(obj, TemplateSet) and obj.plant is not None:
+        obj = obj.plant
+    if isinstance(obj, UncertainPlant):
+        kw.setdefault("plants", "dense")
+    return verify(obj, [spec], ctrl_tf, prefilter=F, design_omega=design_omega, **kw)
+
+
+def _banded_spec(spec: Tracking, band: tuple) -> Tracking:
+    """The tracking spec on ``band`` only (for ``bandwidth=``)."""
+    if spec.omega is not None and spec.omega[0] >= band[0] and spec.omega[-1] <= band[1]:
+        return spec
+    om = [] if spec.omega is None else [w for w in spec.omega if band[0] <= w <= band[1]]
+    om = sorted(set(om) | {band[0], band[1]})
+    return Tracking(spec.lower, spec.upper, omega=om)
+
+
+def _extra_plants(fam: Any, v: Any, ctrl: tuple) -> list:
+    """Closed-loop responses (callables of omega) of the plants where ``v`` failed (box families)."""
+    if fam.plant is None:
+        return []
+    pts = [w.parameters for w in v.counterexamples if w.parameters]
+    if not pts:
+        return []
+    samples = fam.plant.sample("list", points=pts, include_nominal=False)
+    plant = fam.plant
+
+    def T(omega: np.ndarray) -> np.ndarray:
+        s = 1j * np.asarray(omega, float)
+        G = np.polyval(ctrl[0], s) / np.polyval(ctrl[1], s)
+        L = G[:, None] * plant.frequency_response(omega, samples, check_finite=False)
+        with np.errstate(all="ignore"):
+            return L / (1.0 + L)
+    return [T]
+
+
+def synthesize_prefilter(templates: Any, controller: Any, tracking: Tracking,
+                         structure: PrefilterStructure = PrefilterStructure(0, 4), *, objective: str = "margin",
+                         bandwidth: float | None = None, design_omega: Any = None, verification: Any = None,
+                         raise_on_failure: bool = True, options: dict | None = None) -> PrefilterResult:
+    """Design the prefilter ``F`` of a two-degree-of-freedom QFT loop for a tracking spec.
+
+    Parameters
+    ----------
+    templates : TemplateSet or UncertainPlant
+        The plant family (a parameter box is densely sampled for the LP and
+        searched by the verification).
+    controller : control.TransferFunction
+        The loop controller ``G``.
+    tracking : Tracking
+        The tolerances ``Tl``, ``Tu`` and their band.
+    structure : PrefilterStructure
+        Zeros and poles of ``F`` (poles fixed with ``poles_at``, else searched).
+    objective : {"margin", "bandwidth", "effort"}
+        See the module docstring.
+    bandwidth : float, optional
+        Impose the tolerances only up to this frequency (rad/s).
+    design_omega : array_like, optional
+        Frequencies that must be in the LP grid (default: the templates').
+    verification : TemplateSet or UncertainPlant, optional
+        The family to verify on (default: ``templates``; a box densely).
+    raise_on_failure : bool
+        Raise :class:`~qftopt.exceptions.SynthesisError` carrying the result on failure.
+    options : dict, optional
+        ``margin_fraction`` (0.25: the margin kept with the cost objectives, as
+        a fraction of the room), ``per_decade`` (40: LP grid density),
+        ``max_refinements`` (3), ``scales`` (24), ``spreads`` ((1, 2, 4): real
+        poles) and ``dampings`` ((0.5, 0.8): complex pairs): the pole search,
+        ``verify`` (keywords of :func:`qftopt.verify`).
+
+    Returns
+    -------
+    PrefilterResult
+
+    Examples
+    --------
+    >>> import control, qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+a))", {"k": (1, 2), "a": (1, 2)})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.1, 1.0, 5.0], points=3)
+    >>> spec = qft.Tracking(control.tf([4.0], [1, 3, 4]), control.tf([9.0], [1, 3.6, 9]), omega=[0.1, 1.0, 5.0])
+    >>> res = qft.synthesize_prefilter(ts, control.tf([20.0, 20.0], [0.01, 1.0]), spec, qft.PrefilterStructure(1, 3))
+    >>> res.success, res.verification.prefilter_stable, bool(res.worst_margin_db < 0)
+    (True, True, True)
+    """
+    import control
+
+    t0 = time.perf_counter()
+    opts = _check(tracking, objective, options)
+    if not isinstance(structure, PrefilterStructure):
+        raise InputError("structure must be a qft.PrefilterStructure")
+    from ..verify._common import _system_coefficients
+
+    ctrl = _system_coefficients(controller, "controller")
+    G = control.tf(*ctrl)
+    dom = design_omega if design_omega is not None else getattr(templates, "omega", None)
+    band = _band(tracking, dom, bandwidth)
+    spec = _banded_spec(tracking, band) if bandwidth is not None else tracking
+    fam = _lp_family(templates, dom)
+    vobj = templates if verification is None else verification
+    timings = {"lp_s": 0.0, "verify_s": 0.0}
+    extra_w, extra_T, refinements, v, F, t_star, value, log = None, [], 0, None, None, math.nan, math.nan, []
+    for rnd in range(int(opts["max_refinements"]) + 1):
+        ta = time.perf_counter()
+        rows = _rows(fam, ctrl, spec, _grid(band, float(opts["per_decade"]), dom, extra_w), extra_T)
+        bad = np.flatnonzero((rows.room_db < -1e-6) & (rows.omega >= band[0] * (1 - 1e-9)))
+        if bad.size:
+            j = bad[np.argmin(rows.room_db[bad])]
+            return _failure(f"no prefilter can meet the tracking spec: the spread of |T_k| exceeds the tolerance "
+                            f"ratio |Tu/Tl| by {-rows.room_db[j]:.3g} dB at omega = {rows.omega[j]:.4g} rad/s "
+                            "(the loop G must be tighter there)", "infeasible", structure, band, objective,
+                            timings, t0, raise_on_failure, rows.omega[j])
+        ranked, log = _search_poles(rows, structure, band, opts)
+        F, D, t_star = _shape(rows, structure, band, ranked, opts)
+        value = t_star
+        if F is not None and t_star >= 0 and objective != "margin":
+            Fc, t_star, value = _cost_step(rows, structure, band, objective, fam, ctrl, D, t_star, opts)
+            F = Fc if Fc is not None else F
+        timings["lp_s"] += time.perf_counter() - ta
+        if F is None or not t_star >= 0:
+            worst = "" if F is None else f" (the best keeps {t_star:.3g} of the room: negative = violated)"
+            return _failure(f"no {structure.label} prefilter meets the tolerances at every frequency of the band "
+                            f"[{band[0]:g}, {band[1]:g}] rad/s{worst}: try more zeros and poles", "infeasible",
+                            structure, band, objective, timings, t0, raise_on_failure)
+        tv = time.perf_counter()
+        v = _verify_prefilter(vobj, spec, G, F, dom, opts["verify"])
+        timings["verify_s"] += time.perf_counter() - tv
+        if v.success or rnd == int(opts["max_refinements"]):
+            break
+        refinements += 1
+        new_w = [w.omega for w in v.counterexamples if 0 < w.omega < math.inf]
+        extra_w = np.union1d(extra_w if extra_w is not None else [], new_w)
+        extra_T += _extra_plants(fam, v, ctrl)
+    return _finish(v, F, t_star, value, structure, band, objective, timings, t0, refinements, log,
+                   raise_on_failure)
+
+
+def _result_structure(structure: PrefilterStructure, D: np.ndarray) -> PrefilterStructure:
+    mags = sorted(float(abs(r)) for r in np.roots(D)) if D.size > 1 else []
+    return PrefilterStructure(structure.zeros, structure.poles, poles_at=tuple(mags) if mags else None)
+
+
+def _finish(v: Any, F: Any, t_star: float, value: float, structure: PrefilterStructure, band: tuple,
+            objective: str, timings: dict, t0: float, refinements: int, log: list,
+            raise_on_failure: bool) -> PrefilterResult:
+    from ..synthesis.result import Status
+
+    timings["total_s"] = time.perf_counter() - t0
+    ok = bool(v.success)
+    msg = (f"verified: {v.message}" if ok else f"the prefilter fails verification after {refinements} "
+           f"refinement(s): {v.message}")
+    res = PrefilterResult(ok, Status.OPTIMAL if ok else Status.VERIFICATION_FAILED, msg, F,
+                          _result_structure(structure, np.asarray(F.den[0][0], float)), float(t_star),
+                          float(v.worst_margin_db), objective, float(value), band, v, timings, refinements, log)
+    if not ok and raise_on_failure:
+        raise SynthesisError(res.message, res)
+    return res
+
+
+def _failure(message: str, status: str, structure: PrefilterStructure, band: tuple, objective: str, timings: dict,
+             t0: float, raise_on_failure: bool, omega: float | None = None) -> PrefilterResult:
+    from ..synthesis.result import Status
+
+    timings["total_s"] = time.perf_counter() - t0
+    res = PrefilterResult(False, Status(status), message, None, structure, math.nan, math.nan, objective, math.nan,
+                          band, None, timings)
+    if raise_on_failure:
+        raise SynthesisError(message, res)
+    return res

@@ -1,0 +1,186 @@
+"""The convex programmes of prefilter synthesis (cvxpy + Clarabel; ``cvxpy`` is imported here only).
+
+* :class:`MagnitudeLP`: the spectral coefficients ``r`` of ``|N|^2`` for fixed
+  poles: per tolerance row ``lo_j + t (c_j - lo_j) <= A_j r <= hi_j - t (hi_j - c_j)``
+  (``c_j`` the centre of the allowed interval, ``t`` in ``[0, 1]`` the fraction
+  of the room used as margin, ``t = 1`` puts ``|F|`` at the centre), ``A_pos r >= 0``
+  on a wide grid (so that ``R`` can be factored), and either ``maximize t`` or,
+  with ``t`` fixed, a linear cost (high-frequency gain, peak effort).
+* :func:`reference_lp`: the numerator coefficients of ``F`` for fixed poles, the
+  time-domain responses of a linear closed loop to a reference being linear in
+  them: ``minimize max_t |u(t)|`` subject to ``|r(t) - y(t)| <= e_max``.
+
+Rows are scaled to O(1) before the solve; a solve that Clarabel does not
+report as optimal is returned as a failure (never used by accident).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["MagnitudeLP", "LPOutcome", "reference_lp"]
+
+
+@dataclass(frozen=True)
+class LPOutcome:
+    """One convex solve: the solution (``None`` unless optimal), the objective and the status."""
+
+    x: np.ndarray | None
+    t: float
+    value: float
+    status: str
+
+    @property
+    def ok(self) -> bool:
+        return self.x is not None
+
+
+def _solve(prob) -> str:
+    import cvxpy as cp
+
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exc:     # pragma: no cover - reported as a failed solve
+        return f"solver_error: {exc}"
+    return str(prob.status)
+
+
+class MagnitudeLP:
+    """``|F|^2 = A r`` between the tolerance rows, for one pole set (see the module docstring).
+
+    Parameters
+    ----------
+    A : ndarray (n_rows, m + 1)
+        Spectral basis at the tolerance frequencies.
+    lo, hi : ndarray (n_rows,)
+        Allowed interval of ``|F|^2`` at each row (``lo <= hi``).
+    A_pos : ndarray (n_pos, m + 1)
+        Spectral basis on the positivity grid.
+    cost : ndarray (m + 1,), optional
+        Linear cost ``cost @ r`` (with ``t`` fixed).
+    effort : ndarray (n_eff, m + 1), optional
+        Rows ``E_j r`` whose maximum is minimized (with ``t`` fixed).
+
+    Examples
+    --------
+    >>> A = np.array([[1.0, 0.0], [0.5, 0.5]])         # D = s + 1 at omega = 0, 1
+    >>> lp = MagnitudeLP(A, np.array([1.0, 0.4]), np.array([1.0, 0.6]), A)
+    >>> out = lp.maximize_margin()
+    >>> out.ok, round(out.t, 6), np.round(out.x, 4).tolist()     # |F(j1)|^2 = (1 + r1)/2 = sqrt(0.4 * 0.6)
+    (True, 1.0, [1.0, -0.0202])
+    """
+
+    def __init__(self, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, A_pos: np.ndarray):
+        self.A, self.lo, self.hi, self.A_pos = (np.asarray(v, float) for v in (A, lo, hi, A_pos))
+        self.center = np.sqrt(self.lo * self.hi)
+        # scale rows by the centre value and columns by their largest entry
+        self.col = np.maximum(np.max(np.abs(np.vstack([self.A / self.center[:, None], self.A_pos])), axis=0), 1e-300)
+        self.As = self.A / self.center[:, None] / self.col[None, :]
+        ps = np.maximum(np.max(np.abs(self.A_pos), axis=1), 1e-300)
+        self.Ps = self.A_pos / ps[:, None] / self.col[None, :]
+        self.los, self.his = self.lo / self.center, self.hi / self.center
+
+    def _base(self, t):
+        import cvxpy as cp
+
+        z = cp.Variable(self.A.shape[1])
+        y = self.As @ z
+        cons = [y >= self.los + t * (1.0 - self.los), y <= self.his - t * (self.his - 1.0), self.Ps @ z >= 0]
+        return z, cons
+
+    def maximize_margin(self, t_min: float = 0.0) -> LPOutcome:
+        """Largest fraction ``t`` of the room that every row can keep as margin (``t_min < 0``:
+        elastic, the rows may be violated by ``|t|`` times their half-width: the least-violating
+        point when no ``F`` with these poles meets them)."""
+        import cvxpy as cp
+
+        t = cp.Variable()
+        z, cons = self._base(t)
+        prob = cp.Problem(cp.Maximize(t), cons + [t >= t_min, t <= 1])
+        st = _solve(prob)
+        if st != "optimal" or z.value is None:
+            return LPOutcome(None, float("nan"), float("nan"), st)
+        return LPOutcome(np.asarray(z.value) / self.col, float(t.value), float(t.value), st)
+
+    def minimize(self, t: float, cost: np.ndarray | None = None, effort: np.ndarray | None = None) -> LPOutcome:
+        """Least ``cost @ r`` or least ``max(effort @ r)`` with margin fraction ``t``."""
+        import cvxpy as cp
+
+        z, cons = self._base(float(t))
+        if effort is not None:
+            E = np.asarray(effort, float) / self.col[None, :]
+            es = np.maximum(np.max(np.abs(E), axis=1), 1e-300)
+            tau = cp.Variable()
+            cons.append((E / es.max()) @ z <= tau)
+            prob = cp.Problem(cp.Minimize(tau), cons)
+        else:
+            c = np.asarray(cost, float) / self.col
+            prob = cp.Problem(cp.Minimize((c / max(np.max(np.abs(c)), 1e-300)) @ z), cons)
+        st = _solve(prob)
+        if st != "optimal" or z.value is None:
+            return LPOutcome(None, float(t), float("nan"), st)
+        r = np.asarray(z.value) / self.col
+        value = float(np.max(np.asarray(effort, float) @ r)) if effort is not None else float(np.asarray(cost) @ r)
+        return LPOutcome(r, float(t), value, st)
+
+
+def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | None = None, *,
+                 equality: tuple[np.ndarray, float] | None = None, u_weight: np.ndarray | None = None
+                 ) -> LPOutcome:
+    """Least peak input (or least peak error) of a linear loop driven through ``F = sum n_i B_i``.
+
+    Parameters
+    ----------
+    Y, U : ndarray (n_cases, n_t, n_basis)
+        Output and input responses to the reference through each basis
+        prefilter ``B_i`` (cases: plants).
+    r : ndarray (n_t,)
+        The reference on the same time grid.
+    e_max : float, optional
+        ``|r - y| <= e_max`` on the grid (every case), minimizing the peak
+        ``|u|``; ``None``: minimize the peak error instead (no input bound).
+    equality : (a, b), optional
+        ``a @ n = b`` (e.g. the DC gain).
+    u_weight : ndarray (n_cases,), optional
+        Scale of each case's input in the peak (default 1).
+
+    Returns
+    -------
+    LPOutcome
+        ``x`` the numerator coefficients, ``value`` the peak.
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 1, 11); r = t.copy()
+    >>> Y = np.stack([t, t ** 2], axis=1)[None]; U = Y.copy()          # two basis responses
+    >>> out = reference_lp(Y, U, r, 0.0)
+    >>> out.ok, np.round(out.x, 6).tolist() == [1.0, 0.0]
+    (True, True)
+    """
+    import cvxpy as cp
+
+    n = Y.shape[2]
+    x = cp.Variable(n)
+    w = np.ones(U.shape[0]) if u_weight is None else np.asarray(u_weight, float)
+    scale = max(float(np.max(np.abs(U))), 1e-300)
+    cons = []
+    peak = cp.Variable()
+    for k in range(Y.shape[0]):
+        if e_max is not None:
+            cons += [cp.abs(r - Y[k] @ x) <= e_max]
+        cons += [cp.abs((U[k] / scale) @ x) * w[k] <= peak] if e_max is not None else []
+    if equality is not None:
+        cons.append(equality[0] @ x == equality[1])
+    if e_max is None:
+        err = cp.Variable()
+        cons += [cp.abs(r - Y[k] @ x) <= err for k in range(Y.shape[0])]
+        prob = cp.Problem(cp.Minimize(err), cons)
+    else:
+        prob = cp.Problem(cp.Minimize(peak), cons)
+    st = _solve(prob)
+    if st != "optimal" or x.value is None:
+        return LPOutcome(None, float("nan"), float("nan"), st)
+    xv = np.asarray(x.value)
+    value = float(np.max(np.abs(U @ xv))) if e_max is not None else float(np.max(np.abs(r[None] - Y @ xv)))
+    return LPOutcome(xv, float("nan"), value, st)
