@@ -467,6 +467,11 @@ class _FrequencyGeometry:
         raise SpecError(f"compute_bounds: no bound computation for spec kind {spec.kind!r}")
 
 
+def _describe(spec: Spec) -> str:
+    """A spec's description as a bound (a tracking bound is the spread of |T|)."""
+    return spec.describe(spread=True) if isinstance(spec, Tracking) else spec.describe()
+
+
 def compute_bounds(templates: TemplateSet, specs: Sequence[Spec], *, phases_deg: Any = None,
                    raise_on_infeasible: bool = True) -> BoundSet:
     """QFT bounds of ``specs`` for ``templates`` on a nominal-phase grid.
@@ -535,12 +540,12 @@ def compute_bounds(templates: TemplateSet, specs: Sequence[Spec], *, phases_deg:
             fb = FrequencyBound(geo.omega, phases, lo, hi)
         combined.append(fb)
         if np.all(fb.empty):
-            alone = tuple(specs[j].describe() for j in range(len(specs))
+            alone = tuple(_describe(specs[j]) for j in range(len(specs))
                           if per_spec[j][col] is not None and np.all(per_spec[j][col].empty))
             if alone:
                 why = "no nominal loop magnitude at any phase satisfies " + "; ".join(alone)
             else:
-                active = tuple(specs[j].describe() for j in range(len(specs)) if applies[j, i])
+                active = tuple(_describe(specs[j]) for j in range(len(specs)) if applies[j, i])
                 why = ("each spec alone can be met, but no nominal loop magnitude at any phase satisfies "
                        "them together: " + "; ".join(active))
                 alone = active

@@ -129,8 +129,12 @@ def _cmd_design(args: argparse.Namespace) -> int:
                      options=options or None, raise_on_failure=False,
                      progress=lambda m: print(m, flush=True))
     _print_result(res)
+    out = res.to_dict()
+    pres = _design_prefilter(problem, res) if res.success else None
+    if pres is not None:
+        out["prefilter"] = pres.to_dict()
     if args.json:
-        write_json(args.json, res.to_dict())
+        write_json(args.json, out)
         print(f"wrote {args.json}")
     if args.plot and res.controller is not None:
         _use_agg()
@@ -144,7 +148,32 @@ def _cmd_design(args: argparse.Namespace) -> int:
         print(f"wrote {args.plot}")
     if not res.success:
         raise QFTError(res.message)
+    if pres is not None and not pres.success:
+        raise QFTError(f"prefilter: {pres.message}")
     return 0
+
+
+def _design_prefilter(problem: Any, res: Any) -> Any:
+    """The prefilter of a problem with a ``[prefilter]`` table and a tracking spec (None otherwise)."""
+    from .prefilter import PrefilterStructure, synthesize_prefilter
+
+    table = problem.prefilter
+    tracking = problem.tracking
+    if table is None:
+        return None
+    if not tracking:
+        raise QFTError("[prefilter] needs a tracking spec: there is no tolerance for the prefilter to meet")
+    print(f"prefilter {table.zeros}/{table.poles} ({table.objective}"
+          + (f", tolerances up to {table.bandwidth:g} rad/s" if table.bandwidth else "") + ") ...", flush=True)
+    pres = synthesize_prefilter(problem.templates, res.controller, tracking[0],
+                                PrefilterStructure(table.zeros, table.poles), objective=table.objective,
+                                bandwidth=table.bandwidth, raise_on_failure=False)
+    print(f"prefilter status: {pres.status.value} ({pres.message})")
+    if pres.prefilter is not None:
+        F = pres.prefilter
+        print(f"prefilter {pres.structure.label}: num {np.asarray(F.num[0][0]).tolist()}")
+        print(f"{'':>14}den {np.asarray(F.den[0][0]).tolist()}")
+    return pres
 
 
 def _parse_coefficients(text: str, what: str) -> list[float]:
@@ -165,7 +194,13 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
     problem = load_problem(args.problem)
     G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"))
-    v = verify(problem.plant, problem.specs, G, design_omega=problem.omega, extra_omega=problem.verify_omega)
+    F = None
+    if (args.fnum is None) != (args.fden is None):
+        raise QFTError("--fnum and --fden go together (the prefilter's numerator and denominator)")
+    if args.fnum is not None:
+        F = control.tf(_parse_coefficients(args.fnum, "fnum"), _parse_coefficients(args.fden, "fden"))
+    v = verify(problem.plant, problem.specs, G, prefilter=F, design_omega=problem.omega,
+               extra_omega=problem.verify_omega)
     print(v.summary())
     if args.json:
         write_json(args.json, to_jsonable(v.to_dict()))
@@ -252,6 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("problem", help="TOML problem file")
     v.add_argument("--num", required=True, help='numerator coefficients, highest power first ("c0 c1 ...")')
     v.add_argument("--den", required=True, help='denominator coefficients, highest power first ("d0 d1 ...")')
+    v.add_argument("--fnum", default=None, help="prefilter numerator (with --fden): tracking checks |Tl| <= |F T| <= |Tu|")
+    v.add_argument("--fden", default=None, help="prefilter denominator, highest power first")
     v.add_argument("--json", metavar="PATH", help="write the verification as JSON")
     w = sub.add_parser("sweep", help="synthesize several controller orders (order vs cost of feedback)")
     w.add_argument("problem", help="TOML problem file")

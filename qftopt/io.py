@@ -58,9 +58,11 @@ Problem file reference
     integrators = 0                           # optional int >= 0 (default 0)
     complex_pairs = true                      # optional bool (default true)
 
-    [prefilter]                               # optional
-    zeros = 0                                 # int >= 0
+    [prefilter]                               # optional: qftopt design designs F
+    zeros = 0                                 # int >= 0          (needs a tracking spec)
     poles = 2                                 # int >= zeros
+    objective = "margin"                      # optional: "margin" | "bandwidth" | "effort"
+    bandwidth = 8.0                           # optional: tolerances only up to it (rad/s)
 
     [synthesis]                               # optional; defaults shown
     backend = "ipopt"                         # "ipopt" | "convex"
@@ -133,7 +135,7 @@ _PLANT_KEYS = ("expression", "parameters", "nominal", "delay", "sampling", "name
 _DESIGN_KEYS = ("frequencies", "phase_step_deg", "name", "description", "verify_frequencies",
                 "reduce_templates")
 _CONTROLLER_KEYS = ("zeros", "poles", "integrators", "complex_pairs")
-_PREFILTER_KEYS = ("zeros", "poles")
+_PREFILTER_KEYS = ("zeros", "poles", "objective", "bandwidth")
 _SYNTHESIS_KEYS = ("backend", "objective", "seed", "options")
 _SAMPLING_KEYS = {"grid": ("method", "points"), "edges": ("method", "points"),
                   "random": ("method", "samples", "seed"), "list": ("method", "points")}
@@ -373,15 +375,22 @@ class PrefilterTable:
     ----------
     zeros, poles : int
         Numbers of zeros and poles, ``0 <= zeros <= poles``.
+    objective : str
+        ``"margin"`` (default), ``"bandwidth"`` (roll-off above the band) or
+        ``"effort"`` (see :func:`qftopt.synthesize_prefilter`).
+    bandwidth : float, optional
+        Impose the tolerances only up to this frequency (rad/s).
 
     Examples
     --------
     >>> PrefilterTable(0, 2)
-    PrefilterTable(zeros=0, poles=2)
+    PrefilterTable(zeros=0, poles=2, objective='margin', bandwidth=None)
     """
 
     zeros: int
     poles: int
+    objective: str = "margin"
+    bandwidth: float | None = None
 
     def __post_init__(self) -> None:
         ctx = _Ctx("prefilter")
@@ -390,6 +399,10 @@ class PrefilterTable:
         if self.zeros > self.poles:
             raise ctx.error("zeros", f"{self.zeros} zeros with {self.poles} poles is an "
                             "improper prefilter (need zeros <= poles)")
+        object.__setattr__(self, "objective", _choice(ctx, "objective", self.objective,
+                                                      ("margin", "bandwidth", "effort"), "a prefilter objective"))
+        if self.bandwidth is not None:
+            object.__setattr__(self, "bandwidth", _number(ctx, "bandwidth", self.bandwidth, positive=True))
 
     @classmethod
     def from_table(cls, table: Any) -> PrefilterTable:
@@ -408,11 +421,11 @@ class PrefilterTable:
         for key in ("zeros", "poles"):
             if key not in table:
                 raise ctx.missing(key)
-        return cls(table["zeros"], table["poles"])
+        return cls(table["zeros"], table["poles"], table.get("objective", "margin"), table.get("bandwidth"))
 
     def to_dict(self) -> dict[str, Any]:
-        """The table as a dict (problem-file keys)."""
-        return dataclasses.asdict(self)
+        """The table as a dict (problem-file keys; unset options left out)."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
 
 def _plain_value(ctx: _Ctx, key: str, value: Any) -> Any:

@@ -616,7 +616,7 @@ def plot_bounds(bounds: Any, ax: Any = None, *, omega: Any = None, colors: Any =
         if nlay > 1:
             for li, (j, _) in enumerate(layers):
                 handles.append(mlines.Line2D([], [], color="0.4", lw=base_lw * (1.0 + 0.9 * (nlay - 1 - li)),
-                                             label=bounds.specs[j].describe()))
+                                             label=_describe_spec(bounds.specs[j])))
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.9,
                   borderaxespad=0.0)
     return ax
@@ -1150,6 +1150,13 @@ def plot_time_series(t: Any, series: dict, ax: Any = None, *, ylabel: str = "", 
         ax.set_title(title)
     ax.legend(fontsize=8)
     return ax
+
+
+def _describe_spec(spec: Any) -> str:
+    """A spec's label on a bound plot (a tracking bound is the spread of |T|)."""
+    from .specs import Tracking
+
+    return spec.describe(spread=True) if isinstance(spec, Tracking) else spec.describe()
 
 
 def plot_verification(verification: Any, ax: Any = None, *, title: str | None = None) -> Any:

@@ -596,9 +596,18 @@ class Tracking(Spec):
         tf_ = t + db(F)
         return np.maximum(tf_ - db(hi)[:, None], db(lo)[:, None] - tf_)
 
-    def describe(self) -> str:
+    def describe(self, spread: bool = False) -> str:
+        """One line: the absolute tolerances, or (``spread=True``, no prefilter) the spread check.
+
+        Examples
+        --------
+        >>> Tracking(0.9, 1.1, omega=[1.0]).describe(spread=True)
+        'tracking spread: max|T|/min|T| <= |Tu/Tl| (omega in [1, 1])'
+        """
         band = "all omega" if self.omega is None else f"omega in [{self.omega[0]:g}, {self.omega[-1]:g}]"
-        return f"tracking: |Tl| <= |T| <= |Tu| ({band})"
+        if spread:
+            return f"tracking spread: max|T|/min|T| <= |Tu/Tl| ({band})"
+        return f"tracking: |Tl| <= |F T| <= |Tu| ({band})"
 
     def to_dict(self) -> dict:
         d = Spec.to_dict(self)

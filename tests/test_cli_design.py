@@ -78,3 +78,32 @@ def test_verify_frequencies_are_added_to_the_coverage(tmp_path):
     vj = tmp_path / "verify.json"
     assert main(["verify", str(prob), "--num", num, "--den", den, "--json", str(vj)]) == 0
     assert json.loads(vj.read_text())["coverage"]["extra_omega"] == [0.123456, 77.7]
+
+
+def test_design_with_a_prefilter_table_then_verify_with_the_prefilter(tmp_path, capsys):
+    # issue 9: the [prefilter] table was accepted and dropped ("prefilter": null)
+    from pathlib import Path
+
+    ex2 = Path(__file__).resolve().parent.parent / "examples" / "benchmark_ex2.toml"
+    out = tmp_path / "design.json"
+    assert main(["design", str(ex2), "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    pf = d["prefilter"]
+    assert pf is not None and pf["success"] and pf["structure"]["poles"] == 2 and pf["structure"]["zeros"] == 0
+    assert pf["verification"]["prefilter_stable"] and pf["worst_margin_db"] <= 0
+    args = ["--num", " ".join(map(str, d["controller"]["num"])), "--den", " ".join(map(str, d["controller"]["den"]))]
+    vj = tmp_path / "v.json"
+    assert main(["verify", str(ex2), *args, "--fnum", " ".join(map(str, pf["num"])),
+                 "--fden", " ".join(map(str, pf["den"])), "--json", str(vj)]) == 0
+    v = json.loads(vj.read_text())
+    track = [s for s in v["specs"] if s["kind"] == "tracking"][0]
+    assert track["description"].startswith("tracking: |Tl| <= |F T| <= |Tu|") and track["ok"]
+    # without the prefilter the same check is the spread, and says so
+    assert main(["verify", str(ex2), *args, "--json", str(vj)]) == 0
+    track = [s for s in json.loads(vj.read_text())["specs"] if s["kind"] == "tracking"][0]
+    assert track["description"].startswith("tracking spread")
+    # a prefilter of twice the gain leaves the tolerances: exit code 1, naming tracking
+    assert main(["verify", str(ex2), *args, "--fnum", " ".join(str(2 * c) for c in pf["num"]),
+                 "--fden", " ".join(map(str, pf["den"]))]) == 1
+    assert "tracking is violated" in capsys.readouterr().out
+    assert main(["verify", str(ex2), *args, "--fnum", "1"]) == 2

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import ControllerStructure
+from ..specs import Tracking
 from ..exceptions import InputError
 from ..problem import DesignProblem
 
@@ -167,7 +168,7 @@ def binding_from_margins(problem: DesignProblem, x: np.ndarray, limit: int = 5) 
         per_w = Mv.max(axis=1)
         for i in np.argsort(-per_w)[:limit]:
             if per_w[i] > 0:
-                rows.append({"spec": spec.describe(), "kind": spec.kind, "omega": float(problem.pool.omega[i]),
+                rows.append({"spec": spec.describe(spread=True) if isinstance(spec, Tracking) else spec.describe(), "kind": spec.kind, "omega": float(problem.pool.omega[i]),
                              "margin_db": float(per_w[i])})
     rows.sort(key=lambda r: -r["margin_db"])
     return rows[:limit]

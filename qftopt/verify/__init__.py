@@ -230,18 +230,21 @@ def _sample_index(fam: Family, theta: np.ndarray) -> int:
 
 
 def _spec_check(spec: Any, curve: SpecCurve, cands: list[WorstCase], design_row: dict, lim: dict,
-                tol_db: float) -> SpecCheck:
+                tol_db: float, spread: bool = False) -> SpecCheck:
+    from ..specs import Tracking
+
     band = (spec.omega[0], spec.omega[-1]) if getattr(spec, "omega", None) is not None else (0.0, math.inf)
+    desc = spec.describe(spread=True) if spread and isinstance(spec, Tracking) else spec.describe()
     lim_db = {e: float(np.max(v)) for e, v in lim.items() if np.size(v)}
     if not cands:
-        return SpecCheck(spec.kind, spec.describe(), float("nan"), float("nan"), -1, design_row, 0.0,
+        return SpecCheck(spec.kind, desc, float("nan"), float("nan"), -1, design_row, 0.0,
                          np.empty(0), np.empty(0), tol_db, band, lim_db, None)
     w = cands[0]
     frac = 0.0
     if curve.omega.size:
         wts = log_weights(curve.omega)
         frac = float(np.sum(wts[curve.margin > tol_db]) / np.sum(wts))
-    return SpecCheck(spec.kind, spec.describe(), float(w.margin_db), float(w.omega), int(w.plant), design_row,
+    return SpecCheck(spec.kind, desc, float(w.margin_db), float(w.omega), int(w.plant), design_row,
                      frac, curve.omega, curve.margin, tol_db, band, lim_db, w)
 
 
@@ -413,7 +416,8 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         notes += more
     # 6. the rows, the verdicts, the coverage
     cands = [_spec_worst(k, s, curves[k], peaks[k], lims[k], searches[k], fam, tol_db) for k, s in enumerate(specs)]
-    checks = [_spec_check(s, curves[k], cands[k], rows_d[k], lims[k], tol_db) for k, s in enumerate(specs)]
+    checks = [_spec_check(s, curves[k], cands[k], rows_d[k], lims[k], tol_db, spread=pf is None)
+              for k, s in enumerate(specs)]
     worst_cases = tuple(w for c in cands for w in _keep_worst(c, tol_db))
     finite = [c.worst_margin_db for c in checks if not np.isnan(c.worst_margin_db)]
     worst = max(finite) if finite else (float("nan") if checks else -np.inf)
