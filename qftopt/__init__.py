@@ -36,6 +36,7 @@ from .specs import (
     Sensitivity,
     Spec,
     Tracking,
+    TrackingError,
     Weight,
 )
 from .bounds import BoundSet, FrequencyBound, compute_bounds
@@ -91,6 +92,7 @@ __all__ = [
     "ControlEffort",
     "NoiseRejection",
     "Tracking",
+    "TrackingError",
     "BoundSet",
     "FrequencyBound",
     "compute_bounds",

@@ -42,7 +42,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .exceptions import InfeasibleSpecError, InputError, SpecError
-from .specs import ClosedLoopBound, Spec, Tracking, db
+from .specs import ClosedLoopBound, Spec, Tracking, TrackingError, db
 from .geometry import hull_indices, ray_candidates
 from .templates import TemplateSet
 
@@ -375,7 +375,11 @@ class BoundSet:
             applies = spec.applies(om)
             if not np.any(applies):
                 continue
-            m = spec.margin_db(om[applies], L[applies], P[applies], G[applies])
+            if isinstance(spec, TrackingError):     # against the nominal closed loop T_0
+                L0a = L0[applies]
+                m = spec.margin_db(om[applies], L[applies], reference=L0a / (1.0 + L0a))
+            else:
+                m = spec.margin_db(om[applies], L[applies], P[applies], G[applies])
             ok[applies] &= np.all(m <= tol_db, axis=1)
         return ok.reshape(shape)
 
@@ -439,6 +443,20 @@ class _FrequencyGeometry:
 
     def forbidden(self, spec: Spec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Flat forbidden dB intervals (row, lo, hi) of one spec."""
+        if isinstance(spec, TrackingError):
+            # |q_k - 1| / |1 + L0 q_k| <= e for every plant: one circle in the L0-plane per plant,
+            # e^2 |1 + g e^{j phi} q_k|^2 - |q_k - 1|^2 <= 0 forbidden (g = |L0|)
+            e2 = float(spec.weight(np.array([self.omega]))[0]) ** 2
+            q = self.q
+            row = np.repeat(np.arange(self.phases.size), q.size)
+            qa, qp = np.tile(np.abs(q), self.phases.size), np.tile(np.angle(q), self.phases.size)
+            A = e2 * qa * qa
+            B = 2.0 * e2 * qa * np.cos(self.phases[row] + qp)
+            C = e2 - np.tile(np.abs(q - 1.0), self.phases.size) ** 2
+            keep = C < 0        # the nominal (q = 1) and plants within e of it forbid nothing
+            if not np.any(keep):
+                return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
+            return _forbidden_intervals(A[keep], B[keep], C[keep], row[keep])
         if isinstance(spec, ClosedLoopBound):
             W2 = float(spec.weight(np.array([self.omega]))[0]) ** 2
             row, k, r, ca = self.candidates("w" if spec.numerator in ("L", "P") else "q")

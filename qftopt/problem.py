@@ -36,12 +36,12 @@ import numpy as np
 
 from .controllers import ControllerStructure
 from .exceptions import InputError, SpecError
-from .specs import ClosedLoopBound, RobustStability, Spec, Tracking
+from .specs import ClosedLoopBound, RobustStability, Spec, Tracking, TrackingError
 from .templates import TemplateSet
 from .verify import log_grid
 
 __all__ = ["ConstraintPool", "DesignProblem", "OBJECTIVES", "routh_first_column", "shift_scale_matrix",
-           "tracking_backoff", "tracking_scale"]
+           "tracking_backoff", "tracking_scale", "weight_rows", "point_weights", "RollOff"]
 
 OBJECTIVES = ("hf_gain", "crossover", "noise")
 DB = 20.0 / math.log(10.0)
@@ -185,6 +185,15 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
             d[m] = spec.delta_db(omega[m])
             delta.append(d)
             wlog.append(None)
+        elif isinstance(spec, TrackingError):
+            # |T_k/T_0 - 1| = |P_k/P_0 - 1| |S_k| <= e: a sensitivity row with the per-plant weight
+            # e / |P_k/P_0 - 1| (the nominal is unconstrained)
+            w = np.full((omega.size, vals.shape[1]), np.nan)
+            dev = np.abs(vals[m] / vals[m][:, [templates.nominal_index]] - 1.0)
+            with np.errstate(divide="ignore"):
+                w[m] = np.log(spec.weight(omega[m]))[:, None] - np.log(np.maximum(dev, 1e-300))
+            wlog.append(np.minimum(w, 690.0))
+            delta.append(None)
         elif isinstance(spec, ClosedLoopBound):
             w = np.full(omega.size, np.nan)
             w[m] = np.log(spec.weight(omega[m]))
@@ -193,6 +202,29 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
         else:
             raise SpecError(f"synthesis does not support spec kind {spec.kind!r}")
     return ConstraintPool(omega, is_design, np.log(np.abs(vals)), ph, applies, wlog, delta, extra)
+
+
+def weight_rows(wl: np.ndarray, rows: Any, cols: Any = None) -> np.ndarray:
+    """``ln W`` of a closed-loop spec at pool rows ``rows``, broadcastable to (rows, plants): a
+    weight per frequency (shape (n_w,)) or per frequency and plant (shape (n_w, n_p),
+    :class:`~qftopt.specs.TrackingError`), restricted to the plant columns ``cols``.
+
+    Examples
+    --------
+    >>> weight_rows(np.array([1.0, 2.0]), [1]).tolist(), weight_rows(np.ones((2, 3)), [0], [2]).shape
+    ([[2.0]], (1, 1))
+    """
+    wl = np.asarray(wl)
+    if wl.ndim == 1:
+        return wl[rows][:, None]
+    out = wl[rows]
+    return out if cols is None else out[:, np.asarray(cols, dtype=int)]
+
+
+def point_weights(wl: np.ndarray, fi: np.ndarray, pi: np.ndarray) -> np.ndarray:
+    """``ln W`` at the pool points ``(fi[j], pi[j])``."""
+    wl = np.asarray(wl)
+    return wl[fi] if wl.ndim == 1 else wl[fi, pi]
 
 
 # ------------------------------------------------------------------ loop formulas
@@ -466,7 +498,7 @@ class DesignProblem:
                     spread = val.max(axis=1) - val.min(axis=1) - dl[m]
                     M[m] = spread[:, None]
                 else:
-                    M[m] = val - DB * wl[m, None]
+                    M[m] = val - DB * weight_rows(wl, m)
                 M[~np.isfinite(M) & ~np.isnan(M)] = np.inf
                 out.append(M)
         return out
@@ -545,7 +577,8 @@ class DesignProblem:
                     gl, gp = (a1 - a0) * sc, (b1 - b0) * sc
                 else:
                     cl, cp, cgain = _NUMERATOR[spec.numerator]
-                    M = DB * (cl * (lg[idx, None] + lp) + cp * lp + cgain * lg[idx, None]) + hl[r] - DB * wl[idx, None]
+                    M = (DB * (cl * (lg[idx, None] + lp) + cp * lp + cgain * lg[idx, None]) + hl[r]
+                         - DB * weight_rows(wl, idx, None if plants is None else cols))
                     k = np.argmax(np.where(np.isnan(M), -np.inf, M), axis=1)
                     v = M[np.arange(idx.size), k]
                     a1, b1 = d_dlg_dpg(r, k)
@@ -742,7 +775,7 @@ class DesignProblem:
                     t = closed_loop_db(np, *args, _NUMERATOR["L"])
                     M = t.max(axis=2) - t.min(axis=2) - dl[rows][None]
                 else:
-                    c = closed_loop_db(np, *args, _NUMERATOR[spec.numerator]) - DB * wl[rows][None, :, None]
+                    c = closed_loop_db(np, *args, _NUMERATOR[spec.numerator]) - DB * weight_rows(wl, rows)[None]
                     M = np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=2)
                 M = np.where(np.isnan(M), 0.0, M)
                 M = np.where(np.isfinite(M), M, 1e6)

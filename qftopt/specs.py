@@ -45,6 +45,7 @@ __all__ = [
     "ControlEffort",
     "NoiseRejection",
     "Tracking",
+    "TrackingError",
     "SPEC_KINDS",
     "db",
 ]
@@ -617,8 +618,74 @@ class Tracking(Spec):
         return d
 
 
+class TrackingError(ClosedLoopBound):
+    """Reference accuracy ``|1 - F T_k(j omega)| <= e`` for every plant (a sinusoidal reference at
+    ``omega`` is followed with a relative error of at most ``e`` in steady state).
+
+    With a prefilter ``F`` (verification of a two-degree-of-freedom design) the
+    margin is ``20 log10(|1 - F T_k| / e)``.  Without one (the loop design,
+    before ``F`` exists) the spec asks what a prefilter equal to ``1/T_0`` at
+    these frequencies would give, ``|T_k/T_0 - 1| = |P_k/P_0 - 1| |S_k| <= e``
+    (``T_0``, ``P_0`` the nominal): a sensitivity bound with a per-plant weight
+    ``e / |P_k/P_0 - 1|``, which the synthesis imposes on every template point,
+    and which :func:`qftopt.compute_bounds` draws as the union of one circle
+    per plant.  It complements :class:`Tracking`, which bounds magnitudes only:
+    following ``sin(8 t)`` within 0.041 rad needs the phase of ``F T_k`` too.
+
+    Parameters
+    ----------
+    error : float, array_like or control.TransferFunction
+        The allowed ``|1 - F T_k|`` (linear; a scalar or per frequency).
+    omega : array_like
+        The frequencies of the reference (rad/s; design frequencies).
+
+    Examples
+    --------
+    >>> spec = TrackingError(0.05, omega=[8.0])
+    >>> L = np.array([[20.0 + 0j, 25.0 + 0j]])          # |T_k / T_0 - 1| = 0.0018 < 0.05
+    >>> bool(np.all(spec.margin_db([8.0], L, reference=L[:, :1] / (1 + L[:, :1])) < 0))
+    True
+    """
+
+    kind: ClassVar[str] = "tracking_error"
+    numerator: ClassVar[str] = "1"
+    label: ClassVar[str] = "|1 - F T|"
+    needs_reference: ClassVar[bool] = True
+
+    def __init__(self, error: Any, omega: Any = None):
+        super().__init__(error, omega)
+        if self.omega is None:
+            raise SpecError("tracking_error: give the reference frequencies (omega=[...])")
+
+    def margin_db(self, omega: Any, loop: Any, plant: Any = None, controller: Any = None,
+                  prefilter: Any = None, reference: Any = None) -> np.ndarray:
+        """Margin ``20 log10(|1 - F T_k| / e)`` (dB); without ``prefilter``, ``F = 1/reference``
+        (``reference``: the nominal ``T_0`` at ``omega``, shape (n_omega,) or (n_omega, 1))."""
+        om, L, _, _ = _broadcast_inputs(omega, loop, None, None)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            T = L / (1.0 + L)
+            if prefilter is not None:
+                F = _freqresp(prefilter, om) if _is_tf(prefilter) else np.asarray(prefilter, dtype=complex)
+                F = np.reshape(F, (-1, 1)) if np.ndim(F) <= 1 else F
+                err = np.abs(1.0 - F * T)
+            else:
+                if reference is None:
+                    raise SpecError("tracking_error: without a prefilter the margin needs the nominal "
+                                    "closed loop T_0 (reference=)")
+                ref = np.asarray(reference, dtype=complex).reshape(-1, 1)
+                err = np.abs(T / ref - 1.0)
+            out = db(err) - db(self.weight(om))[:, None]
+        return np.where(np.isnan(out), np.inf, out)
+
+    def describe(self) -> str:
+        w = self.bound
+        wtxt = f"{w.value:g}" if w.kind == "scalar" else ("W(s)" if w.kind == "tf" else "W(omega)")
+        return f"tracking_error: |1 - F T| <= {wtxt} (omega in [{self.omega[0]:g}, {self.omega[-1]:g}])"
+
+
 SPEC_KINDS: dict[str, type[Spec]] = {
     cls.kind: cls
-    for cls in (RobustStability, Sensitivity, InputDisturbance, ControlEffort, NoiseRejection, Tracking)
+    for cls in (RobustStability, Sensitivity, InputDisturbance, ControlEffort, NoiseRejection, Tracking,
+                TrackingError)
 }
 """Map from a spec's ``kind`` (as in problem files) to its class."""

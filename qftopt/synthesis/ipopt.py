@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..problem import (DB, _NUMERATOR, ActiveSet, DesignProblem, closed_loop_db, routh_first_column,
+from ..problem import (DB, _NUMERATOR, ActiveSet, DesignProblem, closed_loop_db, point_weights, routh_first_column,
                        tracking_backoff, tracking_scale)
 from ..specs import Tracking
 
@@ -246,7 +246,7 @@ class IpoptModel:
                 self._aux_init.append(("track", fi, pi, freqs, inv))
             else:
                 c = cl_rows(lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], spec.numerator) \
-                    - ca.DM(DB * wl[fi]) - slack
+                    - ca.DM(DB * point_weights(wl, fi, pi)) - slack
                 g_parts.append(c)
                 lbg += [-np.inf] * fi.size
                 ubg += [-backoff_db] * fi.size

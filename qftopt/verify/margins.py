@@ -57,15 +57,22 @@ def _is_spread(spec: Any, has_prefilter: bool) -> bool:
     return isinstance(spec, Tracking) and not has_prefilter
 
 
-def spec_margins(spec: Any, omega: np.ndarray, P: np.ndarray, G: np.ndarray, F: np.ndarray | None
-                 ) -> tuple[np.ndarray, np.ndarray | None]:
-    """Margins (n_omega, n_plants) of a spec; for a tracking spread also ``t = 20 log10 |T|``."""
-    from ..specs import Tracking
+def spec_margins(spec: Any, omega: np.ndarray, P: np.ndarray, G: np.ndarray, F: np.ndarray | None,
+                 nominal: int = 0) -> tuple[np.ndarray, np.ndarray | None]:
+    """Margins (n_omega, n_plants) of a spec; for a tracking spread also ``t = 20 log10 |T|``.
+
+    ``nominal`` is the column of the nominal plant (a :class:`~qftopt.specs.TrackingError` without
+    a prefilter is measured against the nominal closed loop)."""
+    from ..specs import Tracking, TrackingError
 
     L = G[:, None] * P
     with np.errstate(all="ignore"):
-        m = np.asarray(spec.margin_db(omega, L, P, G[:, None] * np.ones_like(P),
-                                      F if isinstance(spec, Tracking) else None), dtype=float)
+        if isinstance(spec, TrackingError):
+            ref = None if F is not None else L[:, nominal] / (1.0 + L[:, nominal])
+            m = np.asarray(spec.margin_db(omega, L, prefilter=F, reference=ref), dtype=float)
+        else:
+            m = np.asarray(spec.margin_db(omega, L, P, G[:, None] * np.ones_like(P),
+                                          F if isinstance(spec, Tracking) else None), dtype=float)
         t = None
         if _is_spread(spec, F is not None):
             t = 20.0 * np.log10(np.abs(L / (1.0 + L)))
@@ -121,7 +128,7 @@ def evaluate_on_grid(fam: Any, specs: Sequence[Any], grid: np.ndarray, g_eval: C
             Pk = P[sub]
             if np.any(free) and not _is_spread(s, Fw is not None):
                 Pk = np.where(free[sub], _worst_phase(Pk, G[sub]), Pk)
-            m, t = spec_margins(s, w[sub], Pk, G[sub], None if Fw is None else Fw[sl][sub])
+            m, t = spec_margins(s, w[sub], Pk, G[sub], None if Fw is None else Fw[sl][sub], fam.nominal_index)
             idx = np.flatnonzero(sub) + start
             if t is not None:
                 tt = np.where(np.isfinite(t), t, np.nan)
@@ -153,7 +160,7 @@ def design_margins(fam: Any, specs: Sequence[Any], design_omega: np.ndarray | No
     for k, s in enumerate(specs):
         ap = np.asarray(s.applies(design_omega, design=True), dtype=bool)
         if np.any(ap):
-            m, _ = spec_margins(s, design_omega[ap], P[ap], G[ap], None if F is None else F[ap])
+            m, _ = spec_margins(s, design_omega[ap], P[ap], G[ap], None if F is None else F[ap], fam.nominal_index)
             rows[k] = {float(w): float(v) for w, v in zip(design_omega[ap], np.max(m, axis=1))}
     return rows
 
@@ -200,7 +207,7 @@ def refine_peaks(fam: Any, spec: Any, curve: SpecCurve, g_eval: Callable, f_eval
         P = fam.evaluate(flat)
         G = g_eval(flat)
         ok &= np.all(np.isfinite(P), axis=1) & np.isfinite(G)
-        m, tv = spec_margins(spec, flat, P, G, None if f_eval is None else f_eval(flat))
+        m, tv = spec_margins(spec, flat, P, G, None if f_eval is None else f_eval(flat), fam.nominal_index)
         mw = np.where(ok, m.max(axis=1), -np.inf).reshape(pts.shape)
         j = np.argmax(mw, axis=1)
         for b in range(pts.shape[0]):

@@ -121,11 +121,19 @@ class _Objective:
                 v = t1 - t2 - self.spec.delta_db(om)
             else:
                 F = None if self.f_eval is None else self.f_eval(om)[:, None]
-                from ..specs import Tracking
+                from ..specs import Tracking, TrackingError
 
-                v = np.asarray(self.spec.margin_db(om, (G * P)[:, None], P[:, None], G[:, None],
-                                                   F if isinstance(self.spec, Tracking) else None),
-                               dtype=float)[:, 0]
+                if isinstance(self.spec, TrackingError):
+                    ref = None
+                    if F is None:   # the nominal closed loop at these frequencies
+                        L0 = G * np.asarray(self.plant.evaluate(1j * om, check_finite=False), dtype=complex)
+                        ref = L0 / (1.0 + L0)
+                    v = np.asarray(self.spec.margin_db(om, (G * P)[:, None], prefilter=F, reference=ref),
+                                   dtype=float)[:, 0]
+                else:
+                    v = np.asarray(self.spec.margin_db(om, (G * P)[:, None], P[:, None], G[:, None],
+                                                       F if isinstance(self.spec, Tracking) else None),
+                                   dtype=float)[:, 0]
         return np.where(np.isnan(v), -np.inf, v)
 
     def value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
