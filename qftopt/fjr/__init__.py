@@ -9,6 +9,7 @@ See ``docs/fjr.md`` for the derivation and the conventions.
 
 from qftopt.fjr.model import (
     PARAMETER_NAMES,
+    SENSINGS,
     UNCERTAIN_PARAMETERS,
     CompositeTerms,
     FJRParameters,
@@ -18,6 +19,7 @@ from qftopt.fjr.model import (
     manifold_h0,
     reduced_acceleration,
     rigid_plant,
+    sensing_gain,
     singular_perturbation_rhs,
 )
 from qftopt.fjr.paper import (
@@ -61,6 +63,7 @@ __all__ = [
     "ltie_templates",
     "paper_family",
     "PARAMETER_NAMES",
+    "SENSINGS",
     "UNCERTAIN_PARAMETERS",
     "CompositeTerms",
     "FJRParameters",
@@ -70,6 +73,7 @@ __all__ = [
     "manifold_h0",
     "reduced_acceleration",
     "rigid_plant",
+    "sensing_gain",
     "singular_perturbation_rhs",
     "FJRSimulation",
     "MonteCarloResult",

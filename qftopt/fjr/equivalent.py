@@ -27,6 +27,18 @@ The LTIE is ``P(j w) = Y(j w) / U0(j w)``.  With nominal parameters the
 multipliers reduce to ``U0 = 2 s^2 Y + 9.8 S``, i.e. ``u0 = 2 y'' + 9.8 sin y``:
 the rigid robot, as the paper intends.
 
+**Sensing.** The PD term above is written for a joint-torque sensor (the law
+sees the true ``z``).  With link and motor encoders (``sensing="encoders"``)
+the law forms ``z_hat = k^ (q1 - q2) = rho z``, ``rho = k^/k`` (the true
+``k`` varies with ``eps`` in the box, the controller uses the nominal ``k^``),
+so the PD term is ``pd (rho z - h0)``.  Carrying ``rho`` through the same
+elimination changes one factor, in ``M_Y`` and ``M_S`` only::
+
+    fac = 1 + rho pd + J s^2/k          (torque sensing: rho = 1)
+
+``D`` (the law's own dynamics in ``u0``) is unchanged, and so are the
+nominal-parameter plants (``rho = 1`` when ``k = k^``).
+
 The derivatives of ``u0`` in ``u1`` are the true ones (ideal differentiation,
 ``acceleration="true"`` in :func:`qftopt.fjr.simulate`): an LTIE must not
 depend on the controller, and with a model-based acceleration estimate the
@@ -44,15 +56,28 @@ import numpy as np
 from ..exceptions import InputError
 from ..plant import RationalModels
 from ..templates import TemplateSet, unwrap_family_phase
-from .model import FJRParameters
+from .model import FJRParameters, Sensing, _check_sensing, sensing_gain
 from .paper import A_RANGE, acceptable_output_tf
 
 __all__ = ["composite_multipliers", "LTIEFamily", "ltie_templates", "paper_family"]
 
 
 def composite_multipliers(params: FJRParameters, nominal: FJRParameters = FJRParameters(), *,
-                          kp: float = 1.0, kd: float = 1.0):
+                          kp: float = 1.0, kd: float = 1.0, sensing: Sensing = "torque"):
     """Polynomials ``(M_Y, M_S, D)`` of ``U0 = (M_Y Y + M_S L[sin y]) / D`` (see module docstring).
+
+    Parameters
+    ----------
+    params : FJRParameters
+        True robot.
+    nominal : FJRParameters
+        Parameters the composite law is built with.
+    kp, kd : float
+        Fast PD gains.
+    sensing : {"torque", "encoders"}
+        Spring torque seen by the law: the true ``z``, or ``z_hat = rho z``
+        with ``rho = k_nominal / k`` (encoders); only the factor
+        ``fac = 1 + rho pd + J s^2 / k`` of ``M_Y`` and ``M_S`` depends on it.
 
     Returns
     -------
@@ -63,7 +88,13 @@ def composite_multipliers(params: FJRParameters, nominal: FJRParameters = FJRPar
     >>> MY, MS, D = composite_multipliers(FJRParameters())   # nominal: U0 = 2 s^2 Y + 9.8 S
     >>> np.round(MY.coef, 9).tolist(), np.round(D.coef, 9).tolist()
     ([0.0, 0.0, 3.0, 1.0, 0.01], [1.5, 0.5, 0.005])
+    >>> soft = FJRParameters().perturbed(eps=0.1)            # rho = 1.1 with encoders
+    >>> MYe, _, _ = composite_multipliers(soft, sensing="encoders")
+    >>> MYt, _, _ = composite_multipliers(soft)
+    >>> np.round((MYe - MYt).coef, 9).tolist()                # 0.1 pd I s^2 = 0.1 (1 + s) s^2
+    [0.0, 0.0, 0.1, 0.1]
     """
+    _check_sensing(sensing)
     P = np.polynomial.Polynomial
     s = P([0.0, 1.0])
     one = P([1.0])
@@ -71,7 +102,10 @@ def composite_multipliers(params: FJRParameters, nominal: FJRParameters = FJRPar
     Sh = n.A + n.B
     gh = n.mgl / n.I
     pd = kp * one + kd * s
-    fac = one + pd + p.J * s ** 2 / p.k
+    if sensing == "torque":
+        fac = one + pd + p.J * s ** 2 / p.k
+    else:
+        fac = one + sensing_gain(p, n, sensing) * pd + p.J * s ** 2 / p.k
     MY = p.J * s ** 2 + fac * p.I * s ** 2
     MS = fac * p.mgl - gh * (pd + n.eps * s ** 2 / n.B) / Sh
     D = (Sh * one + n.B * pd + n.eps * s ** 2) / Sh
@@ -79,7 +113,8 @@ def composite_multipliers(params: FJRParameters, nominal: FJRParameters = FJRPar
 
 
 def _multiplier_values(params: tuple[FJRParameters, ...], nominal: FJRParameters, s: np.ndarray,
-                       kp: float, kd: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       kp: float, kd: float,
+                       sensing: str = "torque") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """M_Y, M_S, D at complex ``s`` for every parameter set, shape (n_params, n_s) (vectorized)."""
     I = np.array([p.I for p in params])[:, None]
     J = np.array([p.J for p in params])[:, None]
@@ -90,7 +125,11 @@ def _multiplier_values(params: tuple[FJRParameters, ...], nominal: FJRParameters
     gh = n.mgl / n.I
     s = s[None, :]
     pd = kp + kd * s
-    fac = 1.0 + pd + J * s ** 2 / k
+    if sensing == "torque":
+        fac = 1.0 + pd + J * s ** 2 / k
+    else:                                   # z_hat = rho z, rho = k_hat / k
+        rho = np.array([sensing_gain(p, n, sensing) for p in params])[:, None]
+        fac = 1.0 + rho * pd + J * s ** 2 / k
     MY = J * s ** 2 + fac * I * s ** 2
     MS = fac * mgl - gh * (pd + n.eps * s ** 2 / n.B) / Sh
     D = (Sh + n.B * pd + n.eps * s ** 2) / Sh
@@ -120,6 +159,19 @@ class LTIEFamily:
         Parameters the composite law is built with.
     kp, kd : float
         Fast PD gains.
+    sensing : {"torque", "encoders"}
+        How the law gets the spring torque: a torque sensor (the true ``z``)
+        or link and motor encoders (``z_hat = k_nominal (q1 - q2)``); see
+        the module docstring.
+
+    Examples
+    --------
+    >>> soft = FJRParameters().perturbed(eps=0.1)
+    >>> w = np.array([8.0])
+    >>> Pt = LTIEFamily(np.array([10.0]), (soft,)).response(w)
+    >>> Pe = LTIEFamily(np.array([10.0]), (soft,), sensing="encoders").response(w)
+    >>> bool(abs(Pe[0, 0] / Pt[0, 0] - 1) > 1e-3)
+    True
     """
 
     a_values: np.ndarray
@@ -127,7 +179,11 @@ class LTIEFamily:
     nominal: FJRParameters = FJRParameters()
     kp: float = 1.0
     kd: float = 1.0
+    sensing: str = "torque"
     _cache: dict = field(default_factory=lambda: _SIN_TRANSFORMS, repr=False)
+
+    def __post_init__(self) -> None:
+        _check_sensing(self.sensing)
 
     @property
     def n_plants(self) -> int:
@@ -170,7 +226,7 @@ class LTIEFamily:
         if np.any(om <= 0):
             raise InputError("LTIE responses need positive frequencies")
         s = 1j * om
-        MY, MS, D = _multiplier_values(tuple(self.params), self.nominal, s, self.kp, self.kd)
+        MY, MS, D = _multiplier_values(tuple(self.params), self.nominal, s, self.kp, self.kd, self.sensing)
         cols = []
         for a in self.a_values:
             Y = AcceptableOutput.step(acceptable_output_tf(a)).laplace(s)
@@ -180,7 +236,8 @@ class LTIEFamily:
 
 
 def paper_family(*, a_points: int = 9, rel: float = 0.1, extra_samples: int = 0, seed: int = 0,
-                 nominal: FJRParameters = FJRParameters()) -> tuple[LTIEFamily, int]:
+                 nominal: FJRParameters = FJRParameters(),
+                 sensing: Sensing = "torque") -> tuple[LTIEFamily, int]:
     """The paper's LTIE family: ``a`` log-spaced over [10, 200], the ±``rel`` box in I, J, m, L, eps.
 
     Parameter sets: the nominal, the 32 corners of the box and
@@ -188,17 +245,41 @@ def paper_family(*, a_points: int = 9, rel: float = 0.1, extra_samples: int = 0,
     nominal robot with the geometric-mean output ``a = sqrt(10 * 200)``
     (``a_points`` odd puts it on the grid).
 
+    Parameters
+    ----------
+    a_points : int
+        Number of acceptable outputs ``a`` (log-spaced over [10, 200]).
+    rel : float
+        Relative half-width of the parameter box.
+    extra_samples, seed : int
+        Seeded uniform samples added to the nominal and the corners.
+    nominal : FJRParameters
+        Centre of the box and the parameters of the composite law.
+    sensing : {"torque", "encoders"}
+        Spring-torque sensing of the law (:class:`LTIEFamily`): ``"torque"``
+        (default, the paper's assumption) or ``"encoders"``
+        (``z_hat = k_nominal (q1 - q2)``, in error by ``k_nominal/k`` on the
+        box's ``eps`` edges).
+
     Returns
     -------
     family : LTIEFamily
     nominal_index : int
+
+    Raises
+    ------
+    InputError
+        ``a_points < 1`` or a bad ``sensing``.
 
     Examples
     --------
     >>> fam, k = paper_family(a_points=3)
     >>> fam.n_plants, k
     (99, 33)
+    >>> paper_family(a_points=3, sensing="encoders")[0].sensing
+    'encoders'
     """
+    _check_sensing(sensing)
     if a_points < 1:
         raise InputError("a_points must be >= 1")
     a = np.geomspace(A_RANGE[0], A_RANGE[1], a_points) if a_points > 1 else np.array([np.sqrt(2000.0)])
@@ -206,7 +287,7 @@ def paper_family(*, a_points: int = 9, rel: float = 0.1, extra_samples: int = 0,
     params = [nominal] + list(nominal.box_corners(rel))
     if extra_samples:
         params += list(nominal.monte_carlo(extra_samples, rel=rel, seed=seed, include_corners=False))
-    fam = LTIEFamily(a, tuple(params), nominal)
+    fam = LTIEFamily(a, tuple(params), nominal, sensing=sensing)
     return fam, mid * len(params)
 
 
@@ -227,9 +308,50 @@ class FitReport:
                 "omega_range": list(self.omega_range)}
 
 
+#: A fitted right-half-plane pole with a fitted zero closer than this (relative to
+#: ``max(1, |p|)``) is a redundant pole-zero pair of an over-parameterized fit.
+_CANCEL_TOL = 1e-2
+
+
+def _cancelling_rhp_pair(num: np.ndarray, den: np.ndarray, tol: float = _CANCEL_TOL) -> bool:
+    """Whether a closed-right-half-plane pole of ``num/den`` is (nearly) cancelled by a zero."""
+    poles = np.roots(np.trim_zeros(np.asarray(den, float), "f"))
+    zeros = np.roots(np.trim_zeros(np.asarray(num, float), "f"))
+    if zeros.size == 0:
+        return False
+    return any(np.min(np.abs(zeros - p)) <= tol * max(1.0, abs(p)) for p in poles[poles.real >= 0])
+
+
+def _without_cancelling_rhp_pairs(grid: np.ndarray, values: np.ndarray, fit: Any) -> Any:
+    """Refit one order lower (zeros and poles) while the fit has a near-cancelling RHP pole-zero pair.
+
+    When the exact LTIE's fast pole and zero nearly cancel (e.g. encoder
+    sensing with a stiffness close to the nominal), the 2/4 fit is
+    over-parameterized and the Sanathanan-Koerner iteration may park the
+    redundant pair in the right half plane (measured: pole +2.3063, zero
+    +2.3059); the pair leaves the response unchanged but puts a spurious
+    closed-loop pole at the zero.  The lower-order refit is kept when its
+    error is at most twice the original's (the pair carried no information).
+    Fits without such a pair are returned unchanged (genuine RHP poles of the
+    family lie > 1.3 |p| from every zero).
+    """
+    from ..ltie import fit_rational
+
+    while _cancelling_rhp_pair(fit.num, fit.den):
+        nz = len(np.trim_zeros(np.asarray(fit.num, float), "f")) - 1
+        npo = len(np.trim_zeros(np.asarray(fit.den, float), "f")) - 1
+        if nz < 1 or npo < 1:
+            break
+        lower = fit_rational(grid, values, zeros=nz - 1, poles=npo - 1, stable=False)
+        if not lower.max_rel_error <= 2.0 * fit.max_rel_error:
+            break
+        fit = lower
+    return fit
+
+
 def ltie_templates(omega: Any, *, a_points: int = 9, rel: float = 0.1, extra_samples: int = 0, seed: int = 0,
                    fit: bool = True, fit_zeros: int = 2, fit_poles: int = 4,
-                   dense: np.ndarray | None = None) -> TemplateSet:
+                   dense: np.ndarray | None = None, sensing: Sensing = "torque") -> TemplateSet:
     """LTIE templates of the robot at ``omega``, with Golubev-style rational fits as models.
 
     Parameters
@@ -243,10 +365,16 @@ def ltie_templates(omega: Any, *, a_points: int = 9, rel: float = 0.1, extra_sam
     fit_zeros, fit_poles : int
         Order of the fits.  The linearized loop seen by ``u0`` has exactly
         2 zeros and 4 poles (the composite multipliers), so that is the
-        natural order.
+        natural order.  A fit whose right-half-plane pole is cancelled by a
+        zero (to 1e-2 relative: a redundant pair of an over-parameterized
+        fit, seen with encoder sensing) is replaced by the fit one order
+        lower in both (its rows are then zero-padded on the left).
     dense : ndarray, optional
-        Grid for phase unwrapping and fitting (default: 600 points from
-        0.01 to 1e4 rad/s; 400 points by default).
+        Grid for phase unwrapping and fitting (default: 400 points from
+        0.01 to 1e4 rad/s).
+    sensing : {"torque", "encoders"}
+        Spring-torque sensing of the composite law (:func:`paper_family`):
+        a torque sensor (default) or link and motor encoders.
 
     Returns
     -------
@@ -256,11 +384,23 @@ def ltie_templates(omega: Any, *, a_points: int = 9, rel: float = 0.1, extra_sam
         responses come from the fits, which are asymptotically ``~1/(2 s^2)``); ``models``
         holds the fits; ``fit_report`` (attribute set on the object's
         ``parameters`` names) is available via :func:`fit_quality`.
+
+    Raises
+    ------
+    InputError
+        A bad ``sensing`` (or family arguments).
+
+    Examples
+    --------
+    >>> ts = ltie_templates([8.0], a_points=1, sensing="encoders", fit=False)
+    >>> ts.values.shape
+    (1, 33)
     """
     from ..ltie import fit_rational
 
     om = np.atleast_1d(np.asarray(omega, dtype=float))
-    fam, nom = paper_family(a_points=a_points, rel=rel, extra_samples=extra_samples, seed=seed)
+    fam, nom = paper_family(a_points=a_points, rel=rel, extra_samples=extra_samples, seed=seed,
+                            sensing=sensing)
     grid = np.geomspace(1e-2, 1e4, 400) if dense is None else np.asarray(dense, dtype=float)
     grid = np.union1d(grid, om)
     vals_dense = fam.response(grid)
@@ -279,6 +419,7 @@ def ltie_templates(omega: Any, *, a_points: int = 9, rel: float = 0.1, extra_sam
             # slow resonance slightly unstable (the linearized loop confirms it), and reflecting them
             # would ruin the fit's phase at the resonance
             f = fit_rational(grid, vals_dense[:, k], zeros=fit_zeros, poles=fit_poles, stable=False)
+            f = _without_cancelling_rhp_pairs(grid, vals_dense[:, k], f)
             nums.append(np.asarray(f.num, float))
             dens.append(np.asarray(f.den, float))
         dn = max(len(x) for x in nums)

@@ -29,6 +29,14 @@ rigid robot ``(I + J) q'' + m g L sin q = u0``. The paper *prints*
 ``h0 = -4.9 sin q + u0/2`` and ``u1 = h0''`` (``convention="printed"``);
 with those signs the slow plant acquires right-half-plane zeros (see
 :func:`composite_slow_plant`). ``docs/fjr.md`` has the full derivation.
+
+Sensing (``sensing=``): the fast PD needs the spring torque. With
+``"torque"`` (default; a joint-torque sensor) the law sees the true
+``z = k (q1 - q2)``. With ``"encoders"`` (link and motor encoders) it forms
+``z_hat = k_hat (q1 - q2)`` with the controller's (nominal) stiffness, i.e.
+``z_hat = rho z`` with ``rho = k_hat / k`` (:func:`sensing_gain`); ``z_hat``
+replaces ``z`` everywhere in the law (``eta = z_hat - h0`` and, with the
+model acceleration, ``q''_hat = -A_hat z_hat - G_hat(q)``).
 """
 
 from __future__ import annotations
@@ -48,6 +56,9 @@ from qftopt.exceptions import InputError
 __all__ = [
     "FJRParameters",
     "Convention",
+    "Sensing",
+    "SENSINGS",
+    "sensing_gain",
     "PARAMETER_NAMES",
     "UNCERTAIN_PARAMETERS",
     "CompositeTerms",
@@ -61,6 +72,11 @@ __all__ = [
 ]
 
 Convention = Literal["derived", "printed"]
+#: How the composite law obtains the spring torque: a joint-torque sensor (the true
+#: ``z = k (q1 - q2)``) or link and motor encoders (``z_hat = k_hat (q1 - q2)``, nominal ``k_hat``).
+Sensing = Literal["torque", "encoders"]
+#: The accepted values of ``sensing``.
+SENSINGS: tuple[str, ...] = ("torque", "encoders")
 
 #: Names of the physical parameters, in dataclass order.
 PARAMETER_NAMES: tuple[str, ...] = ("m", "I", "J", "L", "g", "k")
@@ -72,6 +88,13 @@ def _check_convention(convention: str) -> None:
     if convention not in ("derived", "printed"):
         raise InputError(
             f"convention must be 'derived' or 'printed', got {convention!r}")
+
+
+def _check_sensing(sensing: Any) -> str:
+    """Validate ``sensing`` (``"torque"`` or ``"encoders"``) and return it."""
+    if not isinstance(sensing, str) or sensing not in SENSINGS:
+        raise InputError(f"sensing must be 'torque' or 'encoders', got {sensing!r}")
+    return sensing
 
 
 @dataclass(frozen=True)
@@ -414,6 +437,47 @@ def singular_perturbation_rhs(params: FJRParameters, q: ArrayLike, z: ArrayLike,
     return ddq, ddz
 
 
+def sensing_gain(params: FJRParameters, nominal: FJRParameters = FJRParameters(),
+                 sensing: Sensing = "torque") -> float:
+    """Ratio ``rho = z_sensed / z`` of the spring torque the composite law sees to the true one.
+
+    ``sensing="torque"``: a joint-torque sensor measures ``z = k (q1 - q2)``
+    itself, ``rho = 1``. ``sensing="encoders"``: link and motor encoders give
+    ``q1`` and ``q2`` and the controller forms ``z_hat = k_hat (q1 - q2)``
+    with its nominal stiffness ``k_hat``, so ``z_hat = (k_hat / k) z``,
+    ``rho = k_hat / k = k_hat eps`` (and ``z_hat' = rho z'``).
+
+    Parameters
+    ----------
+    params : FJRParameters
+        True robot.
+    nominal : FJRParameters
+        Parameters the controller is built with (its ``k`` is ``k_hat``).
+    sensing : {"torque", "encoders"}
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InputError
+        If ``sensing`` is neither ``"torque"`` nor ``"encoders"``.
+
+    Examples
+    --------
+    >>> p = FJRParameters().perturbed(eps=0.1)          # k = 100/1.1
+    >>> sensing_gain(p, FJRParameters(), "torque")
+    1.0
+    >>> round(sensing_gain(p, FJRParameters(), "encoders"), 12)
+    1.1
+    """
+    _check_sensing(sensing)
+    if sensing == "torque":
+        return 1.0
+    return float(nominal.k / params.k)
+
+
 def manifold_h0(params: FJRParameters, q: ArrayLike, u0: ArrayLike,
                 convention: Convention = "derived") -> np.ndarray:
     """Zeroth-order integral manifold ``h0(q, u0)`` (eq. 10).
@@ -453,7 +517,11 @@ class CompositeTerms:
     h0, h0_dot, h0_ddot : numpy.ndarray
         Manifold and its first two time derivatives (N m, N m/s, N m/s^2).
     eta, eta_dot : numpy.ndarray
-        Deviation from the manifold ``z - h0`` and its rate.
+        Deviation from the manifold as the controller sees it, ``z_s - h0``
+        (``z_s`` the sensed spring torque), and its rate.
+    z_sensed : numpy.ndarray or None
+        The spring torque the law used: ``z`` (torque sensing) or
+        ``z_hat = (k_hat / k) z`` (encoders).
     """
 
     u: np.ndarray
@@ -465,19 +533,26 @@ class CompositeTerms:
     h0_ddot: np.ndarray
     eta: np.ndarray
     eta_dot: np.ndarray
+    z_sensed: np.ndarray | None = None
 
 
 def composite_terms(nominal: FJRParameters, q: ArrayLike, dq: ArrayLike, z: ArrayLike,
                     dz: ArrayLike, u0: ArrayLike, du0: ArrayLike, ddu0: ArrayLike, *,
                     convention: Convention = "derived", kp: float = 1.0,
-                    kd: float = 1.0) -> CompositeTerms:
+                    kd: float = 1.0, sensing: Sensing = "torque",
+                    params: FJRParameters | None = None) -> CompositeTerms:
     """Evaluate the composite control law ``u = u_f + u0 + eps u1``.
 
     The controller knows only the ``nominal`` parameters and measures ``q,
-    q', z, z'``. It cannot measure ``q''``; it uses the model value
-    ``q''_hat = -A z - G(q)`` (nominal ``A, G``) inside ``G''``. The slow
+    q'`` and the spring torque. It cannot measure ``q''``; it uses the model value
+    ``q''_hat = -A z_s - G(q)`` (nominal ``A, G``) inside ``G''``. The slow
     control ``u0`` and its derivatives ``u0', u0''`` are inputs here (the
     simulator computes them from the controller's state-space realization).
+
+    ``z, z'`` are the true spring torque and rate. With
+    ``sensing="torque"`` the law sees them (``z_s = z``); with
+    ``sensing="encoders"`` it sees ``z_s = k_hat (q1 - q2) = (k_hat/k) z``
+    (:func:`sensing_gain`), which needs the true stiffness: pass ``params``.
 
     Parameters
     ----------
@@ -492,18 +567,36 @@ def composite_terms(nominal: FJRParameters, q: ArrayLike, dq: ArrayLike, z: Arra
         Signs of ``h0`` and ``u1``; see the module docstring.
     kp, kd : float
         Fast PD gains, ``u_f = kp eta + kd eta'`` (paper: 1 and 1).
+    sensing : {"torque", "encoders"}
+        How the spring torque is obtained (see above).
+    params : FJRParameters, optional
+        True robot; required with ``sensing="encoders"`` (ignored otherwise).
 
     Returns
     -------
     CompositeTerms
+
+    Raises
+    ------
+    InputError
+        Bad ``convention`` or ``sensing``, or ``sensing="encoders"`` without ``params``.
 
     Examples
     --------
     >>> t = composite_terms(FJRParameters(), 0.0, 0.0, -1.0, 0.0, 2.0, 0.0, 0.0)
     >>> float(t.h0), float(t.eta), round(float(t.u), 12)
     (-1.0, 0.0, 2.049)
+    >>> soft = FJRParameters().perturbed(eps=0.1)        # true k = 100/1.1: z_hat = 1.1 z
+    >>> te = composite_terms(FJRParameters(), 0.0, 0.0, -1.0, 0.0, 2.0, 0.0, 0.0,
+    ...                      sensing="encoders", params=soft)
+    >>> round(float(te.z_sensed), 12), round(float(te.eta), 12)
+    (-1.1, -0.1)
     """
     _check_convention(convention)
+    _check_sensing(sensing)
+    if sensing == "encoders" and not isinstance(params, FJRParameters):
+        raise InputError("sensing='encoders' needs the true robot parameters (params=...): "
+                         "the law's z_hat = k_hat (q1 - q2) = (k_hat / k) z")
     p = nominal
     q = np.asarray(q, dtype=float)
     dq = np.asarray(dq, dtype=float)
@@ -512,10 +605,13 @@ def composite_terms(nominal: FJRParameters, q: ArrayLike, dq: ArrayLike, z: Arra
     u0 = np.asarray(u0, dtype=float)
     du0 = np.asarray(du0, dtype=float)
     ddu0 = np.asarray(ddu0, dtype=float)
+    if sensing == "encoders":
+        rho = sensing_gain(params, p, sensing)  # type: ignore[arg-type]
+        z, dz = rho * z, rho * dz
     t = _law(p, q, dq, z, dz, u0, du0, ddu0, convention, kp, kd, np.sin, np.cos)
     return CompositeTerms(u=t["u"], u0=u0, eps_u1=t["eps_u1"], u_f=t["u_f"], h0=t["h0"],
                           h0_dot=t["h0_dot"], h0_ddot=t["h0_ddot"], eta=t["eta"],
-                          eta_dot=t["eta_dot"])
+                          eta_dot=t["eta_dot"], z_sensed=z)
 
 
 def _manifold(p: FJRParameters, q: Any, dq: Any, ddq: Any, u0: Any, du0: Any, ddu0: Any,
@@ -542,6 +638,8 @@ def _law(p: FJRParameters, q: Any, dq: Any, z: Any, dz: Any, u0: Any, du0: Any, 
          ddq: Any = None, corrective: bool = True) -> dict:
     """The composite law (single implementation shared by numpy and CasADi code).
 
+    ``z, dz`` are the spring torque and rate *as sensed* (the true ones with
+    torque sensing, ``(k_hat/k)`` times them with encoders: the caller scales).
     ``q''`` is not measured: unless ``ddq`` is given, the controller uses
     ``q''_hat = -A z - G(q)`` with its (nominal) parameters ``p``; ``ddu0``
     must have been computed with the same acceleration.
@@ -624,7 +722,8 @@ def composite_slow_plant(params: FJRParameters = FJRParameters(),
                          convention: Convention = "derived", kp: float = 1.0,
                          kd: float = 1.0, linearize: bool = True,
                          acceleration: Literal["model", "true"] = "true",
-                         simplify: bool = False) -> control.TransferFunction:
+                         simplify: bool = False,
+                         sensing: Sensing = "torque") -> control.TransferFunction:
     """Linear transfer function ``q/u0`` seen by the slow controller.
 
     The robot (true ``params``) linearized about ``q = 0`` (``sin q ~ q``;
@@ -662,6 +761,12 @@ def composite_slow_plant(params: FJRParameters = FJRParameters(),
         model value ``q''_hat``.
     simplify : bool
         Cancel common poles and zeros (``control.minreal``).
+    sensing : {"torque", "encoders"}
+        Spring torque seen by the law: the true ``z`` (default) or
+        ``z_hat = k_hat (q1 - q2) = rho z``, ``rho = k_hat/k``
+        (:func:`sensing_gain`). With encoders the PD term becomes
+        ``pd (rho Z q - h0)`` and the model acceleration
+        ``q''_hat = -A_hat rho z - g_hat q``; nothing else changes.
 
     Returns
     -------
@@ -675,8 +780,14 @@ def composite_slow_plant(params: FJRParameters = FJRParameters(),
     >>> Pp = composite_slow_plant(convention="printed")
     >>> bool(np.any(Pp.zeros().real > 0))
     True
+    >>> soft = FJRParameters().perturbed(eps=0.1)
+    >>> Pt = composite_slow_plant(soft, FJRParameters())
+    >>> Pe = composite_slow_plant(soft, FJRParameters(), sensing="encoders")
+    >>> bool(abs(Pe(8j) / Pt(8j) - 1) > 1e-3)
+    True
     """
     _check_convention(convention)
+    _check_sensing(sensing)
     nominal = params if nominal is None else nominal
     P = np.polynomial.Polynomial
     s = P([0.0, 1.0])
@@ -693,19 +804,24 @@ def composite_slow_plant(params: FJRParameters = FJRParameters(),
     U = p.J * s**2 - (one + p.J * s**2 / p.k) * Z    # u = U q      (motor equation)
     if acceleration not in ("model", "true"):
         raise InputError(f"acceleration must be 'model' or 'true', got {acceleration!r}")
-    Delta = -(p.A - n.A) * Z - (gt - gc) * one       # q'' - q''_hat = Delta q
+    if sensing == "torque":
+        Delta = -(p.A - n.A) * Z - (gt - gc) * one   # q'' - q''_hat = Delta q
+    else:                                            # the law sees z_hat = rho Z q
+        rho = sensing_gain(p, n, sensing)
+        Delta = -(p.A - rho * n.A) * Z - (gt - gc) * one
     if acceleration == "true":
         Delta = 0.0 * one
     # h0 = -(gc q + sigma B u0)/S, h0' = s h0,
     # h0'' = -(gc (s^2 q - Delta q) + sigma B (s^2 u0 + D Delta q))/S
-    # u = kp (z - h0) + kd (z' - h0') + u0 + eps_hat u1,
+    # u = kp (z_s - h0) + kd (z_s' - h0') + u0 + eps_hat u1, z_s = z (torque) or rho z (encoders),
     # u1 = kappa h0'' with kappa = -1/B (derived) or +1 (printed)
     kappa = -1.0 / n.B if convention == "derived" else 1.0
     pd = kp * one + kd * s
     ek = n.eps * kappa
-    # collect q and u0 terms: U q = pd Z q + pd (gc q + sigma B u0)/S + u0
+    # collect q and u0 terms: U q = pd (rho) Z q + pd (gc q + sigma B u0)/S + u0
     #                             - ek/S (gc (s^2 - Delta) q + sigma B (s^2 u0 + D Delta q))
-    den_q = U - pd * Z - pd * gc / S + ek / S * (gc * (s**2 - Delta) + sigma * n.B * D * Delta)
+    pd_z = pd * Z if sensing == "torque" else rho * pd * Z
+    den_q = U - pd_z - pd * gc / S + ek / S * (gc * (s**2 - Delta) + sigma * n.B * D * Delta)
     num_u = pd * sigma * n.B / S + one - ek * sigma * n.B * s**2 / S
     num = num_u.coef[::-1]
     den = den_q.coef[::-1]

@@ -128,14 +128,20 @@ def paper_design() -> dict[str, control.TransferFunction]:
     return {"G": G, "F1": F1, "F2": F2, "F3": F3}
 
 
-def paper_problem(**kwargs) -> tuple[TemplateSet, list[Spec]]:
+def paper_problem(*, sensing: str = "torque", **kwargs) -> tuple[TemplateSet, list[Spec]]:
     """The paper's QFT problem: LTIE templates of the robot and the paper's specs.
 
     Parameters
     ----------
+    sensing : {"torque", "encoders"}
+        How the composite law's fast PD gets the spring torque: a joint-torque
+        sensor (default; the paper's assumption, the law sees the true
+        ``z = k (q1 - q2)``) or link and motor encoders (the law forms
+        ``z_hat = k_nominal (q1 - q2) = (k_nominal/k) z``). See
+        :mod:`qftopt.fjr.equivalent` and ``docs/fjr.md`` (section "Sensing").
     **kwargs
         Passed to :func:`qftopt.fjr.equivalent.ltie_templates` (``a_points``,
-        ``rel``, ``parameter_points``, ...).
+        ``rel``, ``extra_samples``, ``seed``, ...).
 
     Returns
     -------
@@ -145,12 +151,18 @@ def paper_problem(**kwargs) -> tuple[TemplateSet, list[Spec]]:
         response available at any frequency (``templates.response``).
     specs : list of Spec
 
+    Raises
+    ------
+    InputError
+        A bad ``sensing`` value.
+
     Examples
     --------
     >>> ts, specs = paper_problem()                      # doctest: +SKIP
     >>> ts.omega.tolist()                                # doctest: +SKIP
     [0.1, 1.0, 5.0, 8.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0]
+    >>> ts_enc, _ = paper_problem(sensing="encoders")    # doctest: +SKIP
     """
     from .equivalent import ltie_templates
 
-    return ltie_templates(DESIGN_FREQUENCIES, **kwargs), paper_specs()
+    return ltie_templates(DESIGN_FREQUENCIES, sensing=sensing, **kwargs), paper_specs()

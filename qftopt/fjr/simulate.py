@@ -31,7 +31,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from qftopt.exceptions import InputError, SimulationError
-from qftopt.fjr.model import Convention, FJRParameters, _check_convention, _law, _manifold
+from qftopt.fjr.model import (Convention, FJRParameters, Sensing, _check_convention, _check_sensing,
+                               _law, _manifold, sensing_gain)
 
 __all__ = [
     "Realization",
@@ -400,7 +401,7 @@ def _build_loop(Rc: Realization, Rf: Realization, params: FJRParameters,
                 nominal: FJRParameters, convention: Convention, kp: float, kd: float,
                 rigid: bool, initial: str, ref0: np.ndarray,
                 coordinates: str = "manifold", acceleration: str = "true",
-                corrective: bool = True) -> _Loop:
+                corrective: bool = True, sensing: str = "torque") -> _Loop:
     """Closed-loop right-hand side.
 
     Robot coordinates (full model): ``coordinates="physical"`` integrates
@@ -414,8 +415,14 @@ def _build_loop(Rc: Realization, Rf: Realization, params: FJRParameters,
     corrective term (``corrective=False``) the roles swap: the manifold
     coordinates carry the uncancelled ``h0''`` and the physical ones are
     better; ``"auto"`` picks accordingly.
+
+    ``sensing="encoders"``: the law sees ``z_hat = rho z``, ``rho = k_hat/k``
+    (:func:`qftopt.fjr.model.sensing_gain`), instead of the true ``z``; the
+    manifold coordinates keep the *true* ``eta = z - h0_hat``.
     """
     import casadi as ca  # the CVODES integrator and its symbolic model
+
+    sensing = _check_sensing(sensing)
 
     if coordinates == "auto":
         coordinates = "manifold" if corrective else "physical"
@@ -483,16 +490,23 @@ def _build_loop(Rc: Realization, Rf: Realization, params: FJRParameters,
             z = eta_s + h0
             dz = deta_s + dh0
             q2 = q - z / params.k
+        # spring torque as the controller senses it: the true z (torque sensor), or
+        # z_hat = k_hat (q1 - q2) = rho z from the link and motor encoders
+        if sensing == "torque":
+            z_s, dz_s = z, dz
+        else:
+            rho = sensing_gain(params, nominal, sensing)
+            z_s, dz_s = rho * z, rho * dz
         # robot link acceleration (true parameters)
         ddq = -(params.mgl * ca.sin(q) + z) / params.I
         # controller: u0'' with the model acceleration q''_hat (nominal parameters),
         # or with the true q'' (ideal acceleration measurement / differentiation)
         if acceleration == "model":
-            ddq_c = -nominal.A * z - (nominal.mgl / nominal.I) * ca.sin(q)
+            ddq_c = -nominal.A * z_s - (nominal.mgl / nominal.I) * ca.sin(q)
         else:
             ddq_c = ddq
         ddu0_hat = Cddx + Rc.D * (ddrf - ddq_c)
-        law = _law(nominal, q, dq, z, dz, u0, du0, ddu0_hat, convention, kp, kd,
+        law = _law(nominal, q, dq, z_s, dz_s, u0, du0, ddu0_hat, convention, kp, kd,
                    ca.sin, ca.cos, ddq=ddq_c, corrective=corrective)
         u = law["u"]
         ddq2 = (z + u) / params.J
@@ -517,9 +531,15 @@ def _build_loop(Rc: Realization, Rf: Realization, params: FJRParameters,
         if initial == "rest":
             if coordinates == "manifold":       # z = z' = 0  <=>  eta = -h0, eta' = -h0'
                 x0[2], x0[3] = -h, -dh
-        else:                                   # on the manifold: z = h0, z' = h0'
+        elif sensing == "torque":               # on the manifold: z = h0, z' = h0'
             if coordinates == "physical":
                 x0[2], x0[3] = -h / params.k, -dh / params.k
+        else:                                   # the sensed z_hat = rho z on the manifold:
+            rho = sensing_gain(params, nominal, sensing)   # z = h0/rho, q2 = -h0/k_hat
+            if coordinates == "physical":
+                x0[2], x0[3] = -h / (rho * params.k), -dh / (rho * params.k)
+            else:
+                x0[2], x0[3] = h / rho - h, dh / rho - dh
     return _Loop(nr, nc, nf, rhs, jac, out, x0, coordinates)
 
 
@@ -581,8 +601,9 @@ class FJRSimulation:
         Tracking error ``r - q1`` against the RAW reference (Table 1 of the
         paper compares ``q1`` with ``sin(8t)`` itself).
     eta, eps_u1, u_f, z : numpy.ndarray
-        Deviation from the manifold, corrective term, fast PD and spring
-        torque (zeros for the rigid model).
+        Deviation from the manifold as the controller sees it (``z_s - h0``,
+        ``z_s`` the sensed spring torque), corrective term, fast PD and the
+        true spring torque ``k (q1 - q2)`` (zeros for the rigid model).
     states : numpy.ndarray, shape (n_states, n_t)
         Integrated closed-loop state: robot (``q1, q1', eta, eta'`` for
         ``coordinates="manifold"``, ``q1, q1', q2, q2'`` for ``"physical"``,
@@ -604,6 +625,8 @@ class FJRSimulation:
         ``"model"`` or ``"true"`` (see :func:`simulate`).
     corrective : bool
         Whether the corrective term ``eps u1`` was applied.
+    sensing : str
+        ``"torque"`` or ``"encoders"`` (see :func:`simulate`; ``"torque"`` for the rigid model).
     stats : dict
         Integrator statistics (``wall_s``, ``n_steps`` or ``nfev`` ...).
     """
@@ -633,6 +656,7 @@ class FJRSimulation:
     coordinates: str
     acceleration: str = "true"
     corrective: bool = True
+    sensing: str = "torque"
     stats: dict = field(default_factory=dict)
 
     def metrics(self, t_final: float | None = None) -> dict[str, float]:
@@ -875,10 +899,12 @@ def _run(controller: Any, prefilter: Any, reference: Reference, *, params: FJRPa
          convention: Convention, initial: str, kp: float, kd: float, rigid: bool,
          realization: str, dt: float, coordinates: str = "auto",
          max_steps: int = 5_000, max_angle: float = _BLOWUP_RAD,
-         acceleration: str = "true", corrective: bool = True) -> FJRSimulation:
+         acceleration: str = "true", corrective: bool = True,
+         sensing: str = "torque") -> FJRSimulation:
     if not isinstance(params, FJRParameters) or not isinstance(nominal, FJRParameters):
         raise InputError("params and nominal must be FJRParameters")
     _check_convention(convention)
+    _check_sensing(sensing)
     if initial not in ("rest", "manifold"):
         raise InputError(f"initial must be 'rest' or 'manifold', got {initial!r}")
     try:
@@ -916,7 +942,7 @@ def _run(controller: Any, prefilter: Any, reference: Reference, *, params: FJRPa
         raise InputError(f"reference must be 'step', 'sin8' or a callable, got {reference!r}")
     ref0 = _reference_numeric(reference, np.array([0.0]))[:, 0]
     loop = _build_loop(Rc, Rf, params, nominal, convention, float(kp), float(kd), rigid,
-                       initial, ref0, coordinates, acceleration, bool(corrective))
+                       initial, ref0, coordinates, acceleration, bool(corrective), sensing)
     t_grid = _time_grid(t_final, dt)
     xs, quad, stats = _integrate(loop, reference, t_grid, rtol, atol, method,
                                  int(max_steps), float(max_angle))
@@ -932,7 +958,8 @@ def _run(controller: Any, prefilter: Any, reference: Reference, *, params: FJRPa
         params=params, nominal=nominal, method=method, rtol=rtol, atol=atol,
         initial=initial if not rigid else "rest", convention=convention if not rigid else "rigid",
         reference=str(ref_name), coordinates=loop.coordinates if not rigid else "rigid",
-        acceleration=acceleration, corrective=bool(corrective), stats=stats)
+        acceleration=acceleration, corrective=bool(corrective),
+        sensing=sensing if not rigid else "torque", stats=stats)
 
 
 def simulate(controller: control.TransferFunction | float,
@@ -950,7 +977,7 @@ def simulate(controller: control.TransferFunction | float,
              coordinates: Literal["auto", "manifold", "physical"] = "auto",
              acceleration: Literal["model", "true"] = "true",
              dt: float = 1e-3, max_steps: int = 5_000,
-             max_angle: float = _BLOWUP_RAD) -> FJRSimulation:
+             max_angle: float = _BLOWUP_RAD, sensing: Sensing = "torque") -> FJRSimulation:
     """Simulate the nonlinear FJR closed by the composite QFT control law.
 
     Parameters
@@ -1020,6 +1047,15 @@ def simulate(controller: control.TransferFunction | float,
         The simulation stops with :class:`SimulationError` when
         ``|q1| > max_angle`` (rad): a diverged (or physically meaningless)
         closed loop.
+    sensing : {"torque", "encoders"}
+        How the fast PD gets the spring torque. ``"torque"`` (default): a
+        joint-torque sensor, the law sees the true ``z = k (q1 - q2)``.
+        ``"encoders"``: link and motor encoders, the law forms
+        ``z_hat = k_hat (q1 - q2) = (k_hat/k) z`` with the nominal
+        stiffness (in ``eta = z_hat - h0`` and, with
+        ``acceleration="model"``, in ``q''_hat``). ``initial="manifold"``
+        then puts ``z_hat`` (what the PD sees) on ``h0``. Identical to
+        ``"torque"`` when ``params.k == nominal.k``.
 
     Returns
     -------
@@ -1040,12 +1076,16 @@ def simulate(controller: control.TransferFunction | float,
     >>> sim = simulate(G, control.tf([0.9965e8], [1, 400, 6e4, 4e6, 1e8]), "sin8", t_final=1.0)
     >>> bool(sim.metrics()["e_inf"] < 0.4)
     True
+    >>> soft = FJRParameters().perturbed(eps=0.1)        # true k = 90.9, the controller uses 100
+    >>> enc = simulate(1000.0, 1.0, "step", params=soft, sensing="encoders", t_final=0.2)
+    >>> enc.sensing
+    'encoders'
     """
     return _run(controller, prefilter, reference, params=params, nominal=nominal,
                 t_final=t_final, rtol=rtol, atol=atol, method=method, convention=convention,
                 initial=initial, kp=kp, kd=kd, rigid=False, realization=realization, dt=dt,
                 coordinates=coordinates, max_steps=max_steps, max_angle=max_angle,
-                acceleration=acceleration, corrective=corrective)
+                acceleration=acceleration, corrective=corrective, sensing=sensing)
 
 
 def simulate_rigid(controller: control.TransferFunction | float,
