@@ -445,15 +445,16 @@ class _FrequencyGeometry:
         """Flat forbidden dB intervals (row, lo, hi) of one spec."""
         if isinstance(spec, TrackingError):
             # |q_k - 1| / |1 + L0 q_k| <= e for every plant: one circle in the L0-plane per plant,
-            # e^2 |1 + g e^{j phi} q_k|^2 - |q_k - 1|^2 <= 0 forbidden (g = |L0|)
+            # violated where |q_k - 1|^2 - e^2 |1 + g e^{j phi} q_k|^2 > 0 (g = |L0|; the same
+            # sign convention as the other closed-loop bounds: A g^2 + B g + C > 0 is forbidden)
             e2 = float(spec.weight(np.array([self.omega]))[0]) ** 2
             q = self.q
             row = np.repeat(np.arange(self.phases.size), q.size)
             qa, qp = np.tile(np.abs(q), self.phases.size), np.tile(np.angle(q), self.phases.size)
-            A = e2 * qa * qa
-            B = 2.0 * e2 * qa * np.cos(self.phases[row] + qp)
-            C = e2 - np.tile(np.abs(q - 1.0), self.phases.size) ** 2
-            keep = C < 0        # the nominal (q = 1) and plants within e of it forbid nothing
+            A = -e2 * qa * qa
+            B = -2.0 * e2 * qa * np.cos(self.phases[row] + qp)
+            C = np.tile(np.abs(q - 1.0), self.phases.size) ** 2 - e2
+            keep = C > 0        # the nominal (q = 1) and plants within e of it forbid nothing
             if not np.any(keep):
                 return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
             return _forbidden_intervals(A[keep], B[keep], C[keep], row[keep])

@@ -33,7 +33,8 @@ def test_bounds_match_a_brute_force_grid_of_nominal_loops():
     ts = qft.TemplateSet.from_plant(_plant(), [1.0], points=5)
     spec = qft.TrackingError(0.2, omega=[1.0])
     bounds = qft.compute_bounds(ts, [spec], raise_on_infeasible=False)
-    phases = np.arange(-359.0, 0.0, 7.0)
+    fb = bounds.bounds[0]
+    phases = fb.phases_deg                    # the bound's own phase grid: test its intervals directly
     mags = np.linspace(-30.0, 40.0, 141)
     P, P0 = ts.values[0], ts.nominal[0]
     q = P / P0
@@ -41,7 +42,7 @@ def test_bounds_match_a_brute_force_grid_of_nominal_loops():
     L0 = 10 ** (M / 20) * np.exp(1j * np.radians(Ph))
     err = np.abs(q[None, None, :] - 1) / np.abs(1 + L0[..., None] * q[None, None, :])
     brute = np.all(err <= 0.2, axis=2)
-    got = bounds.contains(np.full(Ph.shape, 1.0), Ph, M)
+    got = fb.allowed(M)                       # the computed intervals lo_db/hi_db, not a re-evaluation
     # agreement away from the edges (one magnitude step)
     edge = np.zeros_like(brute)
     edge[:, 1:] |= brute[:, 1:] != brute[:, :-1]
