@@ -1253,3 +1253,157 @@ def save_figure(fig: Any, path: Any, *, dpi: int = 150) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(p, dpi=dpi, bbox_inches="tight")
     return p
+
+
+_EFFORT_MARKERS = {"paper": ("s", "tab:red"), "qftopt": ("o", "tab:blue")}
+
+
+def _floor_points(floor: Any) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(e, u, exponent)`` of a floor curve: a FloorCurve, its ``to_dict()`` or ``(e, u)`` pairs."""
+    expo = math.nan
+    if hasattr(floor, "points") and hasattr(floor, "exponent"):
+        pts = [(r.e_max, r.u_peak) for r in floor.points if r.success]
+        expo = float(floor.exponent)
+    elif isinstance(floor, Mapping) and "points" in floor:
+        pts = [(p["e_max"], p["u_peak"]) for p in floor["points"] if p.get("success", True)]
+        expo = float(floor.get("exponent", math.nan))
+    else:
+        try:
+            arr = np.asarray(floor, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError("plot_effort_accuracy: floor must be a FloorCurve, its to_dict() or (e, u) "
+                             "pairs") from None
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise InputError(f"plot_effort_accuracy: floor pairs must have shape (n, 2), got {arr.shape}")
+        pts = [tuple(r) for r in arr]
+    pts = [(float(e), float(u)) for e, u in pts if np.isfinite(e) and np.isfinite(u) and e > 0 and u > 0]
+    if not pts:
+        raise InputError("plot_effort_accuracy: the floor has no successful point with e > 0 and u > 0")
+    pts.sort()
+    e, u = (np.array(v) for v in zip(*pts))
+    return e, u, expo
+
+
+def _place_labels(ax: Any, anchors: list[tuple[float, float, str]], color: list[str]) -> list[Any]:
+    """Annotate ``(x, y, text)`` points, trying offsets until the labels do not overlap."""
+    candidates = [(8, 6, "left", "bottom"), (8, -6, "left", "top"), (-8, 6, "right", "bottom"),
+                  (-8, -6, "right", "top"), (8, 18, "left", "bottom"), (8, -18, "left", "top"),
+                  (-8, 18, "right", "bottom"), (-8, -18, "right", "top"), (0, 30, "center", "bottom"),
+                  (0, -30, "center", "top")]
+    fig = ax.figure
+    try:
+        renderer = fig.canvas.get_renderer()
+    except AttributeError:      # a backend without a renderer: first candidate for all
+        renderer = None
+    placed: list[Any] = []
+    out = []
+    for (x, y, text), col in zip(anchors, color):
+        ann = None
+        for dx, dy, ha, va in candidates:
+            ann = ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va,
+                              fontsize=8, color=col, gid=f"qft-effort-label:{text}")
+            if renderer is None:
+                break
+            box = ann.get_window_extent(renderer)
+            if not any(box.overlaps(b) for b in placed):
+                break
+            ann.remove()
+            ann = None
+        if ann is None:     # every candidate overlapped: keep the first
+            dx, dy, ha, va = candidates[0]
+            ann = ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va,
+                              fontsize=8, color=col, gid=f"qft-effort-label:{text}")
+        if renderer is not None:
+            placed.append(ann.get_window_extent(renderer))
+        out.append(ann)
+    return out
+
+
+def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax: Any = None) -> Any:
+    """Peak torque ``||u||_inf`` against peak error ``||e||_inf`` on log-log axes, with the floor.
+
+    The floor curve (:func:`qftopt.fjr.torque_floor_curve`: the least peak torque
+    that can keep ``|r - q1| <= e``) is a solid line; the dashed line is three
+    times the floor; ``rows`` are designs (one marker per ``kind``: squares for
+    ``"paper"``, circles for ``"qftopt"``, triangles otherwise), each labelled by
+    its name with non-overlapping annotations.
+
+    Parameters
+    ----------
+    floor : FloorCurve, dict or array_like
+        A :class:`qftopt.fjr.FloorCurve`, its ``to_dict()``, or ``(e, u)``
+        pairs (``shape (n, 2)``). Failed points are skipped.
+    rows : sequence of dict
+        ``{"name": str, "e_inf": float, "u_inf": float, "kind": str}``
+        (``kind`` optional, default ``"other"``); ``e_inf, u_inf > 0``.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Axes
+        Artists: ``gid="qft-floor"`` (the floor), ``"qft-floor-3x"``,
+        ``"qft-effort-row:<name>"`` (markers) and ``"qft-effort-label:<name>"``.
+
+    Raises
+    ------
+    InputError
+        A malformed floor or row.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> floor = [(0.04, 1.7e6), (0.1, 1.1e5), (0.5, 640.0)]
+    >>> rows = [{"name": "QFT (F3)", "e_inf": 0.323, "u_inf": 1e4, "kind": "paper"}]
+    >>> ax = plot_effort_accuracy(floor, rows)
+    >>> ax.get_xscale(), sorted(a.get_gid() for a in ax.get_lines())[:2]
+    ('log', ['qft-effort-row:QFT (F3)', 'qft-floor'])
+    """
+    e, u, expo = _floor_points(floor)
+    parsed = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, Mapping):
+            raise InputError(f"plot_effort_accuracy: rows[{i}] must be a dict, got {type(row).__name__}")
+        try:
+            name = str(row["name"])
+            ei, ui = float(row["e_inf"]), float(row["u_inf"])
+        except KeyError as exc:
+            raise InputError(f"plot_effort_accuracy: rows[{i}] lacks {exc}") from None
+        except (TypeError, ValueError):
+            raise InputError(f"plot_effort_accuracy: rows[{i}] e_inf and u_inf must be numbers") from None
+        if not (math.isfinite(ei) and math.isfinite(ui) and ei > 0 and ui > 0):
+            raise InputError(f"plot_effort_accuracy: rows[{i}] ({name}) needs finite e_inf, u_inf > 0")
+        parsed.append((name, ei, ui, str(row.get("kind", "other"))))
+    ax = _new_axes(ax, figsize=(8.0, 6.0))
+    label = "floor (least peak torque)" + (f", fit ∝ $e^{{{expo:.2f}}}$" if math.isfinite(expo) else "")
+    ax.loglog(e, u, "-", color="k", lw=1.8, marker=".", ms=5, label=label, gid="qft-floor")
+    ax.loglog(e, 3.0 * u, "--", color="0.45", lw=1.2, label="3 × floor", gid="qft-floor-3x")
+    kinds_seen: set[str] = set()
+    anchors, colors = [], []
+    for name, ei, ui, kind in parsed:
+        marker, col = _EFFORT_MARKERS.get(kind, ("^", "tab:green"))
+        ax.loglog([ei], [ui], ls="none", marker=marker, color=col, ms=7, gid=f"qft-effort-row:{name}",
+                  label=kind if kind not in kinds_seen else "_nolegend_")
+        kinds_seen.add(kind)
+        anchors.append((ei, ui, name))
+        colors.append(col)
+    xs = np.concatenate([e, [r[1] for r in parsed]])
+    ys = np.concatenate([u, 3.0 * u, [r[2] for r in parsed]])
+    ax.set_xlim(xs.min() / 1.6, xs.max() * 1.6)
+    ax.set_ylim(ys.min() / 3.0, ys.max() * 3.0)
+    from matplotlib.ticker import FuncFormatter
+
+    def _minor(v: float, _pos: Any) -> str:   # 0.02, 0.03, 0.05, 0.2, ... (less than a decade or two)
+        mant = v / 10.0 ** math.floor(math.log10(v) + 1e-12)
+        return f"{v:g}" if any(abs(mant - m) < 1e-6 for m in (2.0, 3.0, 5.0)) else ""
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    ax.xaxis.set_minor_formatter(FuncFormatter(_minor))
+    ax.grid(True, which="both", color="0.9", lw=0.5)
+    ax.set_xlabel("Peak tracking error ||e||∞ (rad)")
+    ax.set_ylabel("Peak torque ||u||∞ (N m)")
+    ax.set_title("Effort against accuracy")
+    if anchors:
+        order = np.argsort([a[0] for a in anchors])
+        _place_labels(ax, [anchors[i] for i in order], [colors[i] for i in order])
+    ax.legend(fontsize=8, loc="upper right")
+    return ax

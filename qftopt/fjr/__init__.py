@@ -34,6 +34,18 @@ from qftopt.fjr.paper import (
     tolerance_upper,
 )
 from qftopt.fjr.equivalent import LTIEFamily, composite_multipliers, fit_quality, ltie_templates, paper_family
+from qftopt.fjr.floor import (
+    Discretization,
+    FloorCurve,
+    FloorResult,
+    PeakInputResult,
+    discretize,
+    floor_grid,
+    min_peak_input,
+    steady_state_torque,
+    torque_floor,
+    torque_floor_curve,
+)
 from qftopt.fjr.simulate import (
     FJRSimulation,
     MonteCarloResult,
@@ -85,4 +97,14 @@ __all__ = [
     "simulate",
     "simulate_open_loop",
     "simulate_rigid",
+    "Discretization",
+    "FloorCurve",
+    "FloorResult",
+    "PeakInputResult",
+    "discretize",
+    "floor_grid",
+    "min_peak_input",
+    "steady_state_torque",
+    "torque_floor",
+    "torque_floor_curve",
 ]
