@@ -79,7 +79,8 @@ def _cmd_fjr(args: argparse.Namespace) -> int:
     from .fjr.report import automatic_designs
 
     hook = automatic_designs if args.synthesis else None
-    cs = run_case_study(args.out, n_random=args.random, progress=lambda m: print(m, flush=True), design_hook=hook)
+    cs = run_case_study(args.out, n_random=args.random, progress=lambda m: print(m, flush=True), design_hook=hook,
+                        sensing=args.sensing)
     if args.json:
         write_json(args.json, json.loads((Path(args.out) / "report.json").read_text()))
         print(f"wrote {args.json}")
@@ -299,6 +300,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--random", type=_non_negative_int, default=8, metavar="N",
                    help="random parameter sets in the Monte Carlo besides the 32 box corners (default 8)")
     f.add_argument("--json", metavar="PATH", help="also write the report's JSON here")
+    f.add_argument("--sensing", choices=("torque", "encoders"), default="torque",
+                   help="spring-torque sensing of the composite law: a joint-torque sensor (default, the paper's "
+                        "assumption) or link and motor encoders (z_hat = k_nominal (q1 - q2)); the templates, the "
+                        "automatic designs and every simulation use it")
     f.add_argument("--no-synthesis", dest="synthesis", action="store_false",
                    help="the paper's design only (default: also synthesize the automatic 2/2 design with "
                         "IPOPT and put it beside the paper's in every table and figure)")

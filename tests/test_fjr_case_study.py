@@ -195,3 +195,48 @@ def test_qftopt_fjr_end_to_end(tmp_path):
     assert any(r["design"] == a["name"] for r in rep["table1"])
     assert (out / f"step_{a['name'].replace(' ', '_').replace('/', '_')}.png").exists() or \
         any(p.name.startswith("step_qftopt") for p in out.iterdir())
+    # the effort-accuracy front (issue 9): entries re-simulated, the paper's rows beaten, the floor beside
+    from qftopt.fjr import simulate
+    from qftopt.fjr.front import STEP_TOLERANCE
+
+    assert rep["problem"]["sensing"] == "torque" and "Sensing: torque" in md
+    front = rep["front"]
+    assert [round(r["e_max"], 3) for r in front] == [0.041, 0.1, 0.2, 0.323]
+    for r in front:
+        G = control.tf(r["controller"]["num"], r["controller"]["den"])
+        F = control.tf(r["prefilter"]["num"], r["prefilter"]["den"])
+        m = simulate(G, F, "sin8", t_final=5.0).metrics()
+        for k in ("e2", "e_inf", "u_inf"):
+            assert m[k] == pytest.approx(r[k], rel=1e-6), (r["name"], k)
+        assert m["e_inf"] <= r["e_max"] and 1.0 <= r["ratio_to_floor"] <= 3.0
+        assert r["step_family_worst_excursion_rad"] <= STEP_TOLERANCE
+    cmp = {c["paper"]: c for c in rep["front_summary"]["paper_comparison"]}
+    assert cmp["QFT (F2)"]["e_inf"] <= 0.041 and cmp["QFT (F2)"]["u_inf"] <= 1.99e7 / 2
+    assert cmp["QFT (F3)"]["e_inf"] <= 0.323 and cmp["QFT (F3)"]["u_inf"] <= 1e4 / 2
+    assert all(c["meets_targets"] for c in cmp.values())
+    # the step prefilter re-simulated on two corners of the box, against python-control's Tl, Tu steps
+    F1 = control.tf(front[0]["step_prefilter"]["num"], front[0]["step_prefilter"]["den"])
+    G = control.tf(front[0]["controller"]["num"], front[0]["controller"]["den"])
+    t = np.linspace(0.0, 3.0, 3001)
+    lo, hi = (control.step_response(T, t).outputs for T in (tolerance_lower(), tolerance_upper()))
+    for p in (FJRParameters().perturbed(I=0.1, J=0.1, m=0.1, L=0.1, eps=0.1),
+              FJRParameters().perturbed(I=-0.1, J=-0.1, m=-0.1, L=-0.1, eps=-0.1)):
+        y = np.interp(t, *(lambda s: (s.t, s.q1))(simulate(G, F1, "step", params=p, t_final=3.0)))
+        assert np.max(np.maximum(np.maximum(y - np.maximum(lo, hi), np.minimum(lo, hi) - y), 0)) <= STEP_TOLERANCE
+    assert (out / "effort_accuracy.png").stat().st_size > 10_000
+    floor = rep["front_summary"]["floor"]
+    assert -3.4 < floor["exponent"] < -2.8
+
+
+@pytest.mark.slow
+def test_automatic_design_is_robust_to_encoder_sensing():
+    """Designed and verified on encoder-sensing LTIE templates, the 2/2 loop holds there on the dense family."""
+    from qftopt.fjr import paper_problem
+    from qftopt.fjr.report import VERIFICATION_FAMILY, automatic_designs
+
+    ts, specs = paper_problem(sensing="encoders")
+    designs = automatic_designs(ts, specs, progress=lambda m: None, sensing="encoders", front=False)
+    assert designs, "no verified encoder-sensing design"
+    dense, _ = paper_problem(sensing="encoders", **VERIFICATION_FAMILY)
+    v = verify(dense, specs, designs[0].controller)
+    assert v.feasible and v.stable and v.worst_margin_db <= 0.0

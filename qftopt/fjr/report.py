@@ -23,7 +23,7 @@ from ..exceptions import SimulationError
 from ..io import write_json
 from ..verify import verify
 from .equivalent import fit_quality
-from .model import FJRParameters, composite_slow_plant
+from .model import FJRParameters, _check_sensing, composite_slow_plant
 from .paper import TABLE1, paper_design, paper_problem, tolerance_lower, tolerance_upper
 from .simulate import simulate
 
@@ -80,7 +80,8 @@ VERIFICATION_FAMILY = {"a_points": 17, "extra_samples": 16, "seed": 1}
 
 
 def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None] = print,
-                      structures: tuple = ((2, 2),), verification: Any = "dense") -> list[Design]:
+                      structures: tuple = ((2, 2),), verification: Any = "dense", *, sensing: str = "torque",
+                      parameter_sets: list | None = None, front: bool = True) -> list[Design]:
     """Automatic (qftopt, IPOPT) controllers for the paper's problem, warm-started at the paper's G.
 
     The prefilters are the paper's F1 (step), F2 and F3 (sin 8t): prefilter
@@ -89,8 +90,14 @@ def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None
 
     ``verification="dense"`` verifies (and refines) every design on the denser
     LTIE family :data:`VERIFICATION_FAMILY` (a TemplateSet, or ``None`` for the
-    design templates, may be given instead). Failures are reported (a design
-    that is not verified is not returned).
+    design templates, may be given instead), built with the same ``sensing``
+    as the templates. Failures are reported (a design that is not verified is
+    not returned).
+
+    ``front=True`` adds the effort-accuracy front's design
+    (:func:`qftopt.fjr.front_study.front_design`: a 2/2 loop with a
+    low-frequency spread spec, a time-domain step prefilter for
+    ``parameter_sets`` and least-effort sin(8t) prefilters).
     """
     from ..controllers import ControllerStructure
     from ..synthesis import synthesize
@@ -98,7 +105,7 @@ def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None
     d = paper_design()
     if isinstance(verification, str) and verification == "dense":
         t0 = time.perf_counter()
-        verification, _ = paper_problem(**VERIFICATION_FAMILY)
+        verification, _ = paper_problem(sensing=sensing, **VERIFICATION_FAMILY)
         progress(f"  verification family: {verification.n_plants} LTIE plants "
                  f"({time.perf_counter() - t0:.1f} s)")
     out = []
@@ -112,6 +119,14 @@ def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None
         out.append(Design(f"qftopt {z}/{p}", res.controller, d["F1"], {"F2": d["F2"], "F3": d["F3"]},
                           f"qftopt ipopt {res.structure.label}",
                           {"synthesis": {k: v for k, v in res.to_dict().items() if k != "verification"}}))
+    if front:
+        from .front_study import front_design
+
+        fd = front_design(templates, specs, verification=verification, sensing=sensing,
+                          parameter_sets=parameter_sets if parameter_sets is not None else _param_sets(8, 0),
+                          progress=progress)
+        if fd is not None:
+            out.append(fd)
     return out
 
 
@@ -139,11 +154,13 @@ class CaseStudy:
     table1: list = field(default_factory=list)
     figures: dict = field(default_factory=dict)
     notes: list = field(default_factory=list)
+    front: list = field(default_factory=list)
+    front_summary: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"timings_s": self.timings, "problem": self.problem, "designs": self.designs,
-                "table1": self.table1, "figures": {k: str(v) for k, v in self.figures.items()},
-                "notes": self.notes}
+                "table1": self.table1, "front": self.front, "front_summary": self.front_summary,
+                "figures": {k: str(v) for k, v in self.figures.items()}, "notes": self.notes}
 
 
 def _tol_steps(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -183,14 +200,15 @@ def _verify_design(templates, specs, design: Design) -> dict:
     }
 
 
-def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callable[[str], None]) -> dict:
+def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callable[[str], None],
+                     sensing: str = "torque") -> dict:
     out: dict[str, Any] = {}
     # step family with the step prefilter
     t_step, family, viol, failures = None, [], [], []
     for p in sets:
         try:
             sim = simulate(design.controller, design.step_prefilter, "step", params=p, t_final=STEP_T_FINAL,
-                           rtol=MC_TOL, atol=MC_TOL)
+                           rtol=MC_TOL, atol=MC_TOL, sensing=sensing)
         except SimulationError as exc:
             failures.append({"params": p.to_dict(), "error": str(exc)})
             continue
@@ -214,7 +232,7 @@ def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callab
     rows, traces = [], {}
     for label, F in design.sine_prefilters.items():
         for initial in (("rest", "manifold") if _is_static(F) else ("rest",)):
-            sim = simulate(design.controller, F, "sin8", t_final=SINE_T_FINAL, initial=initial)
+            sim = simulate(design.controller, F, "sin8", t_final=SINE_T_FINAL, initial=initial, sensing=sensing)
             m = sim.metrics()
             rows.append({"design": design.name, "prefilter": label, "initial": initial, **m})
             traces[f"{label} ({initial})"] = sim
@@ -225,7 +243,7 @@ def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callab
     for p in sets[1:]:
         try:
             mc.append(simulate(design.controller, F, "sin8", params=p, t_final=SINE_T_FINAL,
-                               rtol=MC_TOL, atol=MC_TOL).metrics())
+                               rtol=MC_TOL, atol=MC_TOL, sensing=sensing).metrics())
         except SimulationError:
             fails += 1
     out["sine_monte_carlo"] = {
@@ -234,7 +252,7 @@ def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callab
                   for k in ("e2", "e_inf", "u_inf")},
         "worst_among_converged": {k: (max(m[k] for m in mc) if mc else math.inf)
                                   for k in ("e2", "e_inf", "u_inf")}}
-    out["model_acceleration"] = _model_acceleration_stability(design.controller, sets)
+    out["model_acceleration"] = _model_acceleration_stability(design.controller, sets, sensing)
     ma = out["model_acceleration"]
     progress(f"    sin(8t) with {label}: Monte Carlo over {len(sets) - 1} sets, {fails} diverged; "
              f"with a model-based acceleration in the corrective term {ma['unstable']} of {ma['n']} "
@@ -242,7 +260,8 @@ def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callab
     return out
 
 
-def _model_acceleration_stability(G: control.TransferFunction, sets: list[FJRParameters]) -> dict:
+def _model_acceleration_stability(G: control.TransferFunction, sets: list[FJRParameters],
+                                  sensing: str = "torque") -> dict:
     """Linearized closed-loop stability if ``u0''`` used the model acceleration.
 
     The composite law as the paper writes it needs ``u0''``; computed from
@@ -255,7 +274,8 @@ def _model_acceleration_stability(G: control.TransferFunction, sets: list[FJRPar
     D = float(num[0] / den[0]) if num.size == den.size else 0.0
     worst, unstable = -math.inf, 0
     for p in sets:
-        P = composite_slow_plant(p, FJRParameters(), controller_feedthrough=D, acceleration="model")
+        P = composite_slow_plant(p, FJRParameters(), controller_feedthrough=D, acceleration="model",
+                                 sensing=sensing)
         pn, pd = (np.atleast_1d(np.asarray(c[0][0], float)) for c in (P.num, P.den))
         char = np.polyadd(np.polymul(den, pd), np.polymul(num, pn))
         re_max = float(np.max(np.roots(char).real))
@@ -300,6 +320,18 @@ def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
                          ylabel="|u| (N m)", logy=True)
         cs.figures[f"sin8_{tag}"] = save_figure(fig, cs.out / f"sin8_{tag}.png")
         plt.close(fig)
+    if cs.front:
+        from ..plotting import plot_effort_accuracy
+
+        curve = cs.front_summary.get("_curve")
+        rows = [{"name": f"paper {k}", "e_inf": v["e_inf"], "u_inf": v["u_inf"], "kind": "paper"}
+                for k, v in TABLE1.items()]
+        rows += [{"name": r["name"], "e_inf": r["e_inf"], "u_inf": r["u_inf"], "kind": "qftopt"} for r in cs.front]
+        floor_pts = curve if curve is not None else [(r["e_inf"], r["u_inf"]) for r in cs.front]
+        ax = plot_effort_accuracy(floor_pts, rows)
+        ax.set_title("sin(8t) from rest: peak torque against peak error (nominal robot, T = 5 s)")
+        cs.figures["effort_accuracy"] = save_figure(ax.figure, cs.out / "effort_accuracy.png")
+        plt.close(ax.figure)
     for d in cs.designs:
         ax = plot_verification(d["_v"], title=f"{d['name']}: worst margins over the whole axis")
         tag = d["name"].replace(" ", "_").replace("/", "-")
@@ -309,7 +341,8 @@ def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
 
 def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | None = None, n_random: int = 8,
                    seed: int = 0, progress: Callable[[str], None] = print,
-                   design_hook: Callable[..., list[Design]] | None = None) -> CaseStudy:
+                   design_hook: Callable[..., list[Design]] | None = None, sensing: str = "torque",
+                   floor: bool = True) -> CaseStudy:
     """Run the whole case study and write ``report.md``, ``report.json`` and figures to ``out``.
 
     Parameters
@@ -326,9 +359,16 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
     progress : callable
         Receives one line per step (the CLI prints them).
     design_hook : callable, optional
-        ``design_hook(templates, specs, progress) -> list[Design]``: extra
-        (automatic) designs computed from the problem, placed beside the
-        paper's.
+        ``design_hook(templates, specs, progress, sensing=, parameter_sets=)
+        -> list[Design]``: extra (automatic) designs computed from the
+        problem, placed beside the paper's.
+    sensing : {"torque", "encoders"}
+        How the composite law gets the spring torque (``docs/fjr.md``,
+        "Sensing"): the LTIE templates, the verification family and every
+        simulation use it, and the report states it.
+    floor : bool
+        Compute the physical floor (:func:`qftopt.fjr.floor.torque_floor_curve`)
+        when a design carries an effort-accuracy front.
 
     Returns
     -------
@@ -344,12 +384,13 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
 
     step("LTIE templates of the robot (acceptable outputs x ±10 % parameter box) ...")
     t = time.perf_counter()
-    templates, specs = paper_problem()
+    _check_sensing(sensing)
+    templates, specs = paper_problem(sensing=sensing)
     fq = fit_quality(templates)
     cs.timings["templates"] = time.perf_counter() - t
     cs.problem = {
         "n_plants": templates.n_plants, "omega": templates.omega.tolist(),
-        "nominal_index": templates.nominal_index,
+        "nominal_index": templates.nominal_index, "sensing": sensing,
         "nominal_plant": dict(zip(templates.parameter_names, templates.parameters[templates.nominal_index].tolist())),
         "fit": fq.to_dict(), "specs": [s.describe() for s in specs],
         "template_height_db": (templates.mag_db.max(1) - templates.mag_db.min(1)).tolist(),
@@ -362,10 +403,11 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
     bounds = compute_bounds(templates, specs)
     cs.timings["bounds"] = time.perf_counter() - t
     all_designs = list(designs if designs is not None else paper_designs())
+    sets = _param_sets(n_random, seed)
     if design_hook is not None:
         step("automatic designs ...")
         t = time.perf_counter()
-        all_designs += list(design_hook(templates, specs, step))
+        all_designs += list(design_hook(templates, specs, step, sensing=sensing, parameter_sets=sets))
         cs.timings["automatic_designs"] = time.perf_counter() - t
     step("verification of every design on the whole frequency axis and every template plant ...")
     t = time.perf_counter()
@@ -378,16 +420,21 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
     cs.timings["verification"] = time.perf_counter() - t
     step("nonlinear simulations (step family, sin 8t, Monte Carlo) ...")
     t = time.perf_counter()
-    sets = _param_sets(n_random, seed)
     sims = []
     for d in all_designs:
         step(f"  {d.name}")
-        sims.append(_simulate_design(d, sets, step))
+        sims.append(_simulate_design(d, sets, step, sensing))
     cs.timings["simulation"] = time.perf_counter() - t
     for d, s, row in zip(all_designs, sims, cs.designs):
         row["nonlinear"] = {k: v for k, v in s.items() if not k.startswith("_")}
         for r in s["sine_nominal"]:
             cs.table1.append(r)
+    fronts = [d for d in all_designs if "_front" in d.info]
+    if fronts:
+        step("effort-accuracy front and the physical floor ...")
+        t = time.perf_counter()
+        _front_section(cs, fronts[0], floor, step)
+        cs.timings["front_floor"] = time.perf_counter() - t
     step("figures and report ...")
     t = time.perf_counter()
     _figures(cs, templates, bounds, all_designs, sims)
@@ -397,6 +444,31 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
     write_json(outp / "report.json", _strip_private(cs.to_dict()))
     step(f"done: {outp / 'report.md'}, {outp / 'report.json'}")
     return cs
+
+
+def _front_section(cs: CaseStudy, design: Design, with_floor: bool, step: Callable[[str], None]) -> None:
+    """``cs.front`` (the report.json entries) and ``cs.front_summary`` (floor, paper comparison)."""
+    from .floor import torque_floor_curve
+    from .front_study import FLOOR_E_VALUES, front_rows, paper_comparison
+
+    curve = None
+    if with_floor:
+        curve = torque_floor_curve(FLOOR_E_VALUES)
+        step(f"  floor at {len(curve.points)} accuracies in {curve.wall_s:.1f} s: u_peak ~ e_max^"
+             f"{curve.exponent:.2f}")
+    rows = front_rows(design.info["_front"], curve, design.info["_step"])
+    cs.front = rows
+    cs.front_summary = {"design": design.name, "loop_spread_spec": design.info.get("loop_spread_spec"),
+                        "step_prefilter": design.info["_step"].to_dict(),
+                        "floor": curve.to_dict() if curve is not None else None,
+                        "paper_comparison": paper_comparison(rows), "_curve": curve}
+    for c in cs.front_summary["paper_comparison"]:
+        if c["ours"] is None:
+            step(f"  {c['paper']}: no front design reaches ||e||inf <= {c['paper_e_inf']:g}")
+        else:
+            step(f"  {c['paper']} (||e||inf {c['paper_e_inf']:g}, ||u||inf {c['paper_u_inf']:.3g}): {c['ours']} "
+                 f"||e||inf {c['e_inf']:.4g}, ||u||inf {c['u_inf']:.4g} ({c['u_reduction']:.1f}x lower, "
+                 f"{c['ratio_to_floor']:.2f}x the floor){'' if c['meets_targets'] else ' -- MISSES a target'}")
 
 
 def _strip_private(obj: Any) -> Any:
@@ -427,6 +499,10 @@ def _write_report(cs: CaseStudy, templates, specs) -> None:
           f"plant: max relative error {p['fit']['max_rel_error']:.2e}, median {p['fit']['median_rel_error']:.2e} "
           f"over {p['fit']['omega_range'][0]:g}–{p['fit']['omega_range'][1]:g} rad/s.",
           "* Specs: " + "; ".join(p["specs"]) + ".",
+          f"* Sensing: {p['sensing']} (the fast PD's spring torque: "
+          + ("a joint-torque sensor, the law sees the true z = k (q1 - q2)" if p["sensing"] == "torque" else
+             "link and motor encoders, the law forms z_hat = k_nominal (q1 - q2)")
+          + "); templates, verification family and simulations all use it (`--sensing`).",
           "* Template height (dB) per design frequency: " + ", ".join(f"{x:.2f}" for x in p["template_height_db"]),
           ""]
     L += ["## Designs", "",
@@ -485,10 +561,47 @@ def _write_report(cs: CaseStudy, templates, specs) -> None:
         L.append(f"| {r['design']} with {r['prefilter']} | {r['initial']} | {r['e2']:.4g} | {r['e_inf']:.4g} | "
                  f"{r['u_inf']:.3g} | {refs} |")
     L += ["", _TABLE1_NOTES, ""]
+    if cs.front:
+        L += _front_markdown(cs)
     L += ["## Conventions", "", _CONVENTIONS, ""]
     L += ["## Figures", ""] + [f"* `{Path(v).name}`" for v in cs.figures.values()] + [""]
     L += ["## Timings (s)", "", "| step | s |", "|---|---:|"] + [f"| {k} | {v:.2f} |" for k, v in cs.timings.items()]
     (cs.out / "report.md").write_text("\n".join(L) + "\n")
+
+
+def _front_markdown(cs: CaseStudy) -> list[str]:
+    fs = cs.front_summary
+    st = fs["step_prefilter"]
+    L = ["## Effort-accuracy front (sin 8t from rest, nominal robot, T = 5 s)", "",
+         f"Loop: {fs['design']} (the paper's specs plus {fs['loop_spread_spec']}); step prefilter: time-domain "
+         f"LP over the step family: {st['message']}. Each row's sine prefilter is the least-peak-torque "
+         "prefilter for its accuracy target (an LP on the linearized composite loop with nonlinear "
+         "corrections; every number below is from the nonlinear simulation). Floor: the least peak torque "
+         "of any input (piecewise constant, the LP of `qftopt.fjr.floor`), at the row's ||e||inf.", "",
+         "| design | ||e||2 | ||e||inf | ||u||inf | floor at ||e||inf | / floor | step family worst excursion (rad) |",
+         "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in cs.front:
+        L.append(f"| {r['name']} | {r['e2']:.4g} | {r['e_inf']:.4g} | {r['u_inf']:.4g} | {_fmt(r['floor_u'])} | "
+                 f"{_fmt(r['ratio_to_floor'], 3)} | {r['step_family_worst_excursion_rad']:.2e} |")
+    L += ["", "Beside the paper's QFT rows (targets: ||e||inf no worse, ||u||inf at least 2x lower, within 3x "
+          "of the floor, the step family inside the tolerances):", "",
+          "| paper row | paper ||e||2 / ||e||inf / ||u||inf | ours | ours ||e||2 / ||e||inf / ||u||inf | "
+          "||u||inf lower by | / floor | wins (e2, e_inf, u_inf) | targets |", "|---|---|---|---|---:|---:|---|---|"]
+    for c in fs["paper_comparison"]:
+        if c["ours"] is None:
+            L.append(f"| {c['paper']} | {c['paper_e2']:g} / {c['paper_e_inf']:g} / {c['paper_u_inf']:.3g} | none | "
+                     "| | | | missed |")
+            continue
+        w = c["wins"]
+        L.append(f"| {c['paper']} | {c['paper_e2']:g} / {c['paper_e_inf']:g} / {c['paper_u_inf']:.3g} | "
+                 f"{c['ours']} | {c['e2']:.3g} / {c['e_inf']:.4g} / {c['u_inf']:.3g} | {c['u_reduction']:.1f}x | "
+                 f"{_fmt(c['ratio_to_floor'], 3)} | {w['e2']}, {w['e_inf']}, {w['u_inf']} | "
+                 f"{'met' if c['meets_targets'] else 'missed'} |")
+    fl = fs.get("floor")
+    if fl:
+        L += ["", "Physical floor (least peak torque keeping |sin 8t - q1| <= e_max from rest; fit "
+              f"u_peak ~ e_max^{fl['exponent']:.2f}):", "", fs["_curve"].to_markdown()]
+    return L + [""]
 
 
 _TABLE1_NOTES = """Where ours differ from the paper by more than 20 %:

@@ -9,6 +9,8 @@
 * :func:`reference_lp`: the numerator coefficients of ``F`` for fixed poles, the
   time-domain responses of a linear closed loop to a reference being linear in
   them: ``minimize max_t |u(t)|`` subject to ``|r(t) - y(t)| <= e_max``.
+* :func:`envelope_lp`: the same coefficients putting a family of step
+  responses inside a tolerance envelope with the most room.
 
 Rows are scaled to O(1) before the solve; a solve that Clarabel does not
 report as optimal is returned as a failure (never used by accident).
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MagnitudeLP", "LPOutcome", "reference_lp"]
+__all__ = ["MagnitudeLP", "LPOutcome", "reference_lp", "envelope_lp"]
 
 
 @dataclass(frozen=True)
@@ -125,7 +127,20 @@ class MagnitudeLP:
         return LPOutcome(r, float(t), value, st)
 
 
+def _whitening(*blocks: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
+    """``V`` with orthonormal scaled columns: ``x = V z`` (near-dependent basis directions dropped).
+
+    The basis responses of a fixed-pole prefilter are nearly collinear
+    (condition numbers 1e3-1e12); solving for ``z`` keeps the programme well scaled.
+    """
+    rows = [b.reshape(-1, b.shape[-1]) / max(float(np.max(np.abs(b))), 1e-300) for b in blocks]
+    _, s, vt = np.linalg.svd(np.vstack(rows), full_matrices=False)
+    keep = s > s[0] * rcond
+    return vt[keep].T / s[keep]
+
+
 def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | None = None, *,
+                 offsets: tuple[np.ndarray, np.ndarray] | None = None,
                  equality: tuple[np.ndarray, float] | None = None, u_weight: np.ndarray | None = None
                  ) -> LPOutcome:
     """Least peak input (or least peak error) of a linear loop driven through ``F = sum n_i B_i``.
@@ -140,6 +155,9 @@ def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | Non
     e_max : float, optional
         ``|r - y| <= e_max`` on the grid (every case), minimizing the peak
         ``|u|``; ``None``: minimize the peak error instead (no input bound).
+    offsets : (dy, du), optional
+        Arrays (n_cases, n_t) added to the linear responses (``y = Y n + dy``):
+        the part of a nonlinear response the linear model misses.
     equality : (a, b), optional
         ``a @ n = b`` (e.g. the DC gain).
     u_weight : ndarray (n_cases,), optional
@@ -160,27 +178,92 @@ def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | Non
     """
     import cvxpy as cp
 
-    n = Y.shape[2]
-    x = cp.Variable(n)
+    V = _whitening(Y, U)
+    Yz, Uz = Y @ V, U @ V
+    dy, du = (np.zeros(Y.shape[:2]), np.zeros(U.shape[:2])) if offsets is None else offsets
+    z = cp.Variable(V.shape[1])
     w = np.ones(U.shape[0]) if u_weight is None else np.asarray(u_weight, float)
     scale = max(float(np.max(np.abs(U))), 1e-300)
     cons = []
     peak = cp.Variable()
     for k in range(Y.shape[0]):
         if e_max is not None:
-            cons += [cp.abs(r - Y[k] @ x) <= e_max]
-        cons += [cp.abs((U[k] / scale) @ x) * w[k] <= peak] if e_max is not None else []
+            cons += [cp.abs(r - dy[k] - Yz[k] @ z) <= e_max]
+            cons += [cp.abs((Uz[k] @ z + du[k]) / scale) * w[k] <= peak]
     if equality is not None:
-        cons.append(equality[0] @ x == equality[1])
+        cons.append((equality[0] @ V) @ z == equality[1])
     if e_max is None:
         err = cp.Variable()
-        cons += [cp.abs(r - Y[k] @ x) <= err for k in range(Y.shape[0])]
+        cons += [cp.abs(r - dy[k] - Yz[k] @ z) <= err for k in range(Y.shape[0])]
         prob = cp.Problem(cp.Minimize(err), cons)
     else:
         prob = cp.Problem(cp.Minimize(peak), cons)
     st = _solve(prob)
-    if st != "optimal" or x.value is None:
+    if st != "optimal" or z.value is None:
         return LPOutcome(None, float("nan"), float("nan"), st)
-    xv = np.asarray(x.value)
-    value = float(np.max(np.abs(U @ xv))) if e_max is not None else float(np.max(np.abs(r[None] - Y @ xv)))
+    xv = V @ np.asarray(z.value)
+    if e_max is not None:
+        value = float(np.max(np.abs(U @ xv + du)))
+    else:
+        value = float(np.max(np.abs(r[None] - dy - Y @ xv)))
     return LPOutcome(xv, float("nan"), value, st)
+
+
+def envelope_lp(Y: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, offsets: np.ndarray | None = None,
+                width_floor: float = 1e-3) -> LPOutcome:
+    """Put every response ``Y[k] n + offsets[k]`` inside ``[lower, upper]`` with the most room.
+
+    ``minimize v`` subject to ``lower - v w <= Y[k] n + dy[k] <= upper + v w``
+    on every case and time, ``w = max(upper - lower, width_floor)``: ``v < 0``
+    is a response inside the envelope with ``|v|`` of its width to spare
+    (where the envelope is narrower than ``width_floor``, ``|v| width_floor``),
+    ``v > 0`` the least relative violation.
+
+    Parameters
+    ----------
+    Y : ndarray (n_cases, n_t, n_basis)
+        Responses through each basis prefilter.
+    lower, upper : ndarray (n_t,)
+        The envelope (``lower <= upper``).
+    offsets : ndarray (n_cases, n_t), optional
+        Added to the linear responses (nonlinear corrections).
+    width_floor : float
+        Least width used to normalize the room.
+
+    Returns
+    -------
+    LPOutcome
+        ``x`` the coefficients, ``t`` the optimal ``v``, ``value`` the largest
+        absolute excursion outside the envelope (0 if inside).
+
+    Examples
+    --------
+    >>> t = np.linspace(0.25, 1.0, 4)
+    >>> Y = t[None, :, None] * np.array([1.0, 1.2])[:, None, None]        # two cases, one basis element
+    >>> out = envelope_lp(Y, 0.9 * t, 1.3 * t)          # n = 1: 0.1 t of room on both sides
+    >>> out.ok, round(float(out.x[0]), 6), round(out.t, 6)
+    (True, 1.0, -0.25)
+    """
+    import cvxpy as cp
+
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    if np.any(lo > hi):
+        raise ValueError("envelope_lp needs lower <= upper")
+    dy = np.zeros(Y.shape[:2]) if offsets is None else np.asarray(offsets, float)
+    w = np.maximum(hi - lo, width_floor)
+    V = _whitening(Y)
+    Yz = Y @ V
+    z = cp.Variable(V.shape[1])
+    v = cp.Variable()
+    cons = []
+    for k in range(Y.shape[0]):
+        y = Yz[k] @ z + dy[k]
+        cons += [cp.multiply(1.0 / w, y - hi) <= v, cp.multiply(1.0 / w, lo - y) <= v]
+    prob = cp.Problem(cp.Minimize(v), cons)
+    st = _solve(prob)
+    if st != "optimal" or z.value is None:
+        return LPOutcome(None, float("nan"), float("nan"), st)
+    xv = V @ np.asarray(z.value)
+    y = Y @ xv + dy
+    excess = float(np.max(np.maximum(np.maximum(y - hi, lo - y), 0.0)))
+    return LPOutcome(xv, float(v.value), excess, st)
