@@ -46,6 +46,8 @@ from .controllers import ControllerStructure, lead_lag, pid
 from .problem import DesignProblem
 from .synthesis import Status, SynthesisResult, synthesize
 from .prefilter import PrefilterResult, PrefilterStructure, synthesize_prefilter
+from .prefilter.reference import ReferencePrefilterResult, reference_prefilter
+from .prefilter.time_domain import ReferenceSignal
 
 __version__ = "0.1.0"
 
@@ -66,6 +68,9 @@ __all__ = [
     "PrefilterStructure",
     "PrefilterResult",
     "synthesize_prefilter",
+    "reference_prefilter",
+    "ReferencePrefilterResult",
+    "ReferenceSignal",
     "lead_lag",
     "pid",
     "DesignProblem",

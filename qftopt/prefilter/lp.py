@@ -141,8 +141,8 @@ def _whitening(*blocks: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
 
 def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | None = None, *,
                  offsets: tuple[np.ndarray, np.ndarray] | None = None,
-                 equality: tuple[np.ndarray, float] | None = None, u_weight: np.ndarray | None = None
-                 ) -> LPOutcome:
+                 equality: tuple[np.ndarray, float] | None = None, u_weight: np.ndarray | None = None,
+                 error_rows: np.ndarray | None = None) -> LPOutcome:
     """Least peak input (or least peak error) of a linear loop driven through ``F = sum n_i B_i``.
 
     Parameters
@@ -162,6 +162,8 @@ def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | Non
         ``a @ n = b`` (e.g. the DC gain).
     u_weight : ndarray (n_cases,), optional
         Scale of each case's input in the peak (default 1).
+    error_rows : ndarray of bool (n_t,), optional
+        Times at which the error bound applies (default all).
 
     Returns
     -------
@@ -178,17 +180,20 @@ def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | Non
     """
     import cvxpy as cp
 
+    if not (np.all(np.isfinite(Y)) and np.all(np.isfinite(U)) and np.all(np.isfinite(r))):
+        return LPOutcome(None, float("nan"), float("nan"), "non-finite responses (an unstable or overflowing loop)")
     V = _whitening(Y, U)
     Yz, Uz = Y @ V, U @ V
     dy, du = (np.zeros(Y.shape[:2]), np.zeros(U.shape[:2])) if offsets is None else offsets
     z = cp.Variable(V.shape[1])
     w = np.ones(U.shape[0]) if u_weight is None else np.asarray(u_weight, float)
     scale = max(float(np.max(np.abs(U))), 1e-300)
+    rows = np.ones(r.shape, bool) if error_rows is None else np.asarray(error_rows, bool)
     cons = []
     peak = cp.Variable()
     for k in range(Y.shape[0]):
         if e_max is not None:
-            cons += [cp.abs(r - dy[k] - Yz[k] @ z) <= e_max]
+            cons += [cp.abs(r[rows] - dy[k][rows] - Yz[k][rows] @ z) <= e_max]
             cons += [cp.abs((Uz[k] @ z + du[k]) / scale) * w[k] <= peak]
     if equality is not None:
         cons.append((equality[0] @ V) @ z == equality[1])
@@ -250,6 +255,8 @@ def envelope_lp(Y: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, offsets:
     if np.any(lo > hi):
         raise ValueError("envelope_lp needs lower <= upper")
     dy = np.zeros(Y.shape[:2]) if offsets is None else np.asarray(offsets, float)
+    if not (np.all(np.isfinite(Y)) and np.all(np.isfinite(dy))):
+        return LPOutcome(None, float("nan"), float("nan"), "non-finite responses (an unstable or overflowing loop)")
     w = np.maximum(hi - lo, width_floor)
     V = _whitening(Y)
     Yz = Y @ V

@@ -200,7 +200,7 @@ def reference_responses(loop: Any, poles: Sequence[float], t: Any, reference: Re
     X = np.empty((A.shape[0], tt.size))
     # steps equal to 1e-12 s share one matrix exponential (a uniform grid's
     # steps differ by rounding; the time error this accumulates is < n_t 1e-12 s);
-    # a step seen once is taken by a Taylor series on the vector (substeps of
+    # a short step seen once is taken by a Taylor series on the vector (substeps of
     # ||A dt||_1 <= 1/2, 30 terms: truncation < 1e-16 relative)
     counts: dict[int, int] = {}
     keys = np.rint(np.diff(np.concatenate([[0.0], tt])) * 1e12).astype(np.int64)
@@ -212,7 +212,7 @@ def reference_responses(loop: Any, poles: Sequence[float], t: Any, reference: Re
         key = int(key)
         if key > 0:
             dt = key * 1e-12
-            if counts[key] > 1:
+            if counts[key] > 1 or norm * dt > 8.0:      # many substeps: one expm is cheaper
                 E = cache.get(key)
                 if E is None:
                     E = cache[key] = scipy.linalg.expm(A * dt)
