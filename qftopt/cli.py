@@ -134,6 +134,9 @@ def _cmd_design(args: argparse.Namespace) -> int:
     pres = _design_prefilter(problem, res) if res.success else None
     if pres is not None:
         out["prefilter"] = pres.to_dict()
+    rres = _reference_prefilter(problem, res) if res.success else None
+    if rres is not None:
+        out["reference_prefilter"] = rres.to_dict()
     if args.json:
         write_json(args.json, out)
         print(f"wrote {args.json}")
@@ -151,7 +154,26 @@ def _cmd_design(args: argparse.Namespace) -> int:
         raise QFTError(res.message)
     if pres is not None and not pres.success:
         raise QFTError(f"prefilter: {pres.message}")
+    if rres is not None and not rres.success:
+        raise QFTError(f"reference prefilter: {rres.message}")
     return 0
+
+
+def _reference_prefilter(problem: Any, res: Any) -> Any:
+    """The least-peak-input prefilter of a problem with a ``[reference]`` table (None otherwise)."""
+    from .prefilter.reference import reference_prefilter
+    from .prefilter.time_domain import ReferenceSignal
+
+    tab = problem.reference
+    if tab is None:
+        return None
+    kind = "a step" if tab.omega == 0 else f"{tab.amplitude:g} sin({tab.omega:g} t)"
+    print(f"reference prefilter: {kind}, |r - y| <= {tab.e_max:g} from t = {tab.from_time:g} s, least peak input ...")
+    rres = reference_prefilter(problem.templates, res.controller, tab.e_max,
+                               reference=ReferenceSignal(tab.amplitude, tab.omega), t_final=tab.t_final,
+                               n_poles=tab.poles, relative_degree=tab.relative_degree, from_time=tab.from_time)
+    print(f"reference prefilter: {rres.status} ({rres.message})")
+    return rres
 
 
 def _design_prefilter(problem: Any, res: Any) -> Any:

@@ -64,6 +64,15 @@ Problem file reference
     objective = "margin"                      # optional: "margin" | "bandwidth" | "effort"
     bandwidth = 8.0                           # optional: tolerances only up to it (rad/s)
 
+    [reference]                               # optional: the least-peak-input prefilter for a reference
+    e_max = 0.05                              # |r - y| <= e_max for every plant (from from_time on)
+    t_final = 10.0                            # horizon (s)
+    omega = 1.0                               # optional: r = amplitude sin(omega t); 0 (default) a step
+    amplitude = 1.0                           # optional
+    from_time = 0.0                           # optional (a step cannot be followed from t = 0)
+    poles = 10                                # optional: prefilter poles (log-spaced about the crossover)
+    relative_degree = 1                       # optional: least relative degree of F
+
     [synthesis]                               # optional; defaults shown
     backend = "ipopt"                         # "ipopt" | "convex"
     objective = "hf_gain"                     # "hf_gain" | "crossover" | "noise"
@@ -117,6 +126,7 @@ __all__ = [
     "Problem",
     "ControllerTable",
     "PrefilterTable",
+    "ReferenceTable",
     "load_problem",
     "dumps_problem",
     "to_jsonable",
@@ -130,12 +140,13 @@ SYNTHESIS_BACKENDS: tuple[str, ...] = ("ipopt", "convex")
 #: Valid ``objective`` values of the ``[synthesis]`` table.
 SYNTHESIS_OBJECTIVES: tuple[str, ...] = ("hf_gain", "crossover", "noise")
 
-_TABLES = ("plant", "design", "specs", "controller", "prefilter", "synthesis")
+_TABLES = ("plant", "design", "specs", "controller", "prefilter", "reference", "synthesis")
 _PLANT_KEYS = ("expression", "parameters", "nominal", "delay", "sampling", "name")
 _DESIGN_KEYS = ("frequencies", "phase_step_deg", "name", "description", "verify_frequencies",
                 "reduce_templates")
 _CONTROLLER_KEYS = ("zeros", "poles", "integrators", "complex_pairs")
 _PREFILTER_KEYS = ("zeros", "poles", "objective", "bandwidth")
+_REFERENCE_KEYS = ("e_max", "t_final", "omega", "amplitude", "from_time", "poles", "relative_degree")
 _SYNTHESIS_KEYS = ("backend", "objective", "seed", "options")
 _SAMPLING_KEYS = {"grid": ("method", "points"), "edges": ("method", "points"),
                   "random": ("method", "samples", "seed"), "list": ("method", "points")}
@@ -426,6 +437,61 @@ class PrefilterTable:
     def to_dict(self) -> dict[str, Any]:
         """The table as a dict (problem-file keys; unset options left out)."""
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+@dataclass(frozen=True)
+class ReferenceTable:
+    """The validated ``[reference]`` table (:func:`qftopt.reference_prefilter`).
+
+    Examples
+    --------
+    >>> ReferenceTable.from_table({"e_max": 0.05, "t_final": 10.0, "omega": 1.0}).omega
+    1.0
+    """
+
+    e_max: float
+    t_final: float
+    omega: float = 0.0
+    amplitude: float = 1.0
+    from_time: float = 0.0
+    poles: int = 10
+    relative_degree: int = 1
+
+    def __post_init__(self) -> None:
+        ctx = _Ctx("reference")
+        for key in ("e_max", "t_final"):
+            object.__setattr__(self, key, _number(ctx, key, getattr(self, key), positive=True))
+        object.__setattr__(self, "omega", _number(ctx, "omega", self.omega))
+        if self.omega < 0:
+            raise ctx.error("omega", f"must be >= 0 (0: a step), got {self.omega!r}")
+        object.__setattr__(self, "amplitude", _number(ctx, "amplitude", self.amplitude))
+        object.__setattr__(self, "from_time", _number(ctx, "from_time", self.from_time))
+        if not (0.0 <= self.from_time < self.t_final):
+            raise ctx.error("from_time", f"must be in [0, t_final = {self.t_final:g}), got {self.from_time!r}")
+        object.__setattr__(self, "poles", _integer(ctx, "poles", self.poles, minimum=1))
+        object.__setattr__(self, "relative_degree", _integer(ctx, "relative_degree", self.relative_degree))
+
+    @classmethod
+    def from_table(cls, table: Any) -> "ReferenceTable":
+        """Validate a parsed ``[reference]`` table.
+
+        Examples
+        --------
+        >>> ReferenceTable.from_table({"e_max": 0.1, "t_final": 5.0}).poles
+        10
+        """
+        ctx = _Ctx("reference")
+        if not isinstance(table, Mapping):
+            raise ProblemFileError(f"[reference] must be a table, got {_show(table)}", key="reference", table=None)
+        ctx.check_keys(table, _REFERENCE_KEYS)
+        for key in ("e_max", "t_final"):
+            if key not in table:
+                raise ctx.missing(key)
+        return cls(**{k: table[k] for k in _REFERENCE_KEYS if k in table})
+
+    def to_dict(self) -> dict[str, Any]:
+        """The table as a dict (problem-file keys)."""
+        return dataclasses.asdict(self)
 
 
 def _plain_value(ctx: _Ctx, key: str, value: Any) -> Any:
@@ -897,6 +963,8 @@ class Problem:
         The ``[controller]`` structure (None if the file has none).
     prefilter : PrefilterTable, optional
         The ``[prefilter]`` structure, or None.
+    reference : ReferenceTable, optional
+        The ``[reference]`` table, or None.
     synthesis : dict, optional
         ``{"backend", "objective", "seed", "options"}`` (defaults filled in).
     phase_step_deg : float, default 1.0
@@ -929,6 +997,7 @@ class Problem:
     controller: ControllerTable | None = None
     prefilter: PrefilterTable | None = None
     synthesis: dict[str, Any] = field(default_factory=_default_synthesis)
+    reference: ReferenceTable | None = None
     phase_step_deg: float = 1.0
     source: Path | None = None
     name: str | None = None
@@ -963,6 +1032,8 @@ class Problem:
             object.__setattr__(self, "controller", ControllerTable.from_table(self.controller))
         if self.prefilter is not None and not isinstance(self.prefilter, PrefilterTable):
             object.__setattr__(self, "prefilter", PrefilterTable.from_table(self.prefilter))
+        if self.reference is not None and not isinstance(self.reference, ReferenceTable):
+            object.__setattr__(self, "reference", ReferenceTable.from_table(self.reference))
         object.__setattr__(self, "synthesis", _parse_synthesis(self.synthesis))
         object.__setattr__(self, "phase_step_deg",
                            _parse_phase_step(design, self.phase_step_deg))
@@ -1062,8 +1133,9 @@ class Problem:
         prefilter = (PrefilterTable.from_table(document["prefilter"])
                      if "prefilter" in document else None)
         synthesis = _parse_synthesis(document.get("synthesis"))
+        reference = ReferenceTable.from_table(document["reference"]) if "reference" in document else None
         return cls(plant=plant, omega=design["omega"], specs=specs, sampling=sampling,
-                   controller=controller, prefilter=prefilter, synthesis=synthesis,
+                   controller=controller, prefilter=prefilter, synthesis=synthesis, reference=reference,
                    phase_step_deg=design["phase_step_deg"],
                    source=None if source is None else Path(source), name=design["name"],
                    description=design["description"], verify_omega=design["verify_omega"],
@@ -1187,6 +1259,8 @@ class Problem:
             out["controller"] = self.controller.to_dict()
         if self.prefilter is not None:
             out["prefilter"] = self.prefilter.to_dict()
+        if self.reference is not None:
+            out["reference"] = self.reference.to_dict()
         out["synthesis"] = json.loads(json.dumps(self.synthesis))
         return out
 

@@ -107,3 +107,33 @@ def test_design_with_a_prefilter_table_then_verify_with_the_prefilter(tmp_path, 
                  "--fden", " ".join(map(str, pf["den"]))]) == 1
     assert "tracking is violated" in capsys.readouterr().out
     assert main(["verify", str(ex2), *args, "--fnum", "1"]) == 2
+
+
+def test_design_with_a_reference_table_gives_the_least_input_prefilter(tmp_path, capsys):
+    """[reference]: sin(0.1 t) to 0.2 for every plant (the loop leaves a 23 % spread of T_k there) at the least peak input, checked by lsim here."""
+    import control
+    import scipy.signal
+
+    prob = tmp_path / "servo_ref.toml"
+    prob.write_text(SERVO + "\n[reference]\ne_max = 0.2\nt_final = 30.0\nomega = 0.1\n")
+    out = tmp_path / "design.json"
+    assert main(["design", str(prob), "--json", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    rp = rep["reference_prefilter"]
+    assert rp["success"] and rp["e_inf"] <= 0.2
+    G = control.tf(rep["controller"]["num"], rep["controller"]["den"])
+    F = control.tf(rp["prefilter"]["num"], rp["prefilter"]["den"])
+    t = np.linspace(0.0, 30.0, 60001)
+    for k in (1.0, 4.0):                                   # the ends of the gain interval
+        T = control.feedback(G * control.tf([k], [1.0, 2.0, 0.0]), 1) * F
+        y = scipy.signal.lsim((np.asarray(T.num[0][0], float), np.asarray(T.den[0][0], float)), np.sin(0.1 * t), t)[1]
+        assert np.max(np.abs(np.sin(0.1 * t) - y)) <= 0.2 * (1 + 1e-4)
+    assert "reference prefilter: optimal" in capsys.readouterr().out
+
+
+def test_reference_table_errors_name_the_key(tmp_path, capsys):
+    prob = tmp_path / "bad.toml"
+    prob.write_text(SERVO + "\n[reference]\ne_max = 0.05\nt_final = 10.0\nfrom_time = 12.0\n")
+    assert main(["design", str(prob)]) == 2
+    err = capsys.readouterr().err
+    assert "from_time" in err and "reference" in err

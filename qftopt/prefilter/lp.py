@@ -139,6 +139,38 @@ def _whitening(*blocks: np.ndarray, rcond: float = 1e-10) -> np.ndarray:
     return vt[keep].T / s[keep]
 
 
+def _epigraph_lp(G: np.ndarray, h: np.ndarray, s: np.ndarray, equality: tuple | None = None, *,
+                 first: int = 4000, tol: float = 1e-7, max_rounds: int = 40) -> tuple:
+    """``min t`` s.t. ``G z - s t <= h`` (many rows, few columns) by constraint generation.
+
+    Each round solves the LP (Clarabel) on the active rows, evaluates every row
+    with numpy and adds the most violated ones; it stops when no row is
+    violated by more than ``tol (1 + |h|)``: the optimum of the full programme.
+    Returns ``(z, t, status)``.
+    """
+    import cvxpy as cp
+
+    N, n = G.shape
+    active = np.unique(np.concatenate([np.linspace(0, N - 1, min(N, first)).astype(int),
+                                       np.argsort(h)[: max(1, first // 4)]]))
+    for _ in range(max_rounds):
+        z, t = cp.Variable(n), cp.Variable()
+        cons = [G[active] @ z - s[active] * t <= h[active]]
+        if equality is not None:
+            cons.append(equality[0] @ z == equality[1])
+        st = _solve(cp.Problem(cp.Minimize(t), cons))
+        if st != "optimal" or z.value is None:
+            return None, float("nan"), st
+        zv, tv = np.asarray(z.value), float(t.value)
+        res = G @ zv - s * tv - h
+        viol = np.flatnonzero(res > tol * (1.0 + np.abs(h)))
+        if viol.size == 0:
+            return zv, tv, "optimal"
+        new = viol[np.argsort(-res[viol])[: max(500, first // 4)]]
+        active = np.union1d(active, new)
+    return None, float("nan"), "constraint generation did not converge"
+
+
 def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | None = None, *,
                  offsets: tuple[np.ndarray, np.ndarray] | None = None,
                  equality: tuple[np.ndarray, float] | None = None, u_weight: np.ndarray | None = None,
@@ -178,35 +210,33 @@ def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | Non
     >>> out.ok, np.round(out.x, 6).tolist() == [1.0, 0.0]
     (True, True)
     """
-    import cvxpy as cp
-
     if not (np.all(np.isfinite(Y)) and np.all(np.isfinite(U)) and np.all(np.isfinite(r))):
         return LPOutcome(None, float("nan"), float("nan"), "non-finite responses (an unstable or overflowing loop)")
     V = _whitening(Y, U)
     Yz, Uz = Y @ V, U @ V
     dy, du = (np.zeros(Y.shape[:2]), np.zeros(U.shape[:2])) if offsets is None else offsets
-    z = cp.Variable(V.shape[1])
     w = np.ones(U.shape[0]) if u_weight is None else np.asarray(u_weight, float)
     scale = max(float(np.max(np.abs(U))), 1e-300)
     rows = np.ones(r.shape, bool) if error_rows is None else np.asarray(error_rows, bool)
-    cons = []
-    peak = cp.Variable()
-    for k in range(Y.shape[0]):
-        if e_max is not None:
-            cons += [cp.abs(r[rows] - dy[k][rows] - Yz[k][rows] @ z) <= e_max]
-            cons += [cp.abs((Uz[k] @ z + du[k]) / scale) * w[k] <= peak]
-    if equality is not None:
-        cons.append((equality[0] @ V) @ z == equality[1])
+    nb = Yz.shape[-1]
+    # every case stacked into one matrix, solved by constraint generation (few columns, many rows)
+    Ye = Yz[:, rows].reshape(-1, nb)
+    ye = (r[None, rows] - dy[:, rows]).reshape(-1)
+    eq = None if equality is None else (equality[0] @ V, equality[1])
     if e_max is None:
-        err = cp.Variable()
-        cons += [cp.abs(r - dy[k] - Yz[k] @ z) <= err for k in range(Y.shape[0])]
-        prob = cp.Problem(cp.Minimize(err), cons)
+        G = np.vstack([-Ye, Ye])
+        h = np.concatenate([-ye, ye])
+        sv = np.ones(h.size)
     else:
-        prob = cp.Problem(cp.Minimize(peak), cons)
-    st = _solve(prob)
-    if st != "optimal" or z.value is None:
+        Us = (Uz * (w[:, None, None] / scale)).reshape(-1, nb)
+        us = (du * (w[:, None] / scale)).reshape(-1)
+        G = np.vstack([Ye, -Ye, Us, -Us])
+        h = np.concatenate([e_max + ye, e_max - ye, -us, us])
+        sv = np.concatenate([np.zeros(2 * ye.size), np.ones(2 * us.size)])
+    zv, _, st = _epigraph_lp(G, h, sv, eq)
+    if zv is None:
         return LPOutcome(None, float("nan"), float("nan"), st)
-    xv = V @ np.asarray(z.value)
+    xv = V @ zv
     if e_max is not None:
         value = float(np.max(np.abs(U @ xv + du)))
     else:
@@ -249,8 +279,6 @@ def envelope_lp(Y: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, offsets:
     >>> out.ok, round(float(out.x[0]), 6), round(out.t, 6)
     (True, 1.0, -0.25)
     """
-    import cvxpy as cp
-
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     if np.any(lo > hi):
         raise ValueError("envelope_lp needs lower <= upper")
@@ -260,17 +288,15 @@ def envelope_lp(Y: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, offsets:
     w = np.maximum(hi - lo, width_floor)
     V = _whitening(Y)
     Yz = Y @ V
-    z = cp.Variable(V.shape[1])
-    v = cp.Variable()
-    cons = []
-    for k in range(Y.shape[0]):
-        y = Yz[k] @ z + dy[k]
-        cons += [cp.multiply(1.0 / w, y - hi) <= v, cp.multiply(1.0 / w, lo - y) <= v]
-    prob = cp.Problem(cp.Minimize(v), cons)
-    st = _solve(prob)
-    if st != "optimal" or z.value is None:
+    iw = np.tile(1.0 / w, Y.shape[0])
+    A = Yz.reshape(-1, Yz.shape[-1]) * iw[:, None]          # every case stacked
+    d = dy.reshape(-1) * iw
+    G = np.vstack([A, -A])
+    h = np.concatenate([np.tile(hi, Y.shape[0]) * iw - d, d - np.tile(lo, Y.shape[0]) * iw])
+    zv, v, st = _epigraph_lp(G, h, np.ones(h.size))
+    if zv is None:
         return LPOutcome(None, float("nan"), float("nan"), st)
-    xv = V @ np.asarray(z.value)
+    xv = V @ zv
     y = Y @ xv + dy
     excess = float(np.max(np.maximum(np.maximum(y - hi, lo - y), 0.0)))
-    return LPOutcome(xv, float(v.value), excess, st)
+    return LPOutcome(xv, float(v), excess, st)

@@ -21,10 +21,14 @@ import time
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-import control
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..exceptions import InputError
+
+if TYPE_CHECKING:                     # python-control imports matplotlib.pyplot: import it lazily
+    import control
 from .lp import reference_lp
 from .time_domain import ReferenceSignal, cascade_prefilter, reference_responses
 
@@ -92,6 +96,8 @@ class ReferencePrefilterResult:
 
 def _plants(plants: Any) -> tuple[list[control.TransferFunction], bool]:
     """Rational transfer functions of the family (delays by Padé) and whether a delay was approximated."""
+    import control
+
     if hasattr(plants, "models"):
         models = plants.models
         if models is None:
@@ -178,6 +184,8 @@ def reference_prefilter(plants: Any, controller: control.TransferFunction, e_max
     >>> res.success, bool(res.e_inf <= 0.05)
     (True, True)
     """
+    import control
+
     t0 = time.perf_counter()
     e_max = _check(e_max, t_final, n_t, n_poles, relative_degree)
     _check_from(from_time, t_final)
@@ -213,6 +221,8 @@ def reference_prefilter(plants: Any, controller: control.TransferFunction, e_max
 
 def _checked(F, loops_y, loops_u, reference, grid, e_max, lp_peak, p, pade, t0):
     """Independent check: forced responses on a uniform grid four times finer."""
+    import control
+
     t_final, n_t, from_time = grid
     tc = np.linspace(0.0, t_final, 4 * n_t + 1)
     rc = reference.values(tc)

@@ -22,11 +22,15 @@ import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-import control
+from typing import TYPE_CHECKING
+
 import numpy as np
 import scipy.linalg
 
 from ..exceptions import InputError
+
+if TYPE_CHECKING:                     # python-control imports matplotlib.pyplot: import it lazily
+    import control
 
 __all__ = ["ReferenceSignal", "cascade_prefilter", "reference_responses"]
 
@@ -82,6 +86,8 @@ def cascade_prefilter(coefficients: Sequence[float], poles: Sequence[float]) -> 
     >>> F.num[0][0].tolist(), F.den[0][0].tolist()
     ([2.0], [1.0, 3.0, 2.0])
     """
+    import control
+
     p = _check_poles(poles)
     c = np.asarray(coefficients, float)
     if c.shape != (p.size + 1,) or not np.all(np.isfinite(c)):
@@ -103,6 +109,8 @@ def _check_poles(poles: Sequence[float]) -> np.ndarray:
 
 
 def _system_matrices(loop: Any) -> tuple[np.ndarray, ...]:
+    import control
+
     try:
         ss = control.ss(loop) if not isinstance(loop, control.StateSpace) else loop
     except Exception as exc:  # noqa: BLE001 - python-control raises several types
@@ -183,6 +191,7 @@ def reference_responses(loop: Any, poles: Sequence[float], t: Any, reference: Re
 
     Examples
     --------
+    >>> import control
     >>> R = reference_responses(control.tf([1.0], [1.0]), [1.0], [0.0, 1.0])   # F = B_1 = 1/(s+1), step
     >>> np.round(R[0, 0, 1], 6).tolist()                                       # 1 - exp(-t)
     [0.0, 0.632121]
