@@ -57,6 +57,12 @@ __all__ = ["EffortPrefilterResult", "EffortFront", "StepPrefilterResult", "effor
 
 #: The LP aims at ``e_max (1 - E_MARGIN)``: room for the last correction.
 E_MARGIN = 2e-3
+#: The least-effort LP's second stage: within ``PEAK_SLACK`` (relative) of the least peak torque, the
+#: prefilter with the least peak error after ``SETTLE_TIME`` (s). Measured on the front's loop at
+#: e_max = 0.323: slack 1e-6 leaves the late error at the bound (0.322, ||e||2 0.426); 1e-3 gives 0.114
+#: (0.250); 1e-2 gives 7e-4 (0.153) for 1 % more torque (3557 against 3522 N m).
+SETTLE_TIME = 1.0
+PEAK_SLACK = 1e-2
 #: A step response is "inside" the envelope when its largest excursion is below this (rad).
 STEP_TOLERANCE = 1e-3
 
@@ -190,7 +196,8 @@ def _effort_candidate(controller, e_max, poles, kw, corrections):
     du = np.zeros_like(r)
     best = None
     for _ in range(corrections + 1):
-        out = reference_lp(Y[None], U[None], r, e_max * (1 - E_MARGIN), offsets=(dq[None], du[None]))
+        out = reference_lp(Y[None], U[None], r, e_max * (1 - E_MARGIN), offsets=(dq[None], du[None]),
+                           settle_rows=t >= SETTLE_TIME, peak_slack=PEAK_SLACK)
         if not out.ok:
             break
         F = _prefilter(out.x, poles)

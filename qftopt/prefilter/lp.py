@@ -174,7 +174,8 @@ def _epigraph_lp(G: np.ndarray, h: np.ndarray, s: np.ndarray, equality: tuple | 
 def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | None = None, *,
                  offsets: tuple[np.ndarray, np.ndarray] | None = None,
                  equality: tuple[np.ndarray, float] | None = None, u_weight: np.ndarray | None = None,
-                 error_rows: np.ndarray | None = None) -> LPOutcome:
+                 error_rows: np.ndarray | None = None, settle_rows: np.ndarray | None = None,
+                 peak_slack: float = 1e-6) -> LPOutcome:
     """Least peak input (or least peak error) of a linear loop driven through ``F = sum n_i B_i``.
 
     Parameters
@@ -196,6 +197,13 @@ def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | Non
         Scale of each case's input in the peak (default 1).
     error_rows : ndarray of bool (n_t,), optional
         Times at which the error bound applies (default all).
+    settle_rows : ndarray of bool (n_t,), optional
+        A second stage (with ``e_max``): among the prefilters whose peak input
+        is within ``peak_slack`` of the optimum, the one with the least peak
+        error at these times (the peak alone leaves the error after the
+        transient free to use the whole bound).
+    peak_slack : float
+        Relative slack on the optimal peak in the second stage.
 
     Returns
     -------
@@ -233,9 +241,20 @@ def reference_lp(Y: np.ndarray, U: np.ndarray, r: np.ndarray, e_max: float | Non
         G = np.vstack([Ye, -Ye, Us, -Us])
         h = np.concatenate([e_max + ye, e_max - ye, -us, us])
         sv = np.concatenate([np.zeros(2 * ye.size), np.ones(2 * us.size)])
-    zv, _, st = _epigraph_lp(G, h, sv, eq)
+    zv, tv, st = _epigraph_lp(G, h, sv, eq)
     if zv is None:
         return LPOutcome(None, float("nan"), float("nan"), st)
+    if e_max is not None and settle_rows is not None and np.any(settle_rows):
+        cap = tv * (1.0 + peak_slack) + 1e-12
+        late = np.asarray(settle_rows, bool)
+        Yl = Yz[:, late].reshape(-1, nb)
+        yl = (r[None, late] - dy[:, late]).reshape(-1)
+        G2 = np.vstack([G, -Yl, Yl])
+        h2 = np.concatenate([np.where(sv > 0, h + cap, h), -yl, yl])
+        s2 = np.concatenate([np.zeros(h.size), np.ones(2 * yl.size)])
+        z2, _, _ = _epigraph_lp(G2, h2, s2, eq)
+        if z2 is not None:
+            zv = z2
     xv = V @ zv
     if e_max is not None:
         value = float(np.max(np.abs(U @ xv + du)))
