@@ -300,7 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", metavar="PATH", help="write the bounds as JSON")
     d = sub.add_parser("design", help="synthesize a controller for a problem file (verified)")
     d.add_argument("problem", help="TOML problem file")
-    d.add_argument("--backend", choices=["ipopt"], default=None, help="synthesis backend (default ipopt)")
+    d.add_argument("--backend", choices=["ipopt", "convex"], default=None,
+                   help="synthesis backend (default ipopt; convex: fixed poles, cvxpy + Clarabel)")
     d.add_argument("--objective", choices=["hf_gain", "crossover", "noise"], default=None)
     d.add_argument("--zeros", type=_non_negative_int, default=None, help="controller zeros (overrides the file)")
     d.add_argument("--poles", type=_non_negative_int, default=None, help="controller poles (overrides the file)")

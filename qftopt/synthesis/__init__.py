@@ -54,7 +54,7 @@ from .verification import verify_candidates
 
 __all__ = ["Status", "SynthesisResult", "synthesize", "BACKENDS", "OPTIONS"]
 
-BACKENDS = ("ipopt",)
+BACKENDS = ("ipopt", "convex")
 
 
 def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: ControllerStructure, *,
@@ -72,7 +72,10 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     structure : ControllerStructure
         With ``complex_pairs=True`` every real/complex split of the roots is
         searched (``structure.variants()``).
-    backend : {"ipopt"}
+    backend : {"ipopt", "convex"}
+        ``"convex"``: fixed poles, free numerator, sequential convex programming by cvxpy + Clarabel
+        (:mod:`qftopt.synthesis.convex`, ``docs/convex.md``; objective ``hf_gain`` only; its options
+        in ``options["convex"]``); the same verification and result.
     objective : {"hf_gain", "crossover", "noise"}
         ``hf_gain``: ``ln k_hf`` (the cost of feedback); ``crossover``:
         ``ln w_c`` with ``|L0(j w_c)| = 1``; ``noise``: peak ``|G/(1+L0)|``.
@@ -147,7 +150,7 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
                 progress: Callable[[str], None] | None) -> SynthesisResult:
     """The steps of :func:`synthesize`."""
     t_start = time.perf_counter()
-    _check_arguments(templates, structure, backend)
+    _check_arguments(templates, structure, backend, objective)
     ctx = RunContext(Settings.from_options(options, objective=objective, backend=backend), progress, t_start)
     specs = list(specs)
     # 1. the specs at the design frequencies; one problem per structure variant
@@ -160,14 +163,22 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
             raise SynthesisError(res.message, res) from None
         return res
     problems = variant_problems(ctx, templates, specs, structure)
-    # 2. starts
-    starts = variant_starts(ctx, problems, warm_start)
-    # 3. pre-solve + IPOPT polish, or the IPOPT multistart
-    outcomes = multistart(ctx, starts)
+    resolver = None
+    if backend == "convex":
+        # 2.-3. pole placements, one sequential convex programme each, and the pole search
+        from .convex import convex_multistart, convex_resolve
+
+        outcomes = convex_multistart(ctx, problems, warm_start)
+        resolver = convex_resolve
+    else:
+        # 2. starts
+        starts = variant_starts(ctx, problems, warm_start)
+        # 3. pre-solve + IPOPT polish, or the IPOPT multistart
+        outcomes = multistart(ctx, starts)
     # 4. candidates
     ranked = rank_candidates(outcomes, ctx.settings.pool_tol_db)
     # 5. verification with refinement
-    verified, best_fail, family = verify_candidates(ctx, ranked, templates, specs, verification)
+    verified, best_fail, family = verify_candidates(ctx, ranked, templates, specs, verification, resolver=resolver)
     # 6. result
     if verified is not None:
         return success_result(ctx, verified, outcomes, on_design_set=family.is_design_set)
@@ -177,9 +188,11 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
     return res
 
 
-def _check_arguments(templates: Any, structure: Any, backend: str) -> None:
+def _check_arguments(templates: Any, structure: Any, backend: str, objective: str = "hf_gain") -> None:
     if backend not in BACKENDS:
         raise InputError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "convex" and objective != "hf_gain":
+        raise InputError(f"backend='convex' minimizes hf_gain only, not {objective!r}")
     if not isinstance(templates, TemplateSet):
         raise InputError("synthesize needs a TemplateSet (qft.TemplateSet.from_plant / from_frd)")
     if not isinstance(structure, ControllerStructure):

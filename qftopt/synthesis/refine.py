@@ -141,7 +141,8 @@ def _needs_roll_off(trial: Trial, v: Any, specs: Sequence[Spec]) -> bool:
     return escaped and rolls_off(trial.templates, trial.problem.structure)
 
 
-def refine(ctx: RunContext, trial: Trial, v: Any, family: VerificationFamily, specs: Sequence[Spec]) -> bool:
+def refine(ctx: RunContext, trial: Trial, v: Any, family: VerificationFamily, specs: Sequence[Spec],
+           resolver: Any = None) -> bool:
     """Add the failure of verification ``v`` to ``trial``'s problem and re-solve from ``trial.x``.
 
     Counts one refinement (of the run and of the trial) when there is
@@ -172,7 +173,7 @@ def refine(ctx: RunContext, trial: Trial, v: Any, family: VerificationFamily, sp
                           extra_omega=np.union1d(trial.problem.pool.omega, extra))
         trial.problem = DesignProblem(cur_templates, specs, trial.problem.structure, s.objective, pool=pool,
                                       stability=trial.problem.stability)
-    return resolve(ctx, trial)
+    return (resolve if resolver is None else resolver)(ctx, trial)
 
 
 def resolve(ctx: RunContext, trial: Trial) -> bool:

@@ -27,6 +27,7 @@ OPTIONS: Mapping[str, tuple[Any, str]] = MappingProxyType({
     "stability": (True, "closed-loop stability of the template plants inside the solve"),
     "verify_candidates": (3, "candidates verified, best objective first"),
     "ipopt": (None, "dict of IPOPT options"),
+    "convex": (None, "dict of convex-backend options (qftopt.synthesis.convex.ConvexOptions)"),
     "verify": (None, "dict of qftopt.verify keywords"),
     "pool_tol_db": (1e-6, "a point meets the pool when its worst margin is <= this (dB)"),
     "root_range": ((1e-2, 10.0), "root magnitudes within [lo min(omega), hi max(omega)]"),
@@ -64,6 +65,7 @@ class Settings:
     verify_candidates: int
     ipopt: Mapping | None
     verify: Mapping
+    convex: Mapping
     pool_tol_db: float
     root_range: tuple
     time_limit: float | None
@@ -95,7 +97,8 @@ class Settings:
                    per_decade=float(get("per_decade")), backoff_db=float(get("backoff_db")),
                    explore_pairs=bool(get("explore_pairs")), stability=bool(get("stability")),
                    ipopt=None if ipopt is None else MappingProxyType(dict(ipopt)),
-                   verify=MappingProxyType(dict(get("verify") or {})), pool_tol_db=float(get("pool_tol_db")),
+                   verify=MappingProxyType(dict(get("verify") or {})),
+                   convex=MappingProxyType(dict(get("convex") or {})), pool_tol_db=float(get("pool_tol_db")),
                    root_range=tuple(float(v) for v in get("root_range")), time_limit=time_limit,
                    progress_interval=interval, **counts)
 

@@ -46,8 +46,12 @@ def verification_target(templates: TemplateSet, verification: Any, verify_kw: di
 
 
 def verify_candidates(ctx: RunContext, ranked: list[Candidate], templates: TemplateSet, specs: Sequence[Spec],
-                      verification: Any = None) -> tuple[Checked | None, Checked | None, VerificationFamily]:
+                      verification: Any = None, resolver: Any = None
+                      ) -> tuple[Checked | None, Checked | None, VerificationFamily]:
     """Verify (and refine) the ``verify_candidates`` best candidates.
+
+    ``resolver(ctx, trial)`` re-solves a refined trial (default: the pre-solve / IPOPT one of
+    :func:`~qftopt.synthesis.refine.resolve`; the convex backend passes its own).
 
     Returns the first verified point (or None), the least-violating failed
     one (or None) and the verification family (which says whether only the
@@ -83,6 +87,6 @@ def verify_candidates(ctx: RunContext, ranked: list[Candidate], templates: Templ
                             "are used up; further candidates are verified as they are)")
                     budget_said = True
                 break
-            if not refine(ctx, trial, v, family, specs):
+            if not refine(ctx, trial, v, family, specs, resolver=resolver):
                 break
     return None, best_fail, family
