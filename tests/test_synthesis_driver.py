@@ -53,11 +53,11 @@ class _Recorder:
 def test_public_api_and_option_defaults_are_unchanged():
     assert qft.synthesize is qft.synthesis.synthesize
     assert qft.Status is Status and qft.SynthesisResult is SynthesisResult
-    assert BACKENDS == ("ipopt",)
+    assert BACKENDS == ("ipopt", "convex")
     defaults = {k: v for k, (v, _) in OPTIONS.items()}
     assert defaults == {"n_starts": 3, "presolve": True, "polish": 1, "max_rounds": 8, "max_refinements": 3,
                         "per_decade": 20.0, "backoff_db": 1e-2, "explore_pairs": True, "stability": True,
-                        "verify_candidates": 3, "ipopt": None, "verify": None, "pool_tol_db": 1e-6,
+                        "verify_candidates": 3, "ipopt": None, "convex": None, "verify": None, "pool_tol_db": 1e-6,
                         "root_range": (1e-2, 10.0), "time_limit": None, "progress_interval": 2.0}
     s = Settings.from_options(None, objective="hf_gain", backend="ipopt")
     assert (s.max_refinements, s.time_limit, s.per_decade, s.root_range) == (3, None, 20.0, (0.01, 10.0))

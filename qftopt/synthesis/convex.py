@@ -212,7 +212,8 @@ def _rows(data: _Pool, y: np.ndarray, backoff_db: float) -> list[dict]:
             if isinstance(spec, Tracking):
                 t = DB * np.log(np.abs(L / d))
                 t = np.where(m[:, None], t, np.nan)
-                spread = np.nanmax(t, axis=1) - np.nanmin(t, axis=1)
+                spread = np.full(pool.n_omega, np.nan)
+                spread[m] = np.nanmax(t[m], axis=1) - np.nanmin(t[m], axis=1)
                 M = np.where(m, spread - dl, np.nan)
                 viol = (spread - dl + tracking_backoff(backoff_db, dl)) * tracking_scale(dl)
                 out.append({"margin": np.repeat(M[:, None], pool.n_plants, axis=1), "t": t,

@@ -1,0 +1,126 @@
+"""The convex backend (qftopt.synthesis.convex): one step against a hand solution, the preservation
+of feasibility and stability along a run, the basis, and the driver contract. The conformance suite
+(every catalogue problem on both backends) is in test_synthesis.py (parametrized over BACKENDS)."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+import qftopt as qft
+from qftopt.exceptions import InputError
+from qftopt.problem import DesignProblem, build_pool
+from qftopt.synthesis import convex as cx
+from qftopt.synthesis.starts import scored_starts
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from problems import CATALOGUE  # noqa: E402
+
+
+def test_basis_round_trip_and_hf_gain():
+    b = cx.FixedPoleBasis([-1.0, -10.0, -100.0], 2, omega=np.geomspace(0.1, 1000, 30))
+    num = np.array([3.0, 33.0, 30.0])                 # 3 (s + 1)(s + 10)
+    y = b.coefficients_of(num)
+    assert np.allclose(b.numerator(y), num)
+    assert math.isclose(b.hf_gain(y), 3.0)
+    w = np.array([0.3, 7.0])
+    G = control.tf(num, b.den)
+    assert np.allclose(b.response(w) @ y, G(1j * w))
+    # pairs: a basis polynomial of every degree, all monic
+    bp = cx.FixedPoleBasis([-1 + 2j, -1 - 2j, -5.0], 3)
+    assert [q.size for q in bp.q] == [1, 2, 3, 4] and all(q[0] == 1 for q in bp.q)
+
+
+def test_one_step_matches_the_hand_solution():
+    """One plant P = 1 at one frequency w = 1, G = c/(s + 2), the sensitivity spec |1/(1+L)| <= W:
+    the programme is the LP  min c  s.t.  Re(conj(u0)(1 + c a)) >= 1/(beta W),  |c - c0| <= rho c0
+    (a = 1/(j + 2), u0 = (1 + c0 a)/|1 + c0 a|), solved here by hand."""
+    W, w, p = 0.5, 1.0, 2.0
+    ts = qft.TemplateSet.from_frd([w], np.array([[1.0 + 0j]]))
+    prob = DesignProblem(ts, [qft.Sensitivity(W)], qft.ControllerStructure(0, 1), stability=False)
+    basis = cx.FixedPoleBasis([-p], 0, omega=prob.pool.omega)
+    c0 = 20.0
+    y0 = basis.coefficients_of([c0])
+    opts = cx.ConvexOptions(max_iter=1, rho0=0.9)
+    out = cx.scp(prob, basis, y0, options=opts, backoff_db=0.01)
+    step = out.history[1]
+    a = 1.0 / (1j * w + p)
+    u0 = (1 + c0 * a) / abs(1 + c0 * a)
+    beta = 10 ** (-0.01 / 20)
+    c_lin = (1 / (beta * W) - np.real(np.conj(u0))) / np.real(np.conj(u0) * a)
+    c_hand = max(c_lin, (1 - 0.9) * c0)
+    assert c_lin > (1 - 0.9) * c0                      # the spec binds, not the trust region
+    assert step.accepted
+    assert math.isclose(step.hf_gain, c_hand, rel_tol=1e-6)
+    # the tangent is an inner approximation: the new point meets the spec, with the backoff
+    assert abs(1 + c_hand * a) >= 1 / (beta * W) - 1e-9
+
+
+def _start(case_name: str, placement: int = 0):
+    case = [c for c in CATALOGUE if c.name == case_name][0]
+    ts, specs, st = case.build()
+    pool = build_pool(ts, specs, per_decade=20)
+    real = qft.ControllerStructure(st.zeros, st.poles, st.integrators, complex_pairs=False)
+    prob = DesignProblem(ts, specs, real, pool=pool)
+    x = scored_starts(prob)[placement][2]
+    num, den = real.polynomials(x)
+    basis = cx.FixedPoleBasis(np.roots(den), st.zeros, omega=pool.omega)
+    return ts, specs, prob, basis, basis.coefficients_of(num)
+
+
+@pytest.mark.parametrize("case_name, placement", [("servo_lead_lag", 0), ("first_order_lag", 0),
+                                                  ("first_order_lag", 3)])
+def test_every_accepted_iterate_is_stable_and_stays_feasible(case_name, placement):
+    """Along a whole run, checked independently of the backend's own measurements: closed-loop poles
+    by python-control for every template plant, pool margins by DesignProblem.margins of the
+    ControllerStructure the iterate maps to. After the first feasible iterate, every accepted one
+    is feasible; every accepted iterate is stable; k_hf never rises in phase 2."""
+    ts, specs, prob, basis, y0 = _start(case_name, placement)
+    lo, hi = prob.omega_band
+    out = cx.scp(prob, basis, y0, zero_range=(0.01 * lo, 10 * hi))
+    assert out.feasible and len(out.history) > 2
+    accepted = [it for it in out.history if it.accepted]
+    feasible_seen = False
+    last_k = math.inf
+    for it in accepted:
+        num = basis.numerator(it.y)
+        G = control.tf(num, basis.den)
+        for k in range(ts.n_plants):
+            assert np.max(control.feedback(G * ts.models.tf(k), 1).poles().real) < 0
+        st, x = cx.to_structure(num, basis.den)
+        worst = prob.worst_margin(x) if st == prob.structure else DesignProblem(
+            prob.templates, prob.specs, st, pool=prob.pool).worst_margin(x)
+        if feasible_seen:
+            assert worst <= -0.01 + 1e-4              # feasible, with (almost all of) the backoff
+            assert it.phase == 2 and it.hf_gain <= last_k * (1 + 1e-9)
+            last_k = it.hf_gain
+        elif it.merit <= 1e-6:                        # the backend's own verdict: feasible with the backoff
+            assert worst <= -0.01 + 1e-4
+            feasible_seen, last_k = True, it.hf_gain
+    assert feasible_seen
+    assert math.isclose(out.hf_gain, accepted[-1].hf_gain)
+
+
+def test_unstable_start_is_refused():
+    ts, specs, prob, basis, y0 = _start("servo_lead_lag")
+    # a large negative-feedback gain with these poles destabilizes some plant? use a sign flip instead
+    out = cx.scp(prob, basis, -y0)
+    assert not out.feasible and "start" in out.message
+
+
+def test_convex_backend_contract():
+    ts, specs, st = CATALOGUE[0].build()
+    res = qft.synthesize(ts, specs, st, backend="convex", options={"convex": {"placements": 2,
+                                                                              "pole_search": False}})
+    assert res.success and res.backend == "convex"
+    assert res.verification.success and res.verification.stable
+    d = res.to_dict()
+    assert d["backend"] == "convex" and d["controller"]["num"]
+    with pytest.raises(InputError, match="hf_gain only"):
+        qft.synthesize(ts, specs, st, backend="convex", objective="noise")
+    with pytest.raises(InputError, match="unknown convex option"):
+        qft.synthesize(ts, specs, st, backend="convex", options={"convex": {"max_iters": 3}})
