@@ -1,0 +1,124 @@
+"""The two synthesis backends side by side in one run: IPOPT (cold multistart), the convex backend
+(fixed poles, sequential convex programming, ``qftopt/synthesis/convex.py``) and IPOPT warm-started
+from the convex solution. Recorded per case and run: status, verified k_hf (and dB), the
+verification's worst margin, wall time. Writes ``benchmarks/results/backends.json`` and ``.md``.
+
+Cases: the small catalogue problems (``servo``, ``first_order``), Example 2 1/2 and 2/3
+(``ex2_1_2``, ``ex2_2_3``) and the FJR paper problem 2/2 and 3/3 (``fjr_2_2``, ``fjr_3_3``).
+
+    python benchmarks/backends.py [--cases servo,first_order,ex2_1_2] [--time-limit 300]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import qftopt as qft
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+sys.path.insert(0, str(HERE.parent / "tests"))
+
+
+def _cases():
+    from problems import CATALOGUE, EXAMPLES
+
+    cat = {c.name: c for c in CATALOGUE}
+
+    def ex2(z, p):
+        def build():
+            pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+            return pr.templates, list(pr.specs), qft.ControllerStructure(z, p)
+        return build
+
+    def fjr(z, p):
+        def build():
+            from qftopt.fjr import paper_problem
+
+            ts, specs = paper_problem()
+            return ts, list(specs), qft.ControllerStructure(z, p)
+        return build
+
+    return {"servo": cat["servo_lead_lag"].build, "first_order": cat["first_order_lag"].build,
+            "ex2_1_2": ex2(1, 2), "ex2_2_3": ex2(2, 3), "fjr_2_2": fjr(2, 2), "fjr_3_3": fjr(3, 3)}
+
+
+def _run(ts, specs, st, **kw) -> tuple[dict, object]:
+    t0 = time.perf_counter()
+    res = qft.synthesize(ts, specs, st, raise_on_failure=False, **kw)
+    wall = time.perf_counter() - t0
+    v = res.verification
+    return ({"status": res.status.value, "success": res.success,
+             "hf_gain": res.hf_gain if res.success else None,
+             "hf_gain_db": res.hf_gain_db if res.success else None,
+             "worst_margin_db": None if v is None else v.worst_margin_db,
+             "stable": None if v is None else bool(v.stable), "wall_s": wall,
+             "refinements": res.refinements, "n_solves": res.n_solves, "message": res.message[:300],
+             "controller": None if res.controller is None or not res.success else
+             {"num": [float(c) for c in res.controller.num[0][0]], "den": [float(c) for c in res.controller.den[0][0]]}},
+            res)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="servo,first_order,ex2_1_2,ex2_2_3,fjr_2_2,fjr_3_3")
+    ap.add_argument("--time-limit", type=float, default=300.0, help="per convex run (s)")
+    ap.add_argument("--out", default="backends")
+    args = ap.parse_args(argv)
+    builders = _cases()
+    rows = []
+    for name in args.cases.split(","):
+        t0 = time.perf_counter()
+        ts, specs, st = builders[name]()
+        build_s = time.perf_counter() - t0
+        row = {"case": name, "structure": st.label, "build_templates_s": build_s}
+        row["ipopt"], _ = _run(ts, specs, st, backend="ipopt")
+        row["convex"], cres = _run(ts, specs, st, backend="convex", options={"time_limit": args.time_limit})
+        if cres.success:
+            row["ipopt_warm"], _ = _run(ts, specs, st, backend="ipopt", warm_start=cres.controller)
+        else:
+            row["ipopt_warm"] = None
+        a, b = row["ipopt"]["hf_gain_db"], row["convex"]["hf_gain_db"]
+        row["convex_minus_ipopt_db"] = None if a is None or b is None else b - a
+        rows.append(row)
+        print(json.dumps({k: (v if not isinstance(v, dict) else {kk: v[kk] for kk in
+                                                                ("success", "hf_gain_db", "wall_s")})
+                          for k, v in row.items()}), flush=True)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / f"{args.out}.json").write_text(json.dumps({"rows": rows, "time_limit_s": args.time_limit}, indent=1))
+    (RESULTS / f"{args.out}.md").write_text("\n".join(_markdown(rows, args.time_limit)) + "\n")
+    return 0
+
+
+def _fmt(r: dict | None, key: str, spec: str) -> str:
+    if r is None or r.get(key) is None:
+        return "—"
+    v = r[key]
+    return format(v, spec) if isinstance(v, (int, float)) and math.isfinite(v) else str(v)
+
+
+def _markdown(rows: list[dict], limit: float) -> list[str]:
+    out = ["# Synthesis backends side by side (`benchmarks/backends.py`)", "",
+           f"IPOPT: cold multistart (default options). Convex: `backend=\"convex\"` (time limit {limit:g} s). "
+           "IPOPT warm: IPOPT with `warm_start=` the convex controller. k_hf in dB (20 log10), verified; "
+           "worst margin from `qft.verify` (negative = met); wall time in s.", "",
+           "| case | structure | IPOPT k_hf dB | IPOPT s | convex k_hf dB | convex status | convex margin dB | "
+           "convex s | convex - IPOPT dB | IPOPT warm k_hf dB | IPOPT warm s |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        ip, cv, wm = r["ipopt"], r["convex"], r["ipopt_warm"]
+        out.append(f"| {r['case']} | {r['structure']} | {_fmt(ip, 'hf_gain_db', '.2f')} | {_fmt(ip, 'wall_s', '.1f')} | "
+                   f"{_fmt(cv, 'hf_gain_db', '.2f')} | {cv['status']} | {_fmt(cv, 'worst_margin_db', '.3g')} | "
+                   f"{_fmt(cv, 'wall_s', '.1f')} | {_fmt(r, 'convex_minus_ipopt_db', '+.3f')} | "
+                   f"{_fmt(wm, 'hf_gain_db', '.2f')} | {_fmt(wm, 'wall_s', '.1f')} |")
+    out += ["", "Convex failures (message):", ""]
+    out += [f"* {r['case']}: {r['convex']['message']}" for r in rows if not r["convex"]["success"]]
+    return out
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
