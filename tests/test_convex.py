@@ -45,7 +45,7 @@ def test_one_step_matches_the_hand_solution():
     basis = cx.FixedPoleBasis([-p], 0, omega=prob.pool.omega)
     c0 = 20.0
     y0 = basis.coefficients_of([c0])
-    opts = cx.ConvexOptions(max_iter=1, rho0=0.9)
+    opts = cx.ConvexOptions(max_iter=1, rho0=0.9, gain_scan=False)       # exactly one step from y0
     out = cx.scp(prob, basis, y0, options=opts, backoff_db=0.01)
     step = out.history[1]
     a = 1.0 / (1j * w + p)

@@ -77,6 +77,7 @@ class ConvexOptions:
     active_db: float = -20.0        #: closed-loop rows with a margin above this (dB) are in the programme
     placements: int = 8             #: pole placements tried (best deterministic starts)
     pole_search: bool = True        #: coordinate search over the log poles of the best design
+    gain_scan: bool = True          #: start from the best of zero placements x GAIN_SCAN (see _gain_scan)
     pole_factors: tuple = (2.0, 1.25)  #: step factors of the coordinate search
     merit_tol: float = 1e-6         #: phase-2 acceptance tolerance of a row (normalized units)
 
@@ -414,6 +415,59 @@ class ScpOutcome:
         return self.basis.den
 
 
+#: Gain factors tried on the start's numerator (the numerator is linear: ``c y`` is ``c G``).
+GAIN_SCAN = np.geomspace(1e-3, 1e7, 41)
+#: Zero placements tried with the start's poles: real zeros log-spaced from this fraction of the
+#: band's lower end up to the band's upper end (8 positions, each with the whole gain scan).
+ZERO_SCAN = 8
+
+
+def _start_candidates(basis: FixedPoleBasis, y0: np.ndarray, band: tuple | None) -> list[np.ndarray]:
+    """The start and, with zeros, numerators with real zeros placed across the band (DC gain kept)."""
+    out = [np.asarray(y0, float)]
+    nz = basis.n_zeros
+    if nz == 0 or band is None:
+        return out
+    lo, hi = band
+    num0 = basis.numerator(y0)
+    dc = abs(num0[-1]) if num0[-1] != 0 else 1.0
+    for a in np.geomspace(lo / 10.0, hi, ZERO_SCAN):
+        zeros = -a * np.geomspace(1.0, 10.0, nz) if nz > 1 else np.array([-a])
+        num = np.real(np.poly(zeros))
+        num = num * dc / abs(num[-1])
+        try:
+            out.append(basis.coefficients_of(num))
+        except (InputError, np.linalg.LinAlgError):
+            continue
+    return out
+
+
+def _gain_scan(measure: Any, rows_merit: Any, basis: FixedPoleBasis, y0: np.ndarray, sigma: float,
+               band: tuple | None) -> np.ndarray:
+    """The best start over zero placements x gain factors: least violation, then least ``k_hf``.
+
+    The trust region bounds the relative change of ``G`` per step, so a start
+    whose gain is decades off the feasible region, or whose zeros sit far from
+    where they are needed, would take tens of steps just to get there (phase 1
+    stalls first: measured on Example 2 1/2, no feasible point from any of 14
+    placements, feasible in three steps from a zero at -3.8). The pool rows are
+    evaluated for every candidate (cheap); closed-loop stability and minimum
+    phase in that order until one passes (the rows alone rank unstable loops
+    first: with poles at -562 +- 573j the nine best by the rows are unstable).
+    """
+    cands = [c * y for y in _start_candidates(basis, y0, band) for c in GAIN_SCAN]
+    keyed = []
+    for y in cands:
+        merit = rows_merit(y)
+        keyed.append(((max(merit, 0.0), basis.hf_gain(y) if merit <= 0 else 0.0), y))
+    keyed.sort(key=lambda it: it[0])
+    for _, y in keyed:          # the first stable, minimum-phase one in that order (rows miss instability)
+        _, _, _, mr, mp = measure(y)
+        if mr < -sigma and mp:
+            return y
+    return np.asarray(y0, float)
+
+
 def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: ConvexOptions | None = None,
         backoff_db: float = 1e-2, deadline: float | None = None, zero_range: tuple | None = None) -> ScpOutcome:
     """Sequential convex programming for ``k_hf`` with the poles of ``basis`` fixed, from ``y0``.
@@ -437,7 +491,12 @@ def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: 
         mr = closed_loop_max_real(srows, num, basis.den) if srows else -math.inf
         return rows, _worst(rows, "viol"), _worst(rows, "margin"), mr, _minimum_phase(num, damping_min, zero_range)
 
-    y = np.asarray(y0, float)
+    _, _, _, mr0, mp0 = measure(np.asarray(y0, float))
+    if o.gain_scan and mr0 < -sigma and mp0:          # an invalid start is refused below, not repaired
+        y = _gain_scan(measure, lambda v: _worst(_rows(data, v, backoff_db), "viol"), basis,
+                       np.asarray(y0, float), sigma, getattr(prob, "omega_band", None))
+    else:
+        y = np.asarray(y0, float)
     rows, merit, worst, mr, mp = measure(y)
     history = [Iterate(y.copy(), 1 if merit > 0 else 2, True, "start", basis.hf_gain(y), worst, merit, mr, o.rho0)]
     if not (mr < -sigma) or not mp:
@@ -542,17 +601,39 @@ def zero_range(settings: Any, prob: DesignProblem) -> tuple[float, float]:
 
 def _candidate(ctx: RunContext, templates: Any, specs: Sequence[Spec], pool: Any, stability: bool,
                out: ScpOutcome, integrators: int, what: str) -> Candidate | None:
-    """A feasible SCP outcome as a candidate of the synthesis (its structure variant's problem)."""
-    if not out.feasible:
-        return None
+    """An SCP outcome as a candidate of the synthesis (its structure variant's problem).
+
+    An infeasible outcome (the least violation phase 1 reached) is a candidate
+    with status ``"infeasible"``: never verified or returned as a design, it
+    lets the result name the binding spec and frequency instead of saying that
+    no solver ran."""
     try:
         st, x = to_structure(out.num, out.den, integrators)
     except InputError:
         return None
     prob = DesignProblem(templates, specs, st, ctx.settings.objective, pool=pool, stability=stability)
-    status = "optimal" if out.converged else "optimal_inaccurate"
+    status = ("optimal" if out.converged else "optimal_inaccurate") if out.feasible else "infeasible"
     o = SolveOutcome(x, prob.objective_value(x), status, f"{what}: {out.message}", len(out.history) - 1, out.time_s)
     return Candidate.of(prob, o)
+
+
+def _high_placements(prob: DesignProblem) -> list[tuple]:
+    """Placements with the poles above the design band (``(score, structure, x)``, stable ones only).
+
+    The deterministic starts keep every root within three times the band; with
+    the poles fixed the convex programme cannot move them, and a high-gain
+    design (Example 2 1/2: poles at |p| = 840 for a band ending at 100 rad/s)
+    needs them well above it.
+    """
+    lo, hi = prob.omega_band
+    st = prob.structure
+    out = []
+    for top in (10.0, 30.0, 100.0):
+        for pos in (0.3, 0.6):
+            x, score, stable = prob.gain_for_start(st.spread_start(lo / 3.0, hi * top, position=pos))
+            if stable:
+                out.append((float(score), st, x))
+    return out
 
 
 def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start: Any = None) -> list[Candidate]:
@@ -575,11 +656,21 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
             if np.trim_zeros(den, "f").size - 1 == st.poles + st.integrators and \
                     np.trim_zeros(num, "f").size - 1 <= st.zeros:
                 starts.append(("warm start", num / den[0], den / den[0]))
-        for unstable, _, x in scored_starts(rprob)[:o.placements]:
-            if unstable:
-                continue
-            num, den = real.polynomials(x)
-            starts.append((f"poles {np.round(np.exp(x[1 + real.zeros:]), 4).tolist()}", num, den))
+        # the deterministic starts of every real/complex split (pole pairs too: Example 2's 1/2
+        # optimum has poles -597 +- 590j), best scores first over all splits
+        scored = []
+        for pr in problems:
+            for unstable, score, x in scored_starts(pr)[:o.placements]:
+                if not unstable:
+                    scored.append((float(score), pr.structure, x))
+            scored += _high_placements(pr)
+        if not scored:
+            scored = [(float(sc), real, x) for un, sc, x in scored_starts(rprob)[:o.placements] if not un]
+        scored.sort(key=lambda it: it[0])
+        for _, stv, x in scored[:o.placements]:
+            num, den = stv.polynomials(x)
+            poles = np.sort_complex(np.roots(den))
+            starts.append((f"poles {np.round(poles, 3).tolist()}", num, den))
     omega = base.pool.omega
     outcomes: list[Candidate] = []
     runs: list[ScpOutcome] = []
@@ -601,9 +692,8 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
         if c is not None:
             outcomes.append(c)
             ctx.note_objective(c.outcome.objective)
-    feas = [r for r in runs if r.feasible]
-    if o.pole_search and feas:
-        best = min(feas, key=lambda r: r.hf_gain)
+    if o.pole_search and runs:
+        best = min(runs, key=_key)          # the least violation when no run is feasible (phase 1)
         best = pole_search(ctx, rprob, best, o)
         c = _candidate(ctx, base.templates, base.specs, base.pool, base.stability, best, st.integrators,
                        "pole search")
@@ -613,10 +703,40 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
     return outcomes
 
 
+def _merit_of(out: ScpOutcome) -> float:
+    """The violation of the run's last accepted iterate (0 when feasible)."""
+    acc = [h for h in out.history if h.accepted]
+    return 0.0 if out.feasible else (float(acc[-1].merit) if acc else math.inf)
+
+
+def _key(out: ScpOutcome) -> tuple:
+    """Feasible designs by ``k_hf``, after every infeasible one ranked by its violation."""
+    return (0, out.hf_gain) if out.feasible else (1, _merit_of(out))
+
+
+def _pole_groups(poles: np.ndarray) -> list[np.ndarray]:
+    """Indices of each real pole and each conjugate pair (a pair moves together, damping kept)."""
+    poles = np.asarray(poles, complex)
+    used, groups = set(), []
+    for i, p in enumerate(poles):
+        if i in used:
+            continue
+        if abs(p.imag) > 1e-9 * max(1.0, abs(p)):
+            j = int(np.argmin(np.abs(poles - np.conj(p)) + np.array([math.inf if k in used or k == i else 0.0
+                                                                         for k in range(poles.size)])))
+            used |= {i, j}
+            groups.append(np.array([i, j]))
+        else:
+            used.add(i)
+            groups.append(np.array([i]))
+    return groups
+
+
 def pole_search(ctx: RunContext, prob: DesignProblem, best: ScpOutcome, o: ConvexOptions) -> ScpOutcome:
-    """Coordinate search over the log magnitudes of the (real) fixed poles: each pole moved up and
-    down by each factor of ``pole_factors``, the SCP re-run from the current numerator; a move is
-    kept when the new design is feasible and ``k_hf`` falls by more than ``tol``."""
+    """Coordinate search over the log magnitudes of the fixed poles (a pair's magnitude, its damping
+    kept): each real pole or pair moved up and down by each factor of ``pole_factors``, the SCP re-run
+    from the current numerator; a move is kept when it ranks better (:func:`_key`): less violation
+    while no design is feasible (phase 1 moves the poles too), then a lower ``k_hf``."""
     s = ctx.settings
     omega = prob.pool.omega
     lo, hi = s.root_bounds(prob)
@@ -626,27 +746,29 @@ def pole_search(ctx: RunContext, prob: DesignProblem, best: ScpOutcome, o: Conve
         improved = True
         while improved:
             improved = False
-            poles = np.sort(np.real(best.basis.poles))
-            for i in range(poles.size):
-                if poles[i] == 0:
+            poles = np.asarray(best.basis.poles, complex)
+            for g in _pole_groups(poles):
+                if abs(poles[g[0]]) == 0:
                     continue
                 for mult in (f, 1.0 / f):
                     if ctx.out_of_time("the convex pole search"):
                         return best
                     trial = poles.copy()
-                    trial[i] = poles[i] * mult
-                    if not (pmin <= -trial[i] <= pmax):
+                    trial[g] = poles[g] * mult
+                    if not (pmin <= abs(trial[g[0]]) <= pmax):
                         continue
-                    ctx.doing(f"convex pole search: pole {i + 1} x {mult:.3g}")
+                    ctx.doing(f"convex pole search: |p| = {abs(poles[g[0]]):.4g} x {mult:.3g}")
                     with ctx.timed("solve_s"):
                         b = FixedPoleBasis(trial, n_zeros, omega)
                         y0 = b.coefficients_of(best.num)
                         out = scp(prob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
-                      zero_range=zero_range(s, prob))
+                                  zero_range=zero_range(s, prob))
                     ctx.n_solves += out.n_programs
                     ctx.rounds += len(out.history) - 1
-                    if out.feasible and out.hf_gain < best.hf_gain * (1 - o.tol):
-                        ctx.say(f"convex pole search: pole {-trial[i]:.4g} -> k_hf {out.hf_gain:.5g}")
+                    kb, ko = _key(best), _key(out)
+                    if ko[0] < kb[0] or (ko[0] == kb[0] and ko[1] < kb[1] * (1 - o.tol)):
+                        ctx.say(f"convex pole search: |p| {abs(trial[g[0]]):.4g} -> " +
+                                (f"k_hf {out.hf_gain:.5g}" if out.feasible else f"violation {ko[1]:.3g}"))
                         best, improved = out, True
                         break
                 if improved:
