@@ -469,11 +469,13 @@ def _gain_scan(measure: Any, rows_merit: Any, basis: FixedPoleBasis, y0: np.ndar
 
 
 def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: ConvexOptions | None = None,
-        backoff_db: float = 1e-2, deadline: float | None = None, zero_range: tuple | None = None) -> ScpOutcome:
+        backoff_db: float = 1e-2, deadline: float | None = None, zero_range: tuple | None = None,
+        repair_start: bool = False) -> ScpOutcome:
     """Sequential convex programming for ``k_hf`` with the poles of ``basis`` fixed, from ``y0``.
 
     ``y0`` must give stable closed loops for every template plant with a rational model (the start
-    is rejected otherwise). Phase 1 (while some row is violated) minimizes the largest violation;
+    is rejected otherwise, unless ``repair_start``: then the start scan looks for a valid one,
+    as the pole search needs after moving a pole). Phase 1 (while some row is violated) minimizes the largest violation;
     phase 2 minimizes ``k_hf``; each accepted iterate is stable, minimum phase and (phase 2) meets
     every pool row with its backoff.
     """
@@ -492,7 +494,7 @@ def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: 
         return rows, _worst(rows, "viol"), _worst(rows, "margin"), mr, _minimum_phase(num, damping_min, zero_range)
 
     _, _, _, mr0, mp0 = measure(np.asarray(y0, float))
-    if o.gain_scan and mr0 < -sigma and mp0:          # an invalid start is refused below, not repaired
+    if o.gain_scan and ((mr0 < -sigma and mp0) or repair_start):   # else an invalid start is refused below
         y = _gain_scan(measure, lambda v: _worst(_rows(data, v, backoff_db), "viol"), basis,
                        np.asarray(y0, float), sigma, getattr(prob, "omega_band", None))
     else:
@@ -762,7 +764,7 @@ def pole_search(ctx: RunContext, prob: DesignProblem, best: ScpOutcome, o: Conve
                         b = FixedPoleBasis(trial, n_zeros, omega)
                         y0 = b.coefficients_of(best.num)
                         out = scp(prob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
-                                  zero_range=zero_range(s, prob))
+                                  zero_range=zero_range(s, prob), repair_start=True)
                     ctx.n_solves += out.n_programs
                     ctx.rounds += len(out.history) - 1
                     kb, ko = _key(best), _key(out)
