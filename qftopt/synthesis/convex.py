@@ -78,6 +78,7 @@ class ConvexOptions:
     placements: int = 8             #: pole placements tried (best deterministic starts)
     pole_search: bool = True        #: coordinate search over the log poles of the best design
     gain_scan: bool = True          #: start from the best of zero placements x GAIN_SCAN (see _gain_scan)
+    presolved: int = 3              #: placements from the shared pre-solve (SLSQP) per structure variant
     pole_factors: tuple = (2.0, 1.25)  #: step factors of the coordinate search
     merit_tol: float = 1e-6         #: phase-2 acceptance tolerance of a row (normalized units)
 
@@ -619,6 +620,40 @@ def _candidate(ctx: RunContext, templates: Any, specs: Sequence[Spec], pool: Any
     return Candidate.of(prob, o)
 
 
+def _presolved_placements(ctx: RunContext, problems: list[DesignProblem], per_variant: int) -> list[tuple]:
+    """Pole placements from the shared pre-solve (:func:`~qftopt.synthesis.presolve.presolve`: SLSQP on
+    the worst-plant pool rows, poles and zeros free) of the best deterministic starts of every variant.
+
+    With the poles fixed the convex programme cannot find them, and its
+    phase 1 stalls when they are far off (Example 2 1/2); the pre-solve moves
+    poles and zeros together on the pool and hands its pole placement and
+    numerator over (a feasible start when it meets the pool). Cost: one
+    pre-solve per placement (about a second on Example 2).
+    """
+    from .presolve import presolve
+    from .starts import scored_starts
+
+    out = []
+    if per_variant <= 0:
+        return out
+    s = ctx.settings
+    for pr in problems:
+        lo, hi = s.root_bounds(pr)
+        for unstable, _, x0 in scored_starts(pr)[:per_variant]:
+            if unstable or ctx.out_of_time("the pre-solved placements"):
+                continue
+            with ctx.timed("solve_s"):
+                p = presolve(pr, x0, pr.nearly_unstable_plants(x0), lo, hi, backoff_db=s.backoff_db,
+                             deadline=ctx.deadline)
+            if not p.stable:
+                continue
+            num, den = pr.structure.polynomials(p.x)
+            out.append((float(p.slack), f"pre-solved poles {np.round(np.sort_complex(np.roots(den)), 3).tolist()}",
+                        num, den))
+    out.sort(key=lambda it: it[0])
+    return [(label, num, den) for _, label, num, den in out]
+
+
 def _high_placements(prob: DesignProblem) -> list[tuple]:
     """Placements with the poles above the design band (``(score, structure, x)``, stable ones only).
 
@@ -669,6 +704,8 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
         if not scored:
             scored = [(float(sc), real, x) for un, sc, x in scored_starts(rprob)[:o.placements] if not un]
         scored.sort(key=lambda it: it[0])
+        for label, num, den in _presolved_placements(ctx, problems, o.presolved):
+            starts.append((label, num, den))
         for _, stv, x in scored[:o.placements]:
             num, den = stv.polynomials(x)
             poles = np.sort_complex(np.roots(den))
