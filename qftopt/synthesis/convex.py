@@ -830,7 +830,7 @@ def convex_resolve(ctx: RunContext, trial: Any) -> bool:
     ctx.n_solves += out.n_programs
     c = _candidate(ctx, prob.templates, prob.specs, prob.pool, prob.stability, out, prob.structure.integrators,
                    "refinement")
-    if c is None:
+    if c is None or not out.feasible:      # an infeasible re-solve is a failed refinement, never the new trial
         ctx.refine_failures.append(f"with the counterexamples added, the convex SCP found no feasible point "
                                    f"with the candidate's poles ({out.message})")
         return False
