@@ -46,10 +46,12 @@ import control
 import numpy as np
 
 from ..exceptions import InputError, SimulationError
+from ..io import _tf_to_dict as _tf_dict
 from ..prefilter.lp import envelope_lp, reference_lp
 from ..prefilter.time_domain import ReferenceSignal, cascade_prefilter, reference_responses
 from ..synthesis.result import Status
 from .model import FJRParameters, Sensing, _check_sensing, composite_slow_plant
+from .floor import _positive
 from .simulate import _time_grid, simulate
 
 __all__ = ["EffortPrefilterResult", "EffortFront", "StepPrefilterResult", "effort_prefilter",
@@ -67,8 +69,6 @@ PEAK_SLACK = 1e-2
 STEP_TOLERANCE = 1e-3
 
 
-def _tf_dict(sys: control.TransferFunction) -> dict:
-    return {"num": np.asarray(sys.num[0][0], float).tolist(), "den": np.asarray(sys.den[0][0], float).tolist()}
 
 
 def linear_loop(controller: control.TransferFunction, params: FJRParameters = FJRParameters(), *,
@@ -170,13 +170,7 @@ class EffortPrefilterResult:
 
 
 def _check_e(e_max: Any, what: str = "e_max") -> float:
-    try:
-        e = float(e_max)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be a number, got {e_max!r}") from None
-    if not (e > 0 and math.isfinite(e)):
-        raise InputError(f"{what} must be finite and > 0, got {e_max!r}")
-    return e
+    return _positive(what, e_max)
 
 
 def _check_basis(n_poles: Any, slowest: Any) -> None:

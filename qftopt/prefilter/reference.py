@@ -85,10 +85,11 @@ class ReferencePrefilterResult:
         >>> r.to_dict()["prefilter"] is None
         True
         """
+        from ..io import _tf_to_dict
+
         F = self.prefilter
         return {"success": self.success, "status": self.status, "message": self.message,
-                "prefilter": None if F is None else {"num": np.asarray(F.num[0][0], float).tolist(),
-                                                     "den": np.asarray(F.den[0][0], float).tolist()},
+                "prefilter": None if F is None else _tf_to_dict(F),
                 "e_max": self.e_max, "e_inf": self.e_inf, "u_inf": self.u_inf,
                 "worst_error_plant": self.worst_error_plant, "worst_input_plant": self.worst_input_plant,
                 "lp_peak": self.lp_peak, "poles": list(self.poles), "pade": self.pade, "time_s": self.time_s}
