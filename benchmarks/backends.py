@@ -68,6 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", default="servo,first_order,ex2_1_2,ex2_2_3,fjr_2_2,fjr_3_3")
     ap.add_argument("--time-limit", type=float, default=300.0, help="per convex run (s)")
     ap.add_argument("--out", default="backends")
+    ap.add_argument("--no-limits", dest="limits", action="store_false", help="skip the high-order asymptote")
     args = ap.parse_args(argv)
     builders = _cases()
     rows = []
@@ -80,18 +81,65 @@ def main(argv=None) -> int:
         row["convex"], cres = _run(ts, specs, st, backend="convex", options={"time_limit": args.time_limit})
         if cres.success:
             row["ipopt_warm"], _ = _run(ts, specs, st, backend="ipopt", warm_start=cres.controller)
+            row["ipopt_warm_only"], _ = _run(ts, specs, st, backend="ipopt", warm_start=cres.controller,
+                                             options={"n_starts": 0})
         else:
-            row["ipopt_warm"] = None
+            row["ipopt_warm"] = row["ipopt_warm_only"] = None
         a, b = row["ipopt"]["hf_gain_db"], row["convex"]["hf_gain_db"]
         row["convex_minus_ipopt_db"] = None if a is None or b is None else b - a
         rows.append(row)
         print(json.dumps({k: (v if not isinstance(v, dict) else {kk: v[kk] for kk in
                                                                 ("success", "hf_gain_db", "wall_s")})
                           for k, v in row.items()}), flush=True)
+    limits = _limits(rows, builders, args) if args.limits else []
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / f"{args.out}.json").write_text(json.dumps({"rows": rows, "time_limit_s": args.time_limit}, indent=1))
-    (RESULTS / f"{args.out}.md").write_text("\n".join(_markdown(rows, args.time_limit)) + "\n")
+    (RESULTS / f"{args.out}.json").write_text(json.dumps({"rows": rows, "limits": limits,
+                                                          "time_limit_s": args.time_limit}, indent=1))
+    (RESULTS / f"{args.out}.md").write_text("\n".join(_markdown(rows, args.time_limit) + _limit_md(limits)) + "\n")
     return 0
+
+
+def _limits(rows: list[dict], builders: dict, args) -> list[dict]:
+    """The high-order asymptote (:func:`qftopt.hf_gain_limit`) of each problem, from the verified IPOPT
+    design of its highest order in this run (the lowest k_hf of that relative degree)."""
+    import control
+
+    out = []
+    for prob, cases in (("ex2", ("ex2_2_3", "ex2_1_2")), ("fjr", ("fjr_3_3", "fjr_2_2"))):
+        src = next((r for c in cases for r in rows if r["case"] == c and r["ipopt"]["success"]), None)
+        if src is None:
+            continue
+        ts, specs, _ = builders[src["case"]]()
+        start = control.tf(src["ipopt"]["controller"]["num"], src["ipopt"]["controller"]["den"])
+        for n in (8, 10, 12):
+            t0 = time.perf_counter()
+            res = qft.hf_gain_limit(ts, specs, start, n, options={"time_limit": args.time_limit})
+            v = res.verification
+            row = {"problem": prob, "start": src["case"], "start_hf_gain_db": src["ipopt"]["hf_gain_db"],
+                   "n_poles": n, "structure": res.structure.label if res.structure else None,
+                   "status": res.status.value, "success": res.success,
+                   "hf_gain_db": res.hf_gain_db if res.success else None,
+                   "worst_margin_db": None if v is None else v.worst_margin_db,
+                   "stable": None if v is None else bool(v.stable), "wall_s": time.perf_counter() - t0,
+                   "message": res.message[:300]}
+            out.append(row)
+            print(json.dumps({k: row[k] for k in ("problem", "n_poles", "status", "hf_gain_db", "wall_s")}), flush=True)
+    return out
+
+
+def _limit_md(limits: list[dict]) -> list[str]:
+    if not limits:
+        return []
+    out = ["", "## The high-order asymptote (`qft.hf_gain_limit`)", "",
+           "Fixed poles: the start's own plus log-spaced ones over and above the band; numerator with the "
+           "start's relative degree; start: the verified IPOPT design of the highest order above.", "",
+           "| problem | start | start k_hf dB | poles | structure | status | k_hf dB | worst margin dB | s |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in limits:
+        out.append(f"| {r['problem']} | {r['start']} | {r['start_hf_gain_db']:.2f} | {r['n_poles']} | "
+                   f"{r['structure']} | {r['status']} | {_fmt(r, 'hf_gain_db', '.2f')} | "
+                   f"{_fmt(r, 'worst_margin_db', '.3g')} | {r['wall_s']:.1f} |")
+    return out
 
 
 def _fmt(r: dict | None, key: str, spec: str) -> str:
@@ -104,17 +152,19 @@ def _fmt(r: dict | None, key: str, spec: str) -> str:
 def _markdown(rows: list[dict], limit: float) -> list[str]:
     out = ["# Synthesis backends side by side (`benchmarks/backends.py`)", "",
            f"IPOPT: cold multistart (default options). Convex: `backend=\"convex\"` (time limit {limit:g} s). "
-           "IPOPT warm: IPOPT with `warm_start=` the convex controller. k_hf in dB (20 log10), verified; "
+           "IPOPT warm: IPOPT with `warm_start=` the convex controller on top of its cold starts; warm only: "
+           "the same with `n_starts=0` (the warm start alone). k_hf in dB (20 log10), verified; "
            "worst margin from `qft.verify` (negative = met); wall time in s.", "",
            "| case | structure | IPOPT k_hf dB | IPOPT s | convex k_hf dB | convex status | convex margin dB | "
-           "convex s | convex - IPOPT dB | IPOPT warm k_hf dB | IPOPT warm s |",
-           "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "convex s | convex - IPOPT dB | IPOPT warm k_hf dB | IPOPT warm s | warm only k_hf dB | warm only s |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        ip, cv, wm = r["ipopt"], r["convex"], r["ipopt_warm"]
+        ip, cv, wm, wo = r["ipopt"], r["convex"], r["ipopt_warm"], r.get("ipopt_warm_only")
         out.append(f"| {r['case']} | {r['structure']} | {_fmt(ip, 'hf_gain_db', '.2f')} | {_fmt(ip, 'wall_s', '.1f')} | "
                    f"{_fmt(cv, 'hf_gain_db', '.2f')} | {cv['status']} | {_fmt(cv, 'worst_margin_db', '.3g')} | "
                    f"{_fmt(cv, 'wall_s', '.1f')} | {_fmt(r, 'convex_minus_ipopt_db', '+.3f')} | "
-                   f"{_fmt(wm, 'hf_gain_db', '.2f')} | {_fmt(wm, 'wall_s', '.1f')} |")
+                   f"{_fmt(wm, 'hf_gain_db', '.2f')} | {_fmt(wm, 'wall_s', '.1f')} | "
+                   f"{_fmt(wo, 'hf_gain_db', '.2f')} | {_fmt(wo, 'wall_s', '.1f')} |")
     out += ["", "Convex failures (message):", ""]
     out += [f"* {r['case']}: {r['convex']['message']}" for r in rows if not r["convex"]["success"]]
     return out

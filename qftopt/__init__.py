@@ -45,6 +45,7 @@ from .verify import NominalMargins, SpecCheck, Verification, verify
 from .controllers import ControllerStructure, lead_lag, pid
 from .problem import DesignProblem
 from .synthesis import Status, SynthesisResult, synthesize
+from .synthesis.limit import hf_gain_limit
 from .prefilter import PrefilterResult, PrefilterStructure, synthesize_prefilter
 from .prefilter.reference import ReferencePrefilterResult, reference_prefilter
 from .prefilter.time_domain import ReferenceSignal
@@ -77,6 +78,7 @@ __all__ = [
     "Status",
     "SynthesisResult",
     "synthesize",
+    "hf_gain_limit",
     "QFTError",
     "InputError",
     "ExpressionError",

@@ -72,26 +72,31 @@ def _start(case_name: str, placement: int = 0):
     return ts, specs, prob, basis, basis.coefficients_of(num)
 
 
-@pytest.mark.parametrize("case_name, placement", [("servo_lead_lag", 0), ("first_order_lag", 0),
-                                                  ("first_order_lag", 3)])
-def test_every_accepted_iterate_is_stable_and_stays_feasible(case_name, placement):
+@pytest.mark.parametrize("case_name, placement, moving", [("servo_lead_lag", 0, False), ("first_order_lag", 0, False),
+                                                          ("first_order_lag", 3, False), ("servo_lead_lag", 0, True),
+                                                          ("first_order_lag", 3, True)])
+def test_every_accepted_iterate_is_stable_and_stays_feasible(case_name, placement, moving):
     """Along a whole run, checked independently of the backend's own measurements: closed-loop poles
     by python-control for every template plant, pool margins by DesignProblem.margins of the
     ControllerStructure the iterate maps to. After the first feasible iterate, every accepted one
-    is feasible; every accepted iterate is stable; k_hf never rises in phase 2."""
+    is feasible; every accepted iterate is stable; k_hf never rises in phase 2. With fixed poles
+    and with poles that move (``pole_range``: the denominator changes along the run)."""
     ts, specs, prob, basis, y0 = _start(case_name, placement)
     lo, hi = prob.omega_band
-    out = cx.scp(prob, basis, y0, zero_range=(0.01 * lo, 10 * hi))
+    rng = (0.01 * lo, 10 * hi)
+    out = cx.scp(prob, basis, y0, zero_range=rng, pole_range=rng if moving else None)
     assert out.feasible and len(out.history) > 2
     accepted = [it for it in out.history if it.accepted]
+    if moving:
+        assert len({tuple(np.round(it.den, 9)) for it in accepted}) > 1     # the poles did move
     feasible_seen = False
     last_k = math.inf
     for it in accepted:
-        num = basis.numerator(it.y)
-        G = control.tf(num, basis.den)
+        num, den = it.num, it.den
+        G = control.tf(num, den)
         for k in range(ts.n_plants):
             assert np.max(control.feedback(G * ts.models.tf(k), 1).poles().real) < 0
-        st, x = cx.to_structure(num, basis.den)
+        st, x = cx.to_structure(num, den)
         worst = prob.worst_margin(x) if st == prob.structure else DesignProblem(
             prob.templates, prob.specs, st, pool=prob.pool).worst_margin(x)
         if feasible_seen:
@@ -103,6 +108,7 @@ def test_every_accepted_iterate_is_stable_and_stays_feasible(case_name, placemen
             feasible_seen, last_k = True, it.hf_gain
     assert feasible_seen
     assert math.isclose(out.hf_gain, accepted[-1].hf_gain)
+    assert np.allclose(out.den, accepted[-1].den)
 
 
 def test_unstable_start_is_refused():
@@ -124,3 +130,25 @@ def test_convex_backend_contract():
         qft.synthesize(ts, specs, st, backend="convex", objective="noise")
     with pytest.raises(InputError, match="unknown convex option"):
         qft.synthesize(ts, specs, st, backend="convex", options={"convex": {"max_iters": 3}})
+
+
+def test_start_in_basis_is_exact_and_the_limit_never_rises():
+    """The high-order start represents the low-order design exactly (the added poles are cancelled);
+    the limit design is verified independently on the whole axis and is no worse than its start."""
+    from qftopt.synthesis.limit import start_in_basis
+
+    ts, specs, st = CATALOGUE[0].build()
+    low = qft.synthesize(ts, specs, st)
+    num, den = start_in_basis(low.controller, (0.1, 10.0), 6)
+    w = np.logspace(-3, 4, 200)
+    np.testing.assert_allclose(np.polyval(num, 1j * w) / np.polyval(den, 1j * w),
+                               low.controller(1j * w).ravel(), rtol=1e-9)
+    assert den.size - 1 == 6 and np.all(np.roots(den).real < 0)
+    lim = qft.hf_gain_limit(ts, specs, low.controller, 6)
+    assert lim.success, lim.message
+    assert lim.structure.poles == 6 and lim.structure.zeros == 6 - st.relative_degree
+    assert lim.hf_gain <= low.hf_gain * (1 + 1e-6)
+    v = qft.verify(ts, specs, lim.controller)
+    assert v.success and v.stable and v.worst_margin_db <= 0
+    with pytest.raises(InputError, match="more than n_poles"):
+        qft.hf_gain_limit(ts, specs, low.controller, 0)

@@ -34,19 +34,26 @@ violation ``s`` from a stable start; phase 2 minimizes ``k_hf``. Once an iterate
 is feasible every later iterate is: feasibility and stability are preserved by
 the acceptance test, not hoped for.
 
-Pole selection (:func:`convex_multistart`): the real pole placements of the
-IPOPT backend's deterministic starts (:func:`~qftopt.synthesis.starts.scored_starts`
-on the all-real variant, each with its stabilizing gain, which is the start of
-the numerator), one SCP per placement, then a coordinate search over the log
-poles of the best design (each pole moved by a factor, the SCP re-run from the
-current numerator; kept when ``k_hf`` falls). See ``docs/convex.md``.
+Moving poles (``ConvexOptions.move_poles``, the default in :func:`convex_multistart`):
+the poles' log magnitudes and their pairs' log dampings are variables of every
+step too, to first order (``dG/dtheta = -G dD/dtheta / D``); those rows are then
+a model, not an inner approximation, and are tightened by :data:`MODEL_DB`; the
+acceptance test measures the true rows as always, a step that misses them by a
+little is restored by one fixed-pole programme at the new poles, and a
+converged run is polished with its poles fixed (exact rows again). Pole
+placements (:func:`convex_multistart`): the shared pre-solve's, the IPOPT
+backend's deterministic starts of every real/complex split and placements
+above the band, one SCP each, until two runs agree on the best ``k_hf``; a
+pattern search over the poles (:func:`pole_search`) when no run is feasible.
+:mod:`qftopt.synthesis.limit` uses the fixed-pole programme at high order. See
+``docs/convex.md``.
 """
 from __future__ import annotations
 
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -73,10 +80,13 @@ class ConvexOptions:
     rho0: float = 0.3               #: initial trust region (relative change of G at every pool frequency)
     rho_max: float = 0.8
     rho_min: float = 1e-4           #: stop when the trust region is smaller
+    phase1_rho_min: float = 1e-2    #: phase 1 stops (stalled) when the trust region is smaller
     tol: float = 1e-5               #: stop when an accepted step lowers k_hf by less than this (relative)
     active_db: float = -20.0        #: closed-loop rows with a margin above this (dB) are in the programme
     placements: int = 8             #: pole placements tried (best deterministic starts)
-    pole_search: bool = True        #: coordinate search over the log poles of the best design
+    pole_search: bool = True        #: pattern search over the poles of the best design
+    move_poles: bool = True         #: the poles are variables of every step (first order) within the root range
+    enough: int = 2                 #: stop trying placements once this many runs agree on the best k_hf (0: try all)
     gain_scan: bool = True          #: start from the best of zero placements x GAIN_SCAN (see _gain_scan)
     presolved: int = 3              #: placements from the shared pre-solve (SLSQP) per structure variant
     pole_factors: tuple = (2.0, 1.25)  #: step factors of the coordinate search
@@ -230,6 +240,47 @@ def _rows(data: _Pool, y: np.ndarray, backoff_db: float) -> list[dict]:
     return out
 
 
+#: Tracking rows in the programme: at frequencies whose spread is at least this fraction of the
+#: allowed one, the plants within this fraction of the allowed spread of the top or the bottom
+#: (the spread is set by the extreme plants; a step that makes another plant extreme and violates
+#: the row brings that plant in, like any cutting plane).
+TRACKING_ACTIVE = 0.25
+#: At most this many plants per frequency and spec enter the programme (the closest to active; for
+#: tracking, half at the top and half at the bottom). At low frequency every plant of Example 2 has
+#: ``|T| = 1`` and the same margin: 100 nearly parallel rows per frequency that never bind made each
+#: SOCP cost ~0.5 s. Rows left out are checked after every step and join when violated.
+ROWS_PER_FREQUENCY = 10
+
+
+def _top(score: np.ndarray, k: int) -> np.ndarray:
+    """Mask of the ``k`` largest finite entries of every row of ``score``."""
+    score = np.where(np.isfinite(score), score, -np.inf)
+    if score.shape[1] <= k:
+        return np.isfinite(score)
+    idx = np.argpartition(-score, k - 1, axis=1)[:, :k]
+    mask = np.zeros(score.shape, bool)
+    np.put_along_axis(mask, idx, True, axis=1)
+    return mask & np.isfinite(score)
+
+
+def _active(row: dict, delta_db: np.ndarray, active_db: float) -> np.ndarray:
+    """The (frequency x plant) rows of one spec that the programme carries: closed-loop rows with a
+    margin above ``active_db``; tracking rows of the plants near the extremes (:data:`TRACKING_ACTIVE`);
+    at most :data:`ROWS_PER_FREQUENCY` per frequency."""
+    k = ROWS_PER_FREQUENCY
+    if "t" not in row:
+        M = row["margin"]
+        return _top(np.where(M > active_db, M, np.nan), k)
+    t = row["t"]
+    with np.errstate(all="ignore"):
+        hi, lo = np.nanmax(t, axis=1, initial=-np.inf), np.nanmin(t, axis=1, initial=np.inf)
+        w = TRACKING_ACTIVE * np.asarray(delta_db, float)
+        freq = np.isfinite(hi) & (hi - lo >= w)
+        top = _top(np.where(t >= (hi - w)[:, None], t, np.nan), k // 2)
+        bottom = _top(np.where(t <= (lo + w)[:, None], -t, np.nan), k // 2)
+    return freq[:, None] & (top | bottom)
+
+
 def _worst(rows: list[dict], key: str) -> float:
     vals = [np.nanmax(r[key]) for r in rows if np.any(np.isfinite(r[key]))]
     return float(max(vals)) if vals else -math.inf
@@ -277,102 +328,222 @@ def _minimum_phase(num: np.ndarray, damping_min: float, zero_range: tuple = (0.0
 
 
 # ----------------------------------------------------------------------------- one step
+def _pole_jacobian(factors: list[tuple], omega: np.ndarray, G0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parameters ``theta`` of the movable poles (log magnitude of each real pole, log natural frequency
+    and log damping of each pair) and ``dG/dtheta`` at fixed numerator, shape (n_w, n_theta)."""
+    s = 1j * np.asarray(omega, float)
+    theta, cols = [], []
+    for f in factors:
+        if f[0] == "real":
+            p = f[1]
+            theta.append(math.log(p))
+            cols.append(p / (s + p))
+        elif f[0] == "pair":
+            w, z = f[1], f[2]
+            q = s * s + 2 * z * w * s + w * w
+            theta += [math.log(w), math.log(z)]
+            cols += [(2 * z * w * s + 2 * w * w) / q, 2 * z * w * s / q]
+    if not cols:
+        return np.zeros(0), np.zeros((s.size, 0), complex)
+    return np.asarray(theta), -G0[:, None] * np.stack(cols, axis=1)
+
+
+@dataclass(frozen=True)
+class _Motion:
+    """The pole parameters of one step: ``theta0``, ``dG/dtheta`` on the pool and their bounds."""
+
+    factors: list
+    theta0: np.ndarray
+    J: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @classmethod
+    def of(cls, basis: FixedPoleBasis, omega: np.ndarray, G0: np.ndarray, pole_range: tuple) -> "_Motion":
+        factors = _pole_factors(basis.poles)
+        theta0, J = _pole_jacobian(factors, omega, G0)
+        lo, hi = [], []
+        for f in factors:
+            if f[0] != "int":
+                lo.append(math.log(pole_range[0]))
+                hi.append(math.log(pole_range[1]))
+            if f[0] == "pair":
+                lo.append(math.log(PAIR_DAMPING[0]))
+                hi.append(math.log(PAIR_DAMPING[1]))
+        return cls(factors, theta0, J, np.asarray(lo), np.asarray(hi))
+
+    def poles(self, theta: np.ndarray) -> np.ndarray:
+        out, k = [], 0
+        for f in self.factors:
+            if f[0] == "int":
+                out.append(f)
+            elif f[0] == "real":
+                out.append(("real", math.exp(theta[k])))
+                k += 1
+            else:
+                out.append(("pair", math.exp(theta[k]), math.exp(theta[k + 1])))
+                k += 2
+        return _poles_of(out)
+
+
 def _step(data: _Pool, y0: np.ndarray, rows0: list[dict], active: list, rho: float, phase1: bool,
-          backoff_db: float, zero_max: float = math.inf) -> tuple[np.ndarray | None, str]:
-    """One convex programme around ``y0``: returns the new point (or None) and the solver status."""
+          backoff_db: float, zero_max: float = math.inf,
+          motion: _Motion | None = None, elastic: bool = False,
+          guard_zeros: bool = False) -> tuple[np.ndarray | None, np.ndarray | None, str]:
+    """One convex programme around ``y0`` (and the poles ``motion.theta0`` when they move): returns
+    the new numerator variables, the new pole parameters (None when fixed) and the solver status.
+
+    ``G`` is affine in the variables ``v = (y, theta)``: exactly in ``y``, to first order in
+    ``theta``; with fixed poles every row is an inner approximation, with moving poles a first-order
+    model that the acceptance test of :func:`scp` measures."""
     prob = data.prob
     pool = prob.pool
     nb = y0.size
-    y = cp.Variable(nb)
+    Phi, P = data.Phi, data.P
+    G0 = Phi @ y0
+    if motion is not None and motion.theta0.size:
+        Ge = np.hstack([Phi, motion.J])
+        v0 = np.r_[y0, motion.theta0]
+        ge = -motion.J @ motion.theta0
+    else:
+        motion, Ge, v0, ge = None, Phi, y0, np.zeros(Phi.shape[0], complex)
+    # the programme's variables are v / sv: every column of Ge then has the size of |G| (the pole
+    # columns already have it; the numerator's are scaled by the start's largest variable)
+    sv = np.ones(v0.size)
+    sv[:nb] = max(float(np.max(np.abs(y0))), 1e-300)
+    Ge, v0 = Ge * sv, v0 / sv
+    v = cp.Variable(v0.size)
+    y = v[:nb]
     s = cp.Variable() if phase1 else None
     cons = []
-    beta = 10 ** (-backoff_db / 20)
-    Phi, P = data.Phi, data.P
-    L0 = P * (Phi @ y0)[:, None]
+    # the rows a first-order model carries (tracking; every row when the poles move) are tightened by
+    # up to MODEL_DB more than the acceptance test's backoff, so that a model error below it still
+    # passes; never beyond the current point's own slack (the current point stays feasible)
+    beta = 10 ** (-(backoff_db + (MODEL_DB if motion is not None else 0.0)) / 20)
+    if elastic:     # phase 2 with every row softened by s >= 0 (penalized): the tightening can exclude v0
+        s = cp.Variable(nonneg=True)
+    slack = s if s is not None else 0.0
+    L0 = P * G0[:, None]
     for spec, m, wl, dl, r0, act in zip(prob.specs, pool.applies, pool.weight_log, pool.delta_db, rows0, active):
         if isinstance(spec, Tracking):
-            fi = np.flatnonzero(m)
+            tact = act & m[:, None]
+            fi = np.flatnonzero(tact.any(axis=1))
             if fi.size == 0:
                 continue
-            fr, pk = np.repeat(fi, pool.n_plants), np.tile(np.arange(pool.n_plants), fi.size)
-            a = P[fr, pk][:, None] * Phi[fr]                            # dL/dy
+            fr, pk = np.nonzero(tact[fi])                                # rows of the active plants
+            sel, fr = fr, fi[fr]
+            a = P[fr, pk][:, None] * Ge[fr]                             # dL/dv
             l0 = L0[fr, pk]
-            g = DB * np.real(a / (l0 * (1 + l0))[:, None])              # d 20log10|T| / dy
-            t0 = r0["t"][fr, pk]
-            tl = t0 - g @ y0 + g @ y
+            g = DB * np.real(a / (l0 * (1 + l0))[:, None])              # d 20log10|T| / dv
+            tl = r0["t"][fr, pk] - g @ v0 + g @ v
             tmax, tmin = cp.Variable(fi.size), cp.Variable(fi.size)
-            sel = np.repeat(np.arange(fi.size), pool.n_plants)
             cons += [tl <= tmax[sel], tl >= tmin[sel]]
             sc = tracking_scale(dl[fi])
-            lhs = cp.multiply(sc, tmax - tmin - dl[fi] + tracking_backoff(backoff_db, dl[fi]))
-            cons.append(lhs <= (s if phase1 else 0.0))
+            back = tracking_backoff(backoff_db, dl[fi]) + tracking_backoff(MODEL_DB, dl[fi])
+            lhs = cp.multiply(sc, tmax - tmin - dl[fi] + back)
+            cons.append(lhs <= slack)
             continue
         fr, pk = np.nonzero(act & m[:, None])
         if fr.size == 0:
             continue
-        a = P[fr, pk][:, None] * Phi[fr]                                # L = a y
-        d0 = 1.0 + L0[fr, pk]
-        u0 = d0 / np.abs(d0)
         W = beta * np.exp(wl[fr] if np.ndim(wl) == 1 else wl[fr, pk])
-        norm = W * np.abs(d0)                                           # row scaling
-        # W Re(conj(u0) (1 + L)) / norm
-        rhs = cp.multiply(W / norm, np.real(np.conj(u0)) + np.real(np.conj(u0)[:, None] * a) @ y)
-        slack = s if phase1 else 0.0
-        if spec.numerator in ("1", "P"):
-            nval = np.ones(fr.size) if spec.numerator == "1" else np.abs(P[fr, pk])
-            cons.append(nval / norm <= rhs + slack)
-        else:
-            A = a if spec.numerator == "L" else Phi[fr]
-            disk = (spec.numerator == "L") & (W < 1.0)
-            tang = ~disk
-            if np.any(tang):
-                rhs_t = rhs if tang.all() else cp.multiply(
-                    W[tang] / norm[tang], np.real(np.conj(u0[tang])) + np.real(np.conj(u0[tang])[:, None] * a[tang]) @ y)
-                Ar, Ai = np.real(A[tang]) / norm[tang, None], np.imag(A[tang]) / norm[tang, None]
-                X = cp.hstack([cp.reshape(Ar @ y, (int(tang.sum()), 1), order="C"),
-                               cp.reshape(Ai @ y, (int(tang.sum()), 1), order="C")])
-                cons.append(cp.SOC(rhs_t + slack, X, axis=1))
-            if np.any(disk):
-                # |L| <= W |1 + L| with W < 1  <=>  |L - c| <= R, c = W^2 / (1 - W^2), R = W / (1 - W^2): exact
-                Wd = W[disk]
-                c, R = Wd ** 2 / (1 - Wd ** 2), Wd / (1 - Wd ** 2)
-                Ad = a[disk]
-                Xr = cp.multiply(1 / R, np.real(Ad) @ y - c)
-                Xi = cp.multiply(1 / R, np.imag(Ad) @ y)
-                k = int(disk.sum())
-                X = cp.hstack([cp.reshape(Xr, (k, 1), order="C"), cp.reshape(Xi, (k, 1), order="C")])
-                cons.append(cp.SOC(np.ones(k) + slack, X, axis=1))
-    # trust region: |G - G0| <= rho |G0| at every pool frequency
-    G0 = Phi @ y0
+        cons += _closed_loop_rows(spec.numerator, P[fr, pk], Ge[fr], ge[fr], L0[fr, pk], v, W, slack)
+    # trust region: |G - G0| <= rho |G0| at every pool frequency, and |theta - theta0| <= rho / 2
     keep = np.abs(G0) > 0
-    Tr = Phi[keep] / np.abs(G0[keep])[:, None]
-    dy = y - y0
-    X = cp.hstack([cp.reshape(np.real(Tr) @ dy, (int(keep.sum()), 1), order="C"),
-                   cp.reshape(np.imag(Tr) @ dy, (int(keep.sum()), 1), order="C")])
-    cons.append(cp.SOC(np.full(int(keep.sum()), rho), X, axis=1))
-    cons.append(y[-1] >= 1e-6 * y0[-1])
+    cons.append(_soc_rows(np.full(int(keep.sum()), rho), Ge[keep] / np.abs(G0[keep])[:, None], v,
+                          -(Ge[keep] @ v0) / np.abs(G0[keep])))
+    if motion is not None:
+        th = v[nb:]
+        cons += [cp.abs(th - motion.theta0) <= rho / 2, th >= motion.lower, th <= motion.upper]
+    cons.append(y[-1] >= 1e-6 * v0[nb - 1])
     nz = data.basis.n_zeros
     if nz >= 1 and math.isfinite(zero_max):
         # sum of the zeros' magnitudes-with-sign (c_{nz-1} / c_nz) <= nz * zero_max: linear, a necessary
         # condition of the root range that keeps k_hf from being lowered by a zero escaping upwards
         Mnum = np.stack([data.basis.numerator(e) for e in np.eye(nb)], axis=1)   # num = Mnum @ y
         cons.append(Mnum[1] @ y <= nz * zero_max * (Mnum[0] @ y))
+        if guard_zeros:
+            cons += _zero_guards(Mnum * sv[:nb], v0[:nb], y, zero_max)
     if phase1:
         cons.append(s >= -0.05)
         objective = cp.Minimize(s)
+    elif elastic:
+        objective = cp.Minimize(y[-1] / v0[nb - 1] + ELASTIC * s)
     else:
-        objective = cp.Minimize(y[-1] / y0[-1])
+        objective = cp.Minimize(y[-1] / v0[nb - 1])
     pr = cp.Problem(objective, cons)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # inaccurate solutions are rejected below
             pr.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:
-        return None, f"solver error: {exc}"
+        return None, None, f"solver error: {exc}"
     # an inaccurate solution is only a proposal like any other: the acceptance test measures it
-    if pr.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or y.value is None or not np.all(np.isfinite(y.value)):
-        return None, str(pr.status)
-    return np.asarray(y.value, float), pr.status
+    if pr.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or v.value is None or not np.all(np.isfinite(v.value)):
+        return None, None, str(pr.status)
+    val = np.asarray(v.value, float) * sv
+    return val[:nb], (val[nb:] if motion is not None else None), pr.status
+
+
+def _zero_guards(Mnum: np.ndarray, y0: np.ndarray, y: Any, zero_max: float) -> list:
+    """Linearized rows keeping the large real zeros of the numerator inside the root range:
+    ``z_i(y0) + dz_i/dy (y - y0) >= -zero_max`` for every simple real zero with ``|z_i| > zero_max / 3``
+    (``dz/dy = -(dN/dy)(z) / N'(z)``, ``N = Mnum @ y``). Added once a step was rejected because a zero
+    left the range: the row on the zeros' sum alone lets one zero escape when there are many."""
+    num = Mnum @ y0
+    z = np.roots(np.trim_zeros(num, "f")) if np.count_nonzero(num) > 1 else np.zeros(0)
+    dnum = np.polyder(num)
+    out = []
+    for zi in z:
+        if abs(zi.imag) > 1e-9 * abs(zi) or abs(zi) <= zero_max / 3:
+            continue
+        zr = float(zi.real)
+        d = float(np.polyval(dnum, zr))
+        if d == 0.0 or not math.isfinite(d):
+            continue
+        g = -(np.vander([zr], Mnum.shape[0]) @ Mnum).ravel() / d
+        out.append(zr + g @ (y - y0) >= -zero_max * (1 - 1e-3))
+    return out
+
+
+def _soc_rows(t: Any, A: np.ndarray, v: Any, c: np.ndarray) -> Any:
+    """``|A_k v + c_k| <= t_k`` for complex rows ``A_k``: one second-order cone per row."""
+    k = A.shape[0]
+    X = cp.hstack([cp.reshape(np.real(A) @ v + np.real(c), (k, 1), order="C"),
+                   cp.reshape(np.imag(A) @ v + np.imag(c), (k, 1), order="C")])
+    return cp.SOC(t, X, axis=1)
+
+
+def _closed_loop_rows(numerator: str, Pr: np.ndarray, Ge: np.ndarray, ge: np.ndarray, l0: np.ndarray, v: Any,
+                      W: np.ndarray, slack: Any) -> list:
+    """The rows ``|N| <= W |1 + L|`` of one spec at its active (frequency, plant) pairs, ``L = a v + lc``:
+    the tangent half-plane of the disk exterior at ``l0`` (``N = 1, P``: linear; ``N = L, G``: a cone),
+    and the exact cone ``|L - c| <= R`` where ``N = L`` and ``W < 1`` (a disk)."""
+    a, lc = Pr[:, None] * Ge, Pr * ge
+    d0 = 1.0 + l0
+    u0 = d0 / np.abs(d0)
+    norm = W * np.abs(d0)                                               # row scaling
+    cu = np.conj(u0)
+
+    def rhs(sel):   # W Re(conj(u0) (1 + L)) / norm
+        return cp.multiply(W[sel] / norm[sel], np.real(cu[sel] * (1 + lc[sel])) + np.real(cu[sel][:, None] * a[sel]) @ v)
+
+    every = np.ones(a.shape[0], bool)
+    if numerator in ("1", "P"):
+        nval = np.ones(a.shape[0]) if numerator == "1" else np.abs(Pr)
+        return [nval / norm <= rhs(every) + slack]
+    out = []
+    disk = (W < 1.0) if numerator == "L" else ~every
+    tang = ~disk
+    if np.any(tang):
+        A, c = (a, lc) if numerator == "L" else (Ge, ge)
+        out.append(_soc_rows(rhs(tang) + slack, A[tang] / norm[tang, None], v, c[tang] / norm[tang]))
+    if np.any(disk):
+        # |L| <= W |1 + L| with W < 1  <=>  |L - c| <= R, c = W^2 / (1 - W^2), R = W / (1 - W^2): exact
+        Wd = W[disk]
+        c, R = Wd ** 2 / (1 - Wd ** 2), Wd / (1 - Wd ** 2)
+        out.append(_soc_rows(np.ones(int(disk.sum())) + slack, a[disk] / R[:, None], v, (lc[disk] - c) / R))
+    return out
 
 
 # ----------------------------------------------------------------------------- the SCP
@@ -389,6 +560,8 @@ class Iterate:
     merit: float                #: largest normalized violation with the backoff (<= 0: feasible)
     max_real_pole: float        #: rightmost closed-loop pole over the template plants (state space)
     rho: float
+    num: np.ndarray = None      #: the controller tried (numerator and denominator, highest power first)
+    den: np.ndarray = None
 
 
 @dataclass
@@ -421,6 +594,8 @@ GAIN_SCAN = np.geomspace(1e-3, 1e7, 41)
 #: Zero placements tried with the start's poles: real zeros log-spaced from this fraction of the
 #: band's lower end up to the band's upper end (8 positions, each with the whole gain scan).
 ZERO_SCAN = 8
+#: The start scan checks closed-loop stability (~10 ms on Example 2) of at most this many of the best.
+GAIN_SCAN_CHECKS = 40
 
 
 def _start_candidates(basis: FixedPoleBasis, y0: np.ndarray, band: tuple | None) -> list[np.ndarray]:
@@ -462,102 +637,149 @@ def _gain_scan(measure: Any, rows_merit: Any, basis: FixedPoleBasis, y0: np.ndar
         merit = rows_merit(y)
         keyed.append(((max(merit, 0.0), basis.hf_gain(y) if merit <= 0 else 0.0), y))
     keyed.sort(key=lambda it: it[0])
-    for _, y in keyed:          # the first stable, minimum-phase one in that order (rows miss instability)
+    for _, y in keyed[:GAIN_SCAN_CHECKS]:   # the first stable, minimum-phase one (rows miss instability)
         _, _, _, mr, mp = measure(y)
         if mr < -sigma and mp:
             return y
     return np.asarray(y0, float)
 
 
+#: Extra tightening (dB) of the rows of the programme that are first-order models (see :func:`_step`).
+MODEL_DB = 0.01
+#: Weight of the softening variable of the elastic programme (k_hf is normalized to 1 at the start).
+ELASTIC = 100.0
+#: A phase-2 step with moving poles that violates the rows by less than this (normalized) is
+#: restored by one fixed-pole programme at the new poles before it is judged.
+RESTORE_BELOW = 0.2
+
+
+def _stopped(phase1: bool, o: ConvexOptions, detail: str) -> str:
+    if phase1:
+        return f"phase 1 stalled (trust region below {o.phase1_rho_min:g}{detail})"
+    return f"trust region below {o.rho_min:g}{detail}"
+
+
 def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: ConvexOptions | None = None,
         backoff_db: float = 1e-2, deadline: float | None = None, zero_range: tuple | None = None,
-        repair_start: bool = False) -> ScpOutcome:
-    """Sequential convex programming for ``k_hf`` with the poles of ``basis`` fixed, from ``y0``.
+        repair_start: bool = False, pole_range: tuple | None = None) -> ScpOutcome:
+    """Sequential convex programming for ``k_hf`` from the numerator ``y0`` over the poles of ``basis``.
 
     ``y0`` must give stable closed loops for every template plant with a rational model (the start
-    is rejected otherwise, unless ``repair_start``: then the start scan looks for a valid one,
-    as the pole search needs after moving a pole). Phase 1 (while some row is violated) minimizes the largest violation;
-    phase 2 minimizes ``k_hf``; each accepted iterate is stable, minimum phase and (phase 2) meets
-    every pool row with its backoff.
+    is rejected otherwise, unless ``repair_start``: then the start scan looks for a valid one).
+    Phase 1 (while some row is violated) minimizes the largest violation; phase 2 minimizes
+    ``k_hf``; each accepted iterate is stable, minimum phase and (phase 2) meets every pool row
+    with its backoff. With ``pole_range=(lo, hi)`` the poles move too (their log magnitudes and
+    the log dampings of their pairs are variables of every step, to first order, within
+    ``[lo, hi]`` rad/s); without it they stay fixed.
     """
     o = options or ConvexOptions()
     t0 = time.perf_counter()
     data = _Pool(prob, basis)
     srows = _stability_rows(prob)
     sigma = float(prob.stability_margin)
-    damping_min = 0.05
     zero_range = (0.0, math.inf) if zero_range is None else zero_range
+    from .problems import rolls_off
 
-    def measure(y: np.ndarray) -> tuple:
-        rows = _rows(data, y, backoff_db)
-        num = basis.numerator(y)
-        mr = closed_loop_max_real(srows, num, basis.den) if srows else -math.inf
-        return rows, _worst(rows, "viol"), _worst(rows, "margin"), mr, _minimum_phase(num, damping_min, zero_range)
+    # the crossover check needs a pool reaching well above the design frequencies (not frequency data)
+    top = int(np.argmax(prob.pool.omega))
+    rolls = bool(prob.pool.omega[top] > 10.0 * float(np.max(prob.templates.omega))) and \
+        rolls_off(prob.templates, prob.structure)
 
-    _, _, _, mr0, mp0 = measure(np.asarray(y0, float))
+    def measure(d: _Pool, y: np.ndarray) -> tuple:
+        rows = _rows(d, y, backoff_db)
+        num = d.basis.numerator(y)
+        mr = closed_loop_max_real(srows, num, d.basis.den) if srows else -math.inf
+        mp = _minimum_phase(num, 0.05, zero_range)
+        if rolls:           # a strictly proper loop must cross over inside the pool (see guarded_pool)
+            mp = mp and float(np.max(np.abs(d.P[top] * (d.Phi[top] @ y)))) < 1.0
+        if pole_range is not None:
+            mags = np.abs(d.basis.poles[np.abs(d.basis.poles) > 0])
+            mp = mp and (mags.size == 0 or (mags.min() >= pole_range[0] * (1 - 1e-9)
+                                            and mags.max() <= pole_range[1] * (1 + 1e-9)))
+        return rows, _worst(rows, "viol"), _worst(rows, "margin"), mr, mp
+
+    y = np.asarray(y0, float)
+    _, _, _, mr0, mp0 = measure(data, y)
     if o.gain_scan and ((mr0 < -sigma and mp0) or repair_start):   # else an invalid start is refused below
-        y = _gain_scan(measure, lambda v: _worst(_rows(data, v, backoff_db), "viol"), basis,
-                       np.asarray(y0, float), sigma, getattr(prob, "omega_band", None))
-    else:
-        y = np.asarray(y0, float)
-    rows, merit, worst, mr, mp = measure(y)
-    history = [Iterate(y.copy(), 1 if merit > 0 else 2, True, "start", basis.hf_gain(y), worst, merit, mr, o.rho0)]
+        y = _gain_scan(lambda v: measure(data, v), lambda v: _worst(_rows(data, v, backoff_db), "viol"), basis,
+                       y, sigma, getattr(prob, "omega_band", None))
+    rows, merit, worst, mr, mp = measure(data, y)
+
+    def iterate(d, yv, phase, accepted, reason, worst_, merit_, mr_, rho_):
+        return Iterate(yv.copy(), phase, accepted, reason, d.basis.hf_gain(yv), worst_, merit_, mr_, rho_,
+                       d.basis.numerator(yv), d.basis.den.copy())
+
+    history = [iterate(data, y, 1 if merit > 0 else 2, True, "start", worst, merit, mr, o.rho0)]
     if not (mr < -sigma) or not mp:
         why = "the start is not stable" if not mr < -sigma else "the start is not minimum phase"
-        return ScpOutcome(basis, y, False, False, basis.hf_gain(y), worst, mr, history,
+        return ScpOutcome(data.basis, y, False, False, data.basis.hf_gain(y), worst, mr, history,
                           time.perf_counter() - t0, 0, why)
-    active = [np.isfinite(r["margin"]) & (r["margin"] > o.active_db) for r in rows]
+    delta = prob.pool.delta_db
+    active = [_active(r, dl, o.active_db) for r, dl in zip(rows, delta)]
     rho, n_prog, converged, message = o.rho0, 0, False, "max_iter SCP steps"
-    small = 0
+    small, guard = 0, False
     for _ in range(o.max_iter):
         if deadline is not None and time.perf_counter() >= deadline:
             message = "time limit"
             break
         phase1 = merit > o.merit_tol
-        yn, status = _step(data, y, rows, active, rho, phase1, backoff_db, zero_range[1])
+        motion = None if pole_range is None else _Motion.of(data.basis, prob.pool.omega, data.Phi @ y, pole_range)
+        yn, thn, status = _step(data, y, rows, active, rho, phase1, backoff_db, zero_range[1], motion,
+                                guard_zeros=guard)
         n_prog += 1
+        if yn is None and not phase1:
+            # the tightened rows (MODEL_DB) can exclude the current point: the elastic programme keeps it
+            yn, thn, status = _step(data, y, rows, active, rho, phase1, backoff_db, zero_range[1], motion,
+                                    elastic=True, guard_zeros=guard)
+            n_prog += 1
         if yn is None:
-            history.append(Iterate(y.copy(), 1 if phase1 else 2, False, f"programme {status}", basis.hf_gain(y),
-                                   worst, merit, mr, rho))
+            history.append(iterate(data, y, 1 if phase1 else 2, False, f"programme {status}", worst, merit, mr, rho))
             rho *= 0.5
-            if rho < o.rho_min:
-                message = f"trust region below {o.rho_min:g} (last programme: {status})"
+            if rho < (o.phase1_rho_min if phase1 else o.rho_min):
+                message = _stopped(phase1, o, f" (last programme: {status})")
                 converged = not phase1
                 break
             continue
-        rn, meritn, worstn, mrn, mpn = measure(yn)
-        if phase1:
-            ok_rows = meritn < merit - 1e-9
-        else:
-            ok_rows = meritn <= o.merit_tol
+        dn, yn = _moved(data, yn, motion, thn)
+        rn, meritn, worstn, mrn, mpn = measure(dn, yn)
+        ok_rows = meritn < merit - 1e-9 if phase1 else meritn <= o.merit_tol
         stable = mrn < -sigma
+        if motion is not None and not phase1 and not ok_rows and stable and mpn and meritn < RESTORE_BELOW:
+            # the poles' first-order model missed by a little: the fixed-pole programme around the new
+            # point (an inner approximation even there) restores feasibility at the new poles
+            act_r = [a.copy() for a in active]
+            _grow(act_r, rn, delta, o.active_db)
+            yr, _, _ = _step(dn, yn, rn, act_r, rho, False, backoff_db, zero_range[1], None)
+            n_prog += 1
+            if yr is not None:
+                rr = measure(dn, yr)
+                if rr[1] <= o.merit_tol and rr[3] < -sigma and rr[4] and \
+                        dn.basis.hf_gain(yr) < data.basis.hf_gain(y):
+                    yn, (rn, meritn, worstn, mrn, mpn) = yr, rr
+                    ok_rows, stable = True, True
         accepted = bool(ok_rows and stable and mpn)
         reason = "accepted" if accepted else ", ".join(w for w, bad in (
-            ("rows", not ok_rows), ("unstable", not stable), ("non-minimum-phase", not mpn)) if bad)
-        history.append(Iterate(yn.copy(), 1 if phase1 else 2, accepted, reason, basis.hf_gain(yn), worstn, meritn,
-                               mrn, rho))
+            ("rows", not ok_rows), ("unstable", not stable), ("non-minimum-phase, roots out of range or crossover above the pool", not mpn))
+            if bad)
+        history.append(iterate(dn, yn, 1 if phase1 else 2, accepted, reason, worstn, meritn, mrn, rho))
         if not accepted:
+            if not mpn and not guard and _zero_escaped(dn.basis.numerator(yn), zero_range[1]):
+                guard = True            # a zero left the range: guard the large zeros from now on
+                history[-1].reason += " (zero guards on)"
+                continue
             # rows outside the programme that the step violated join it (no shrink for those)
-            grew = False
-            if not ok_rows:
-                for i, r in enumerate(rn):
-                    if "t" in r:
-                        continue
-                    new = np.isfinite(r["viol"]) & (r["viol"] > -1e-3) & ~active[i]
-                    if new.any():
-                        active[i] |= new
-                        grew = True
+            grew = not ok_rows and _grow(active, rn, delta, o.active_db)
             if not grew:
                 rho *= 0.5
-            if rho < o.rho_min:
-                message = f"trust region below {o.rho_min:g}"
+            if rho < (o.phase1_rho_min if phase1 else o.rho_min):
+                message = _stopped(phase1, o, "")
                 converged = not phase1
                 break
             continue
-        dec = (basis.hf_gain(y) - basis.hf_gain(yn)) / basis.hf_gain(y)
-        y, rows, merit, worst, mr = yn, rn, meritn, worstn, mrn
-        for i, r in enumerate(rows):
-            active[i] |= np.isfinite(r["margin"]) & (r["margin"] > o.active_db)
+        dec = (data.basis.hf_gain(y) - dn.basis.hf_gain(yn)) / data.basis.hf_gain(y)
+        data, y, rows, merit, worst, mr = dn, yn, rn, meritn, worstn, mrn
+        for i, (r, dl) in enumerate(zip(rows, delta)):
+            active[i] |= _active(r, dl, o.active_db)
         rho = min(o.rho_max, rho * 2.0)
         if not phase1 and merit <= o.merit_tol and dec < o.tol:
             small += 1
@@ -567,8 +789,47 @@ def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: 
         else:
             small = 0
     feasible = merit <= o.merit_tol and mr < -sigma
-    return ScpOutcome(basis, y, feasible, converged and feasible, basis.hf_gain(y), worst, mr, history,
-                      time.perf_counter() - t0, n_prog, message)
+    out = ScpOutcome(data.basis, y, feasible, converged and feasible, data.basis.hf_gain(y), worst, mr, history,
+                     time.perf_counter() - t0, n_prog, message)
+    if pole_range is None or not feasible or (deadline is not None and time.perf_counter() >= deadline):
+        return out
+    # polish with the poles fixed where they ended: the rows are exact inner approximations again
+    # (no MODEL_DB), which recovers what the tightening of the moving-pole steps cost
+    pol = scp(prob, data.basis, y, options=replace(o, gain_scan=False), backoff_db=backoff_db, deadline=deadline,
+              zero_range=zero_range)
+    if not pol.feasible or pol.hf_gain > out.hf_gain:
+        return out
+    return ScpOutcome(pol.basis, pol.y, True, out.converged or pol.converged, pol.hf_gain, pol.worst_margin_db,
+                      pol.max_real_pole, history + pol.history[1:], time.perf_counter() - t0,
+                      n_prog + pol.n_programs, f"{message}; polished with the poles fixed: {pol.message}")
+
+
+def _zero_escaped(num: np.ndarray, zero_max: float) -> bool:
+    num = np.trim_zeros(np.asarray(num, float), "f")
+    return bool(math.isfinite(zero_max) and num.size > 1 and np.max(np.abs(np.roots(num))) > zero_max)
+
+
+def _moved(data: _Pool, y: np.ndarray, motion: _Motion | None, theta: np.ndarray | None) -> tuple[_Pool, np.ndarray]:
+    """The pool data and numerator variables after a step: with moving poles, the basis of the new
+    poles and the same numerator polynomial in it."""
+    if motion is None or theta is None or theta.size == 0:
+        return data, y
+    basis = FixedPoleBasis(motion.poles(theta), data.basis.n_zeros, data.prob.pool.omega)
+    return _Pool(data.prob, basis), basis.coefficients_of(data.basis.numerator(y))
+
+
+def _grow(active: list, rows: list, delta: list, active_db: float) -> bool:
+    """Add the rows that a rejected step violated and the programme did not carry; True if any."""
+    grew = False
+    for i, (r, dl) in enumerate(zip(rows, delta)):
+        if "t" in r:
+            new = _active(r, dl, active_db) & (r["viol"][:, None] > -1e-3) & ~active[i]
+        else:
+            new = np.isfinite(r["viol"]) & (r["viol"] > -1e-3) & ~active[i]
+        if new.any():
+            active[i] |= new
+            grew = True
+    return grew
 
 
 # ----------------------------------------------------------------------------- mapping
@@ -600,6 +861,11 @@ def zero_range(settings: Any, prob: DesignProblem) -> tuple[float, float]:
     """Zero magnitudes allowed (rad/s): the ``root_range`` of the IPOPT backend times the design band."""
     lo, hi = prob.omega_band
     return lo * settings.root_range[0], hi * settings.root_range[1]
+
+
+def pole_range(settings: Any, prob: DesignProblem, o: "ConvexOptions") -> tuple[float, float] | None:
+    """Pole magnitudes the steps may move the poles within (the zeros' range), None when they are fixed."""
+    return zero_range(settings, prob) if o.move_poles else None
 
 
 def _candidate(ctx: RunContext, templates: Any, specs: Sequence[Spec], pool: Any, stability: bool,
@@ -673,6 +939,56 @@ def _high_placements(prob: DesignProblem) -> list[tuple]:
     return out
 
 
+def _confirmed(runs: list, rel: float = 1e-2) -> int:
+    """How many feasible runs reached the best ``k_hf`` so far (within ``rel``)."""
+    k = [r.hf_gain for r in runs if r.feasible]
+    return sum(v <= min(k) * (1 + rel) for v in k) if k else 0
+
+
+def _distinct(starts: list[tuple]) -> list[tuple]:
+    """The starts without repeats (the same poles and numerator to 1e-6; the pre-solve of two structure
+    variants often lands on the same point)."""
+    out: list[tuple] = []
+    for st in starts:
+        a = np.r_[st[1] / st[2][0], st[2] / st[2][0]]
+        if not any(a.size == b.size and np.allclose(a, b, rtol=1e-6, atol=0.0) for b in
+                   (np.r_[o[1] / o[2][0], o[2] / o[2][0]] for o in out)):
+            out.append(st)
+    return out
+
+
+#: Once a run is feasible, placements stop at this share of the time limit (the rest: verification).
+RUNS_SHARE = 0.6
+
+
+#: The convex backend's pool reaches this many decades above the shared pool's top, with
+#: OUTER_PER_DECADE frequencies a decade (when the templates have a model to evaluate there).
+OUTER_DECADES = 4
+OUTER_PER_DECADE = 5
+
+
+def guarded_pool(prob: DesignProblem, per_decade: float) -> Any:
+    """The pool of ``prob`` with frequencies up to :data:`OUTER_DECADES` decades above its top.
+
+    A numerator with fixed poles can buy every pool row at once with a huge
+    gain: ``|L| >> 1`` on the whole pool makes ``T ~ 1`` and ``S ~ 0`` there,
+    and the loop crosses over above the pool (measured on the FJR 2/2 problem:
+    the start scan took ``k_hf = 1.6e13``, which met every pool row and
+    violated robust stability by 68 dB at 3.3e6 rad/s). The outer rows make
+    that crossover visible to the acceptance test and, when close to active,
+    to the programme."""
+    top = float(prob.pool.omega.max())
+    outer = top * np.logspace(1.0 / OUTER_PER_DECADE, OUTER_DECADES, OUTER_DECADES * OUTER_PER_DECADE)
+    try:
+        prob.templates.response(outer[:1])
+    except InputError:
+        return prob.pool          # frequency-response data: no model above the pool
+    from ..problem import build_pool
+
+    return build_pool(prob.templates, prob.specs, per_decade=per_decade,
+                      extra_omega=np.union1d(prob.pool.omega, outer))
+
+
 def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start: Any = None) -> list[Candidate]:
     """The convex backend's candidates: one SCP per pole placement, then the pole search from the best."""
     from .starts import scored_starts
@@ -685,7 +1001,8 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
     st = base.structure
     real = ControllerStructure(st.zeros, st.poles, st.integrators, complex_pairs=False)
     with ctx.timed("build_s"):
-        rprob = DesignProblem(base.templates, base.specs, real, s.objective, pool=base.pool, stability=base.stability)
+        pool = guarded_pool(base, s.per_decade)
+        rprob = DesignProblem(base.templates, base.specs, real, s.objective, pool=pool, stability=base.stability)
         starts = []
         if warm_start is not None:
             num = np.asarray(warm_start.num[0][0], float)
@@ -696,12 +1013,12 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
         # the deterministic starts of every real/complex split (pole pairs too: Example 2's 1/2
         # optimum has poles -597 +- 590j), best scores first over all splits
         scored = []
-        for pr in problems:
+        for pr in problems if o.placements > 0 else []:
             for unstable, score, x in scored_starts(pr)[:o.placements]:
                 if not unstable:
                     scored.append((float(score), pr.structure, x))
             scored += _high_placements(pr)
-        if not scored:
+        if not scored and o.placements > 0:
             scored = [(float(sc), real, x) for un, sc, x in scored_starts(rprob)[:o.placements] if not un]
         scored.sort(key=lambda it: it[0])
         for label, num, den in _presolved_placements(ctx, problems, o.presolved):
@@ -710,31 +1027,44 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
             num, den = stv.polynomials(x)
             poles = np.sort_complex(np.roots(den))
             starts.append((f"poles {np.round(poles, 3).tolist()}", num, den))
+        starts = _distinct(starts)
     omega = base.pool.omega
     outcomes: list[Candidate] = []
     runs: list[ScpOutcome] = []
+    limit = s.time_limit
+    runs_deadline = None if limit is None else ctx.t_start + RUNS_SHARE * limit
     for what, num, den in starts:
+        if o.enough and _confirmed(runs) >= o.enough:
+            ctx.say(f"convex: {o.enough} runs agree on the best k_hf, the other placements are not tried")
+            break
+        if any(r.feasible for r in runs) and runs_deadline is not None and time.perf_counter() >= runs_deadline:
+            ctx.say(f"convex: {RUNS_SHARE:.0%} of the time limit spent on placements; the rest is kept for "
+                    "verification and refinement")
+            break
         if ctx.out_of_time(f"the convex run from {what}"):
             break
         ctx.doing(f"convex SCP from {what}")
         with ctx.timed("solve_s"):
             b, y0 = _basis_of(num, den, st.zeros, omega)
-            out = scp(rprob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
-                      zero_range=zero_range(s, rprob))
+            out = scp(rprob, b, y0, options=o, backoff_db=s.backoff_db,
+                      deadline=runs_deadline if any(r.feasible for r in runs) else ctx.deadline,
+                      zero_range=zero_range(s, rprob), pole_range=pole_range(s, rprob, o))
         ctx.n_starts += 1
         ctx.n_solves += out.n_programs
         ctx.rounds += len(out.history) - 1
         runs.append(out)
-        c = _candidate(ctx, base.templates, base.specs, base.pool, base.stability, out, st.integrators, what)
+        c = _candidate(ctx, base.templates, base.specs, pool, base.stability, out, st.integrators, what)
         ctx.say(f"convex SCP from {what}: {out.message}, " +
                 (f"k_hf {out.hf_gain:.5g}" if out.feasible else "no feasible point") + f" ({out.n_programs} SOCPs)")
         if c is not None:
             outcomes.append(c)
             ctx.note_objective(c.outcome.objective)
-    if o.pole_search and runs:
+    # the pattern search over the poles: when no run is feasible (phase 1 over the poles), and with
+    # fixed poles (the steps cannot move them); moving poles are optimized by the steps themselves
+    if o.pole_search and runs and not (o.move_poles and any(r.feasible for r in runs)):
         best = min(runs, key=_key)          # the least violation when no run is feasible (phase 1)
         best = pole_search(ctx, rprob, best, o)
-        c = _candidate(ctx, base.templates, base.specs, base.pool, base.stability, best, st.integrators,
+        c = _candidate(ctx, base.templates, base.specs, pool, base.stability, best, st.integrators,
                        "pole search")
         if c is not None:
             outcomes.append(c)
@@ -753,29 +1083,72 @@ def _key(out: ScpOutcome) -> tuple:
     return (0, out.hf_gain) if out.feasible else (1, _merit_of(out))
 
 
-def _pole_groups(poles: np.ndarray) -> list[np.ndarray]:
-    """Indices of each real pole and each conjugate pair (a pair moves together, damping kept)."""
+def _pole_factors(poles: np.ndarray) -> list[tuple]:
+    """The fixed poles as factors the search moves: ``("pair", w, zeta)`` for conjugate pairs and for
+    adjacent real poles (``zeta >= 1``: real roots), ``("real", p)`` for a real pole left over,
+    ``("int",)`` for an integrator. A pair's damping move lets two real poles become a complex pair
+    and back (Example 2 1/2: the pre-solve's double pole at -902 against IPOPT's -597 +- 590j)."""
     poles = np.asarray(poles, complex)
-    used, groups = set(), []
-    for i, p in enumerate(poles):
-        if i in used:
-            continue
-        if abs(p.imag) > 1e-9 * max(1.0, abs(p)):
-            j = int(np.argmin(np.abs(poles - np.conj(p)) + np.array([math.inf if k in used or k == i else 0.0
-                                                                         for k in range(poles.size)])))
-            used |= {i, j}
-            groups.append(np.array([i, j]))
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(poles)))) if poles.size else 0.0
+    out: list[tuple] = [("int",) for p in poles if abs(p) <= tol]
+    cplx = [p for p in poles if abs(p) > tol and p.imag > tol]
+    real = sorted(-p.real for p in poles if abs(p) > tol and abs(p.imag) <= tol)
+    out += [("pair", abs(p), -p.real / abs(p)) for p in cplx]
+    while len(real) >= 2:
+        a, b = real.pop(0), real.pop(0)
+        w = math.sqrt(a * b)
+        out.append(("pair", w, (a + b) / (2 * w)))
+    out += [("real", r) for r in real]
+    return out
+
+
+def _poles_of(factors: list[tuple]) -> np.ndarray:
+    out = []
+    for f in factors:
+        if f[0] == "int":
+            out.append(0.0)
+        elif f[0] == "real":
+            out.append(-f[1])
         else:
-            used.add(i)
-            groups.append(np.array([i]))
-    return groups
+            w, z = f[1], f[2]
+            if z >= 1.0:
+                big = w * (z + math.sqrt(z * z - 1.0))
+                out += [-w * w / big, -big]          # the small root without cancellation
+            else:
+                r = w * math.sqrt(1.0 - z * z)
+                out += [complex(-w * z, r), complex(-w * z, -r)]
+    return np.asarray(out, complex)
+
+
+#: Damping range of the pole pairs that move (above 1: two real poles, of ratio ~ 4 zeta^2; the
+#: FJR 2/2 optimum has poles at -50 and -0.004, zeta = 56).
+PAIR_DAMPING = (0.1, 1e4)
+
+
+def _moves(factors: list[tuple], f: float) -> list[tuple]:
+    """(label, moved factors) of every single move by ``f``: each pair's natural frequency and damping,
+    each real pole's magnitude, up and down."""
+    out = []
+    for i, fac in enumerate(factors):
+        if fac[0] == "int":
+            continue
+        for mult in (f, 1.0 / f):
+            if fac[0] == "real":
+                out.append((f"|p| = {fac[1]:.4g} x {mult:.3g}", factors[:i] + [("real", fac[1] * mult)] + factors[i + 1:]))
+                continue
+            out.append((f"w = {fac[1]:.4g} x {mult:.3g}", factors[:i] + [("pair", fac[1] * mult, fac[2])] + factors[i + 1:]))
+            z = fac[2] * mult
+            if PAIR_DAMPING[0] <= z <= PAIR_DAMPING[1]:
+                out.append((f"zeta = {fac[2]:.3g} x {mult:.3g}", factors[:i] + [("pair", fac[1], z)] + factors[i + 1:]))
+    return out
 
 
 def pole_search(ctx: RunContext, prob: DesignProblem, best: ScpOutcome, o: ConvexOptions) -> ScpOutcome:
-    """Coordinate search over the log magnitudes of the fixed poles (a pair's magnitude, its damping
-    kept): each real pole or pair moved up and down by each factor of ``pole_factors``, the SCP re-run
-    from the current numerator; a move is kept when it ranks better (:func:`_key`): less violation
-    while no design is feasible (phase 1 moves the poles too), then a lower ``k_hf``."""
+    """Pattern search over the fixed poles, written as quadratic factors ``s^2 + 2 zeta w s + w^2``
+    (:func:`_pole_factors`): each natural frequency and damping (and each real pole left over) moved up
+    and down by each factor of ``pole_factors``, the SCP re-run from the current numerator; a move is
+    kept when it ranks better (:func:`_key`): less violation while no design is feasible (phase 1
+    moves the poles too), then a lower ``k_hf``. Poles stay within the backend's root bounds."""
     s = ctx.settings
     omega = prob.pool.omega
     lo, hi = s.root_bounds(prob)
@@ -785,32 +1158,26 @@ def pole_search(ctx: RunContext, prob: DesignProblem, best: ScpOutcome, o: Conve
         improved = True
         while improved:
             improved = False
-            poles = np.asarray(best.basis.poles, complex)
-            for g in _pole_groups(poles):
-                if abs(poles[g[0]]) == 0:
+            for label, moved in _moves(_pole_factors(best.basis.poles), f):
+                trial = _poles_of(moved)
+                mags = np.abs(trial[np.abs(trial) > 0])
+                if mags.size and not (pmin <= mags.min() and mags.max() <= pmax):
                     continue
-                for mult in (f, 1.0 / f):
-                    if ctx.out_of_time("the convex pole search"):
-                        return best
-                    trial = poles.copy()
-                    trial[g] = poles[g] * mult
-                    if not (pmin <= abs(trial[g[0]]) <= pmax):
-                        continue
-                    ctx.doing(f"convex pole search: |p| = {abs(poles[g[0]]):.4g} x {mult:.3g}")
-                    with ctx.timed("solve_s"):
-                        b = FixedPoleBasis(trial, n_zeros, omega)
-                        y0 = b.coefficients_of(best.num)
-                        out = scp(prob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
-                                  zero_range=zero_range(s, prob), repair_start=True)
-                    ctx.n_solves += out.n_programs
-                    ctx.rounds += len(out.history) - 1
-                    kb, ko = _key(best), _key(out)
-                    if ko[0] < kb[0] or (ko[0] == kb[0] and ko[1] < kb[1] * (1 - o.tol)):
-                        ctx.say(f"convex pole search: |p| {abs(trial[g[0]]):.4g} -> " +
-                                (f"k_hf {out.hf_gain:.5g}" if out.feasible else f"violation {ko[1]:.3g}"))
-                        best, improved = out, True
-                        break
-                if improved:
+                if ctx.out_of_time("the convex pole search"):
+                    return best
+                ctx.doing(f"convex pole search: {label}")
+                with ctx.timed("solve_s"):
+                    b = FixedPoleBasis(trial, n_zeros, omega)
+                    y0 = b.coefficients_of(best.num)
+                    out = scp(prob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
+                              zero_range=zero_range(s, prob), repair_start=True, pole_range=pole_range(s, prob, o))
+                ctx.n_solves += out.n_programs
+                ctx.rounds += len(out.history) - 1
+                kb, ko = _key(best), _key(out)
+                if ko[0] < kb[0] or (ko[0] == kb[0] and ko[1] < kb[1] * (1 - o.tol)):
+                    ctx.say(f"convex pole search: {label} -> " +
+                            (f"k_hf {out.hf_gain:.5g}" if out.feasible else f"violation {ko[1]:.3g}"))
+                    best, improved = out, True
                     break
     return best
 
@@ -826,7 +1193,7 @@ def convex_resolve(ctx: RunContext, trial: Any) -> bool:
     with ctx.timed("solve_s"):
         b, y0 = _basis_of(num, den, prob.structure.zeros, prob.pool.omega)
         out = scp(prob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
-                      zero_range=zero_range(s, prob))
+                  zero_range=zero_range(s, prob), pole_range=pole_range(s, prob, o))
     ctx.n_solves += out.n_programs
     c = _candidate(ctx, prob.templates, prob.specs, prob.pool, prob.stability, out, prob.structure.integrators,
                    "refinement")
