@@ -112,8 +112,11 @@ def _limits(rows: list[dict], builders: dict, args) -> list[dict]:
         ts, specs, _ = builders[src["case"]]()
         start = control.tf(src["ipopt"]["controller"]["num"], src["ipopt"]["controller"]["den"])
         for n in (8, 10, 12):
+            # chained: each from the previous limit (its poles kept, two more added): never higher
             t0 = time.perf_counter()
             res = qft.hf_gain_limit(ts, specs, start, n, options={"time_limit": args.time_limit})
+            if res.success:
+                start = res.controller
             v = res.verification
             row = {"problem": prob, "start": src["case"], "start_hf_gain_db": src["ipopt"]["hf_gain_db"],
                    "n_poles": n, "structure": res.structure.label if res.structure else None,
@@ -132,7 +135,8 @@ def _limit_md(limits: list[dict]) -> list[str]:
         return []
     out = ["", "## The high-order asymptote (`qft.hf_gain_limit`)", "",
            "Fixed poles: the start's own plus log-spaced ones over and above the band; numerator with the "
-           "start's relative degree; start: the verified IPOPT design of the highest order above.", "",
+           "start's relative degree; start: the verified IPOPT design of the highest order above for 8 poles, "
+           "then the previous limit (chained, so never higher).", "",
            "| problem | start | start k_hf dB | poles | structure | status | k_hf dB | worst margin dB | s |",
            "|---|---|---|---|---|---|---|---|---|"]
     for r in limits:

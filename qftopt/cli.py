@@ -262,10 +262,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                        "time_s": res.timings.get("total_s")})
         print(f"{z}/{p}: {res.status.value:>20}  k_hf {res.hf_gain_db:8.2f} dB  crossover {res.crossover:9.4g} rad/s"
               f"  {res.timings.get('total_s', 0):6.1f} s", flush=True)
+    asymptote = []
+    if args.limit:
+        from .synthesis.limit import sweep_asymptote
+
+        asymptote = sweep_asymptote(problem.templates, problem.specs, points, args.limit)
+        for a in asymptote:
+            k = f"k_hf {a['hf_gain_db']:8.2f} dB" if a["success"] else a["status"]
+            print(f"limit, relative degree {a['relative_degree']} ({a['n_poles']} fixed poles from {a['start']}): "
+                  f"{k}  {a['time_s']:6.1f} s", flush=True)
     if args.json:
-        write_json(args.json, {"points": points, "total_s": time.perf_counter() - t0})
+        write_json(args.json, {"points": points, "asymptote": asymptote, "total_s": time.perf_counter() - t0})
         print(f"wrote {args.json}")
-    return 0
+    if args.plot:
+        from .plotting import plot_order_sweep, save_figure
+
+        print(f"wrote {save_figure(plot_order_sweep(points, asymptote), args.plot)}")
+    return 0 if any(p["success"] for p in points) else 1
 
 
 # ----------------------------------------------------------------------------- parser
@@ -318,6 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("problem", help="TOML problem file")
     w.add_argument("--orders", required=True, help="Z/P pairs, e.g. 0/1,1/1,1/2,2/2")
     w.add_argument("--json", metavar="PATH", help="write the sweep as JSON")
+    w.add_argument("--limit", type=_non_negative_int, default=10, metavar="N",
+                   help="poles of the high-order convex limit drawn as the asymptote (default 10; 0: none)")
+    w.add_argument("--plot", metavar="PATH", help="write the order/k_hf chart (with the asymptote) here")
     f = sub.add_parser("fjr", help="the flexible-joint-robot case study end to end (the main job)")
     f.add_argument("--out", default="fjr-report", metavar="DIR", help="output folder (default: fjr-report)")
     f.add_argument("--random", type=_non_negative_int, default=8, metavar="N",

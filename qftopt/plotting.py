@@ -1407,3 +1407,69 @@ def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax:
         _place_labels(ax, [anchors[i] for i in order], [colors[i] for i in order])
     ax.legend(fontsize=8, loc="upper right")
     return ax
+
+
+def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Mapping[str, Any]] = (),
+                     ax: Any = None) -> Any:
+    """Cost of feedback against controller order: ``20 log10 k_hf`` of each verified point of a sweep
+    (one marker line per relative degree, labelled ``Z/P``), failed points as crosses on the axis,
+    and the high-order asymptote of each relative degree as a dashed horizontal line.
+
+    Parameters
+    ----------
+    points : sequence of dict
+        Sweep points (``zeros``, ``poles``, ``success``, ``hf_gain_db``), as ``qftopt sweep --json``.
+    asymptote : sequence of dict
+        :func:`qftopt.synthesis.limit.sweep_asymptote` rows (``relative_degree``, ``n_poles``,
+        ``success``, ``hf_gain_db``); unsuccessful ones are not drawn.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Axes
+        Artists: ``gid="qft-sweep:r<d>"`` (points of relative degree d), ``"qft-sweep-failed"``,
+        ``"qft-asymptote:r<d>"``.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> pts = [{"zeros": 0, "poles": 1, "success": True, "hf_gain_db": 60.0},
+    ...        {"zeros": 1, "poles": 2, "success": True, "hf_gain_db": 40.0}]
+    >>> ax = plot_order_sweep(pts, [{"relative_degree": 1, "n_poles": 10, "success": True, "hf_gain_db": 30.0}])
+    >>> sorted(l.get_gid() for l in ax.get_lines())
+    ['qft-asymptote:r1', 'qft-sweep:r1']
+    """
+    ax = _new_axes(ax, (7.0, 4.5))
+    ok = [p for p in points if p.get("success") and p.get("hf_gain_db") is not None]
+    bad = [p for p in points if not p.get("success")]
+    rels = sorted({int(p["poles"]) - int(p["zeros"]) for p in ok})
+    colors = {r: f"C{i}" for i, r in enumerate(rels)}
+    for r in rels:
+        pr = sorted((p for p in ok if int(p["poles"]) - int(p["zeros"]) == r), key=lambda p: (p["poles"], p["zeros"]))
+        x = [int(p["poles"]) for p in pr]
+        ax.plot(x, [p["hf_gain_db"] for p in pr], "o-", color=colors[r], gid=f"qft-sweep:r{r}",
+                label=f"relative degree {r}")
+        for p in pr:
+            ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), p["hf_gain_db"]), textcoords="offset points",
+                        xytext=(4, 4), fontsize=8)
+    for a in asymptote:
+        r = int(a["relative_degree"])
+        if a.get("success") and a.get("hf_gain_db") is not None:
+            ax.axhline(a["hf_gain_db"], ls="--", color=colors.get(r, "k"), gid=f"qft-asymptote:r{r}",
+                       label=f"limit ({a['n_poles']} fixed poles, rel. deg. {r}): {a['hf_gain_db']:.1f} dB")
+    if bad:
+        y0 = min([p["hf_gain_db"] for p in ok], default=0.0)
+        ax.scatter([int(p["poles"]) for p in bad], [y0] * len(bad), marker="x", color="0.4",
+                   gid="qft-sweep-failed", label="no verified design")
+        for p in bad:
+            ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), y0), textcoords="offset points",
+                        xytext=(4, -10), fontsize=8, color="0.4")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("controller poles")
+    ax.set_ylabel("high-frequency gain k_hf (dB)")
+    ax.grid(True, alpha=0.3)
+    if ok or bad:
+        ax.legend(fontsize=8, loc="best")
+    return ax

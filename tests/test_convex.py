@@ -152,3 +152,27 @@ def test_start_in_basis_is_exact_and_the_limit_never_rises():
     assert v.success and v.stable and v.worst_margin_db <= 0
     with pytest.raises(InputError, match="more than n_poles"):
         qft.hf_gain_limit(ts, specs, low.controller, 0)
+
+
+def test_sweep_cli_writes_the_asymptote_and_the_chart(tmp_path):
+    """``qftopt sweep --limit`` adds the high-order limit per relative degree, never above the best
+    verified point of that relative degree, to the JSON and the chart."""
+    import json
+
+    from qftopt.cli import main
+
+    problem = tmp_path / "servo.toml"          # the catalogue's servo_lead_lag as a problem file
+    problem.write_text('[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\nnominal = { k = 1 }\n'
+                       'sampling = { method = "grid", points = 4 }\n[design]\nfrequencies = [0.5, 2, 10]\n'
+                       '[[specs]]\nkind = "robust_stability"\nbound = 1.3\n'
+                       '[[specs]]\nkind = "sensitivity"\nbound = 0.5\nfrequencies = [0.5]\n')
+    out, png = tmp_path / "sweep.json", tmp_path / "sweep.png"
+    assert main(["sweep", str(problem), "--orders", "0/1,1/1", "--limit", "4", "--json", str(out),
+                 "--plot", str(png)]) == 0
+    d = json.loads(out.read_text())
+    ok = [p for p in d["points"] if p["success"]]
+    assert ok and d["asymptote"]
+    for a in d["asymptote"]:
+        same = [p["hf_gain"] for p in ok if p["poles"] - p["zeros"] == a["relative_degree"]]
+        assert a["success"] and a["hf_gain"] <= min(same) * (1 + 1e-6)
+    assert png.stat().st_size > 1000

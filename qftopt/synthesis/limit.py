@@ -22,7 +22,7 @@ from ..specs import Spec
 from ..templates import TemplateSet
 from .result import SynthesisResult
 
-__all__ = ["hf_gain_limit", "limit_poles", "fit_numerator"]
+__all__ = ["hf_gain_limit", "sweep_asymptote", "start_in_basis", "limit_poles", "fit_numerator"]
 
 #: The fixed poles span ``[lo, POLE_SPAN * hi]`` of the design band ``[lo, hi]`` (the convex backend's
 #: root range ends at 10 hi: Example 2's 1/2 optimum has |p| = 840 for a band ending at 100 rad/s).
@@ -142,3 +142,58 @@ def hf_gain_limit(templates: TemplateSet, specs: Sequence[Spec], start: Any, n_p
     return synthesize(templates, specs, st, backend="convex", warm_start=control.tf(num, den),
                       options={**opts, "convex": conv, "explore_pairs": False}, raise_on_failure=False,
                       progress=progress)
+
+
+def sweep_asymptote(templates: TemplateSet, specs: Sequence[Spec], points: Sequence[dict], n_poles: int = 10, *,
+                    options: dict | None = None) -> list[dict]:
+    """The high-order limit of an order sweep, one per relative degree among its verified points.
+
+    Each relative degree's start is its verified point of lowest ``k_hf`` (``points`` in the form of
+    ``qftopt sweep --json``: ``zeros``, ``poles``, ``success``, ``hf_gain``, ``controller``);
+    :func:`hf_gain_limit` with ``max(n_poles, poles of the start)`` poles designs from it.
+
+    Returns
+    -------
+    list of dict
+        ``{"relative_degree", "start": "Z/P", "n_poles", "success", "status", "hf_gain",
+        "hf_gain_db", "worst_margin_db", "time_s", "message"}``: the asymptote a sweep is drawn
+        against (``success`` False: no verified high-order design, the message says why).
+
+    Examples
+    --------
+    >>> import qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1))", {"k": (1, 2)})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.1, 1.0, 10.0], points=3)
+    >>> specs = [qft.RobustStability(1.3)]
+    >>> r = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1))
+    >>> pt = {"zeros": 1, "poles": 1, "success": True, "hf_gain": r.hf_gain,
+    ...       "controller": {"num": list(r.controller.num[0][0]), "den": list(r.controller.den[0][0])}}
+    >>> lim = sweep_asymptote(ts, specs, [pt], n_poles=4)
+    >>> lim[0]["relative_degree"], lim[0]["success"], lim[0]["hf_gain"] <= r.hf_gain * 1.01
+    (0, True, True)
+    """
+    import time
+
+    import control
+
+    best: dict[int, dict] = {}
+    for p in points:
+        if not p.get("success") or not p.get("controller"):
+            continue
+        rel = int(p["poles"]) - int(p["zeros"])
+        if rel not in best or p["hf_gain"] < best[rel]["hf_gain"]:
+            best[rel] = p
+    out = []
+    for rel, p in sorted(best.items()):
+        n = max(int(n_poles), int(p["poles"]))
+        t0 = time.perf_counter()
+        start = control.tf(p["controller"]["num"], p["controller"]["den"])
+        res = hf_gain_limit(templates, specs, start, n, options=options)
+        v = res.verification
+        out.append({"relative_degree": rel, "start": f"{p['zeros']}/{p['poles']}", "n_poles": n,
+                    "success": bool(res.success), "status": res.status.value,
+                    "hf_gain": res.hf_gain if res.success else None,
+                    "hf_gain_db": res.hf_gain_db if res.success else None,
+                    "worst_margin_db": None if v is None else v.worst_margin_db,
+                    "time_s": time.perf_counter() - t0, "message": res.message})
+    return out
