@@ -46,6 +46,7 @@ from .controllers import ControllerStructure, lead_lag, pid
 from .problem import DesignProblem
 from .synthesis import Status, SynthesisResult, synthesize
 from .synthesis.limit import hf_gain_limit
+from .sweep import SweepPoint, SweepResult, order_sweep
 from .prefilter import PrefilterResult, PrefilterStructure, synthesize_prefilter
 from .prefilter.reference import ReferencePrefilterResult, reference_prefilter
 from .prefilter.time_domain import ReferenceSignal
@@ -79,6 +80,9 @@ __all__ = [
     "SynthesisResult",
     "synthesize",
     "hf_gain_limit",
+    "order_sweep",
+    "SweepResult",
+    "SweepPoint",
     "QFTError",
     "InputError",
     "ExpressionError",

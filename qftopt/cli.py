@@ -80,7 +80,7 @@ def _cmd_fjr(args: argparse.Namespace) -> int:
 
     hook = automatic_designs if args.synthesis else None
     cs = run_case_study(args.out, n_random=args.random, progress=lambda m: print(m, flush=True), design_hook=hook,
-                        sensing=args.sensing)
+                        sensing=args.sensing, sweep=args.synthesis and args.sweep)
     if args.json:
         write_json(args.json, json.loads((Path(args.out) / "report.json").read_text()))
         print(f"wrote {args.json}")
@@ -231,54 +231,78 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0 if v.success else 1
 
 
-def _parse_orders(text: str) -> list[tuple[int, int]]:
-    out = []
-    for item in text.split(","):
+def _sweep_executor(args: argparse.Namespace) -> tuple[Any, Any]:
+    """(executor or Client, closer): ``--scheduler`` connects to a Dask cluster, ``--jobs`` sizes a pool."""
+    if args.scheduler:
         try:
-            z, p = item.strip().split("/")
-            out.append((int(z), int(p)))
-        except ValueError:
-            raise QFTError(f"--orders: expected Z/P pairs like 0/1,1/2, got {item!r}") from None
-    return out
+            from distributed import Client
+        except ImportError:
+            raise QFTError("--scheduler needs Dask: pip install 'qftopt[dask]'") from None
+        client = Client(args.scheduler)
+        return client, client.close
+    if args.jobs is not None:
+        import concurrent.futures as cf
+
+        ex = cf.ProcessPoolExecutor(max_workers=max(1, args.jobs))
+        return ex, lambda: ex.shutdown(wait=True)
+    return None, lambda: None
+
+
+def _sweep_progress(total_hint: int) -> tuple[Callable, Callable]:
+    """A progress bar on a terminal (tqdm), plain lines otherwise; returns (callback, close)."""
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total_hint, unit="structure", file=sys.stderr)
+
+        def cb(pt, done, total):
+            bar.n = done
+            bar.set_postfix_str(f"{pt.label} {pt.status}")
+            bar.refresh()
+        return cb, bar.close
+
+    def line(pt, done, total):
+        k = f"k_hf {pt.hf_gain_db:8.2f} dB" if pt.success else pt.message[:100]
+        print(f"[{done}/{total}] {pt.label}: {pt.status} {k} ({pt.time_s:.1f} s)", flush=True)
+    return line, lambda: None
+
+
+def _sweep_prefilter(problem: Any, args: argparse.Namespace) -> Any:
+    """The prefilter structure of a problem with a ``[prefilter]`` table and a tracking spec."""
+    if not args.prefilter or problem.prefilter is None or not problem.tracking:
+        return None
+    from .prefilter import PrefilterStructure
+
+    return PrefilterStructure(problem.prefilter.zeros, problem.prefilter.poles)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .controllers import ControllerStructure
     from .io import load_problem, write_json
-    from .synthesis import synthesize
+    from .sweep import order_sweep, parse_orders
 
     problem = load_problem(args.problem)
-    points = []
-    t0 = time.perf_counter()
-    for z, p in _parse_orders(args.orders):
-        res = synthesize(problem.templates, problem.specs, ControllerStructure(z, p), raise_on_failure=False)
-        G = res.controller
-        points.append({"zeros": z, "poles": p, "success": res.success, "hf_gain": res.hf_gain,
-                       "hf_gain_db": res.hf_gain_db, "crossover": res.crossover,
-                       "controller": None if G is None else {"num": np.asarray(G.num[0][0], float).tolist(),
-                                                             "den": np.asarray(G.den[0][0], float).tolist()},
-                       "prefilter": None,
-                       "worst_margin_db": None if res.verification is None else res.verification.worst_margin_db,
-                       "time_s": res.timings.get("total_s")})
-        print(f"{z}/{p}: {res.status.value:>20}  k_hf {res.hf_gain_db:8.2f} dB  crossover {res.crossover:9.4g} rad/s"
-              f"  {res.timings.get('total_s', 0):6.1f} s", flush=True)
-    asymptote = []
-    if args.limit:
-        from .synthesis.limit import sweep_asymptote
-
-        asymptote = sweep_asymptote(problem.templates, problem.specs, points, args.limit)
-        for a in asymptote:
-            k = f"k_hf {a['hf_gain_db']:8.2f} dB" if a["success"] else a["status"]
-            print(f"limit, relative degree {a['relative_degree']} ({a['n_poles']} fixed poles from {a['start']}): "
-                  f"{k}  {a['time_s']:6.1f} s", flush=True)
+    orders = parse_orders(args.orders)
+    ex, close = _sweep_executor(args)
+    cb, close_bar = _sweep_progress(len(orders))
+    try:
+        res = order_sweep(problem.templates, problem.specs, orders, executor=ex, backend=args.backend,
+                          prefilter=_sweep_prefilter(problem, args), progress=cb,
+                          store=args.store, limit_poles=args.limit)
+    finally:
+        close_bar()
+        close()
+    print(res.to_markdown(), end="")
     if args.json:
-        write_json(args.json, {"points": points, "asymptote": asymptote, "total_s": time.perf_counter() - t0})
+        write_json(args.json, res.to_dict())
         print(f"wrote {args.json}")
+    if args.markdown:
+        Path(args.markdown).write_text(res.to_markdown())
+        print(f"wrote {args.markdown}")
     if args.plot:
-        from .plotting import plot_order_sweep, save_figure
+        from .plotting import save_figure
 
-        print(f"wrote {save_figure(plot_order_sweep(points, asymptote), args.plot)}")
-    return 0 if any(p["success"] for p in points) else 1
+        print(f"wrote {save_figure(res.plot(), args.plot)}")
+    return 0 if res.success else 1
 
 
 # ----------------------------------------------------------------------------- parser
@@ -329,11 +353,20 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--json", metavar="PATH", help="write the verification as JSON")
     w = sub.add_parser("sweep", help="synthesize several controller orders (order vs cost of feedback)")
     w.add_argument("problem", help="TOML problem file")
-    w.add_argument("--orders", required=True, help="Z/P pairs, e.g. 0/1,1/1,1/2,2/2")
+    w.add_argument("--orders", required=True, help="Z/P pairs (0/1,1/1,1/2) or a range (0/1..4/5: z <= p)")
     w.add_argument("--json", metavar="PATH", help="write the sweep as JSON")
+    w.add_argument("--markdown", metavar="PATH", help="write the sweep table as markdown")
     w.add_argument("--limit", type=_non_negative_int, default=10, metavar="N",
                    help="poles of the high-order convex limit drawn as the asymptote (default 10; 0: none)")
     w.add_argument("--plot", metavar="PATH", help="write the order/k_hf chart (with the asymptote) here")
+    w.add_argument("--jobs", type=_non_negative_int, default=None, metavar="N",
+                   help="worker processes (default: one per CPU)")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (e.g. tcp://host:8786)")
+    w.add_argument("--store", metavar="PATH", help="JSON lines file: each structure is written as it finishes "
+                                                   "and a rerun resumes from it")
+    w.add_argument("--backend", default="ipopt", choices=["ipopt", "convex"])
+    w.add_argument("--no-prefilter", dest="prefilter", action="store_false",
+                   help="skip the [prefilter] of every verified point (designed when the file has one)")
     f = sub.add_parser("fjr", help="the flexible-joint-robot case study end to end (the main job)")
     f.add_argument("--out", default="fjr-report", metavar="DIR", help="output folder (default: fjr-report)")
     f.add_argument("--random", type=_non_negative_int, default=8, metavar="N",
@@ -343,6 +376,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="spring-torque sensing of the composite law: a joint-torque sensor (default, the paper's "
                         "assumption) or link and motor encoders (z_hat = k_nominal (q1 - q2)); the templates, the "
                         "automatic designs and every simulation use it")
+    f.add_argument("--no-sweep", dest="sweep", action="store_false",
+                   help="skip the order sweep 0/1 ... 4/5 (with its sin(8t) metrics)")
     f.add_argument("--no-synthesis", dest="synthesis", action="store_false",
                    help="the paper's design only (default: also synthesize the automatic 2/2 design with "
                         "IPOPT and put it beside the paper's in every table and figure)")

@@ -1458,12 +1458,16 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
             ax.axhline(a["hf_gain_db"], ls="--", color=colors.get(r, "k"), gid=f"qft-asymptote:r{r}",
                        label=f"limit ({a['n_poles']} fixed poles, rel. deg. {r}): {a['hf_gain_db']:.1f} dB")
     if bad:
-        y0 = min([p["hf_gain_db"] for p in ok], default=0.0)
+        ys = [p["hf_gain_db"] for p in ok] or [0.0]
+        y0 = min(ys) - 0.12 * (max(ys) - min(ys) + 1.0)          # a row below the verified points
         ax.scatter([int(p["poles"]) for p in bad], [y0] * len(bad), marker="x", color="0.4",
                    gid="qft-sweep-failed", label="no verified design")
+        seen: dict[int, int] = {}
         for p in bad:
+            k = seen[int(p["poles"])] = seen.get(int(p["poles"]), -1) + 1      # stacked labels per column
             ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), y0), textcoords="offset points",
-                        xytext=(4, -10), fontsize=8, color="0.4")
+                        xytext=(5, -3 - 9 * k), fontsize=7, color="0.4")
+        ax.set_ylim(bottom=y0 - 0.1 * (max(ys) - min(ys) + 1.0) * (1 + max(seen.values())))
     from matplotlib.ticker import MaxNLocator
 
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))

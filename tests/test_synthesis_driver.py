@@ -55,7 +55,8 @@ def test_public_api_and_option_defaults_are_unchanged():
     assert qft.Status is Status and qft.SynthesisResult is SynthesisResult
     assert BACKENDS == ("ipopt", "convex")
     defaults = {k: v for k, (v, _) in OPTIONS.items()}
-    assert defaults == {"n_starts": 3, "presolve": True, "polish": 1, "max_rounds": 8, "max_refinements": 3,
+    assert defaults == {"n_starts": 3, "presolve": True, "polish": 1, "fallback": True, "max_rounds": 8,
+                        "max_refinements": 3,
                         "per_decade": 20.0, "backoff_db": 1e-2, "explore_pairs": True, "stability": True,
                         "verify_candidates": 3, "ipopt": None, "convex": None, "verify": None, "pool_tol_db": 1e-6,
                         "root_range": (1e-2, 10.0), "time_limit": None, "progress_interval": 2.0}

@@ -156,10 +156,12 @@ class CaseStudy:
     notes: list = field(default_factory=list)
     front: list = field(default_factory=list)
     front_summary: dict = field(default_factory=dict)
+    sweep: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"timings_s": self.timings, "problem": self.problem, "designs": self.designs,
                 "table1": self.table1, "front": self.front, "front_summary": self.front_summary,
+                "sweep": self.sweep,
                 "figures": {k: str(v) for k, v in self.figures.items()}, "notes": self.notes}
 
 
@@ -342,7 +344,7 @@ def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
 def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | None = None, n_random: int = 8,
                    seed: int = 0, progress: Callable[[str], None] = print,
                    design_hook: Callable[..., list[Design]] | None = None, sensing: str = "torque",
-                   floor: bool = True) -> CaseStudy:
+                   floor: bool = True, sweep: bool = False) -> CaseStudy:
     """Run the whole case study and write ``report.md``, ``report.json`` and figures to ``out``.
 
     Parameters
@@ -369,6 +371,9 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
     floor : bool
         Compute the physical floor (:func:`qftopt.fjr.floor.torque_floor_curve`)
         when a design carries an effort-accuracy front.
+    sweep : bool
+        The order sweep 0/1 ... 4/5 with the sin(8t) metrics of every verified
+        structure (:func:`qftopt.fjr.sweep_study.sweep_study`, ``sweep.png``).
 
     Returns
     -------
@@ -429,6 +434,15 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
         row["nonlinear"] = {k: v for k, v in s.items() if not k.startswith("_")}
         for r in s["sine_nominal"]:
             cs.table1.append(r)
+    if sweep:
+        from ..plotting import plot_order_sweep, save_figure
+        from .sweep_study import sweep_study
+
+        step("order sweep 0/1 ... 4/5 (process pool) ...")
+        t = time.perf_counter()
+        cs.sweep = sweep_study(templates, specs, step, sensing=sensing)
+        cs.figures["sweep"] = save_figure(plot_order_sweep(cs.sweep["sweep"]["points"]), outp / "sweep.png")
+        cs.timings["sweep"] = time.perf_counter() - t
     fronts = [d for d in all_designs if "_front" in d.info]
     if fronts:
         step("effort-accuracy front and the physical floor ...")
@@ -563,6 +577,10 @@ def _write_report(cs: CaseStudy, templates, specs) -> None:
     L += ["", _TABLE1_NOTES, ""]
     if cs.front:
         L += _front_markdown(cs)
+    if cs.sweep:
+        from .sweep_study import sweep_markdown
+
+        L += sweep_markdown(cs.sweep) + [""]
     L += ["## Conventions", "", _CONVENTIONS, ""]
     L += ["## Figures", ""] + [f"* `{Path(v).name}`" for v in cs.figures.values()] + [""]
     L += ["## Timings (s)", "", "| step | s |", "|---|---:|"] + [f"| {k} | {v:.2f} |" for k, v in cs.timings.items()]

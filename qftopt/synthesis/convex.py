@@ -321,7 +321,9 @@ def _minimum_phase(num: np.ndarray, damping_min: float, zero_range: tuple = (0.0
     if num.size == 1:
         return True
     z = np.roots(num)
-    if np.any(z.real >= 0) or np.any(np.abs(z) < zero_range[0]) or np.any(np.abs(z) > zero_range[1]):
+    tol = 1e-6                    # a root parked on the range's edge (IPOPT's bound) is inside it
+    if np.any(z.real >= 0) or np.any(np.abs(z) < zero_range[0] * (1 - tol)) or \
+            np.any(np.abs(z) > zero_range[1] * (1 + tol)):
         return False
     cplx = z[np.abs(z.imag) > 1e-6 * np.abs(z)]
     return bool(np.all(-cplx.real / np.abs(cplx) >= damping_min - 1e-9)) if cplx.size else True

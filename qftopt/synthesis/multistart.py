@@ -30,9 +30,16 @@ def multistart(ctx: RunContext, variants: list[VariantStarts]) -> list[Candidate
     """Every solver outcome from the starts of every variant."""
     outcomes: list[Candidate] = []
     if ctx.settings.presolve:
-        pre = presolve_starts(ctx, variants, outcomes)
+        least: list[Candidate] = []
+        pre = presolve_starts(ctx, variants, outcomes, least)
         if pre:
             polish(ctx, pre, outcomes)
+            return outcomes
+        if not ctx.settings.fallback:
+            # the pre-solve (a phase-1 solve from every start) is the answer: its least violation names
+            # what binds (seconds, where the IPOPT multistart from the raw starts takes tens)
+            ctx.say("no pre-solved start meets the pool: reported as infeasible (fallback=False)")
+            outcomes.extend(least)
             return outcomes
         if ctx.time_limit_hit is None:
             ctx.say("no pre-solved start meets the pool: IPOPT multistart from the raw starts")
@@ -40,9 +47,12 @@ def multistart(ctx: RunContext, variants: list[VariantStarts]) -> list[Candidate
     return outcomes
 
 
-def presolve_starts(ctx: RunContext, variants: list[VariantStarts], outcomes: list[Candidate]) -> list[Candidate]:
+def presolve_starts(ctx: RunContext, variants: list[VariantStarts], outcomes: list[Candidate],
+                    least: list[Candidate] | None = None) -> list[Candidate]:
     """Pre-solve every start; add the distinct feasible points (and a warm start that meets the pool
-    as it is: the result is never worse than it) to ``outcomes``; return them (to polish)."""
+    as it is: the result is never worse than it) to ``outcomes``; return them (to polish). The least
+    violating point of each variant with none feasible (stable ones first) goes to ``least``
+    (status ``infeasible``)."""
     s = ctx.settings
     found: list[Candidate] = []
     for vs in variants:
@@ -70,6 +80,12 @@ def presolve_starts(ctx: RunContext, variants: list[VariantStarts], outcomes: li
                 pres.append(presolve(prob, x0, prob.nearly_unstable_plants(x0), lo, hi, backoff_db=s.backoff_db,
                                      deadline=ctx.deadline))
         feas = sorted((p for p in pres if p.feasible), key=lambda p: prob.objective_value(p.x))
+        if least is not None and not feas and pres:
+            # the least violating point, a stable one first (the message then names the binding spec)
+            p = min(pres, key=lambda p: (not p.stable, p.worst_margin))
+            least.append(Candidate(prob, SolveOutcome(p.x, prob.objective_value(p.x), "infeasible",
+                                                      f"presolve (SLSQP): {p.message}", p.iterations, p.time_s),
+                                   float(p.worst_margin)))
         picked: list = []
         for p in feas:
             if all(np.max(np.abs(p.x - q.x)) > 1e-3 for q in picked):

@@ -19,6 +19,8 @@ OPTIONS: Mapping[str, tuple[Any, str]] = MappingProxyType({
     "n_starts": (3, "best deterministic starts per structure variant (the warm start comes on top)"),
     "presolve": (True, "pre-solve every start by dense SQP on the worst-plant rows (qftopt.synthesis.presolve)"),
     "polish": (1, "IPOPT polishes the best `polish` pre-solved points (over all variants)"),
+    "fallback": (True, "IPOPT multistart from the raw starts when no pre-solved start meets the pool "
+                       "(False: the pre-solve's least violation is the answer: infeasible, with the binding spec)"),
     "max_rounds": (8, "cutting-plane rounds of one IPOPT run"),
     "max_refinements": (3, "re-solves after a failed verification, in total over all candidates of the call"),
     "per_decade": (20.0, "frequencies per decade of the constraint pool's dense grid"),
@@ -56,6 +58,7 @@ class Settings:
     n_starts: int
     presolve: bool
     polish: int
+    fallback: bool
     max_rounds: int
     max_refinements: int
     per_decade: float
@@ -93,7 +96,7 @@ class Settings:
         if not interval > 0:
             raise InputError(f"progress_interval must be > 0 s, got {opts['progress_interval']!r}")
         ipopt = get("ipopt")
-        return cls(objective=objective, backend=backend, presolve=bool(get("presolve")),
+        return cls(objective=objective, backend=backend, presolve=bool(get("presolve")), fallback=bool(get("fallback")),
                    per_decade=float(get("per_decade")), backoff_db=float(get("backoff_db")),
                    explore_pairs=bool(get("explore_pairs")), stability=bool(get("stability")),
                    ipopt=None if ipopt is None else MappingProxyType(dict(ipopt)),

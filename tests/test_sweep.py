@@ -1,0 +1,148 @@
+"""Order sweeps (qftopt.sweep): monotone along nested structures, every executor path (thread pool,
+process pool, Dask LocalCluster), resume after an interruption, fast infeasible answers with a
+reason, and every verified row re-verified independently."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import math
+
+import numpy as np
+import pytest
+
+import qftopt as qft
+from qftopt.exceptions import InputError
+from qftopt.sweep import SweepPoint, chains, pad, parse_orders
+
+from problems import EXAMPLES
+
+
+@pytest.fixture(scope="module")
+def ex2():
+    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    return pr.templates, list(pr.specs)
+
+
+def _small():
+    p = qft.UncertainPlant.from_expression("k/(s*(s+2))", {"k": (1, 4)}, nominal={"k": 1})
+    ts = qft.TemplateSet.from_plant(p, [0.5, 2.0, 10.0], points=4)
+    return ts, [qft.RobustStability(1.3), qft.Sensitivity(0.5, omega=[0.5])]
+
+
+def test_parse_orders_chains_and_pad():
+    assert parse_orders("0/1..4/5") == [(z, p) for p in range(1, 6) for z in range(0, 5) if z <= p]
+    assert chains([(0, 1), (1, 2), (1, 1), (2, 3), (2, 2)]) == [[(1, 1), (2, 2)], [(0, 1), (1, 2), (2, 3)]]
+    for bad, what in (("2/1", "improper"), ("a/b", "Z/P"), ("", "no structure")):
+        with pytest.raises(InputError, match=what):
+            parse_orders(bad)
+    c = pad({"num": [3.0, 6.0], "den": [1.0, 4.0, 3.0]}, 2, 7.0)
+    w = np.logspace(-2, 3, 50)
+    np.testing.assert_allclose(np.polyval(c["num"], 1j * w) / np.polyval(c["den"], 1j * w),
+                               np.polyval([3.0, 6.0], 1j * w) / np.polyval([1.0, 4.0, 3.0], 1j * w), rtol=1e-12)
+
+
+def test_monotone_along_nested_structures_on_example2_and_every_row_verified(ex2):
+    """Within a relative degree, a larger structure starts from the smaller one's design padded with a
+    cancelling pair: k_hf never rises along 1/1 -> 2/2 -> 3/3 and 0/1 -> 1/2 -> 2/3. Every verified row
+    is re-verified here with qft.verify (the whole axis, the plant box)."""
+    ts, specs = ex2
+    with cf.ThreadPoolExecutor(2) as ex:
+        r = qft.order_sweep(ts, specs, "1/1,2/2,3/3,0/1,1/2,2/3", executor=ex, limit_poles=0)
+    assert [p.label for p in r.points] == ["1/1", "2/2", "3/3", "0/1", "1/2", "2/3"]
+    for chain in (["1/1", "2/2", "3/3"], ["1/2", "2/3"]):
+        k = [r.point(*map(int, c.split("/"))).hf_gain for c in chain]
+        assert all(np.isfinite(k))
+        assert all(b <= a * (1 + 1e-9) for a, b in zip(k, k[1:])), (chain, k)
+    assert r.point(2, 2).warm_from == "1/1" and r.point(2, 3).warm_from == "1/2"
+    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    for p in r.points:
+        if p.success:
+            v = qft.verify(pr.plant, specs, p.tf(), design_omega=pr.omega)
+            assert v.success and v.stable, (p.label, v.message)
+            assert p.controller["den"] and len(p.controller["den"]) - 1 == p.poles
+    bad = r.point(0, 1)
+    assert not bad.success and bad.status == "infeasible" and "violated by" in bad.message
+    d = r.to_dict()
+    assert len(d["points"]) == 6 and d["points"][0]["zeros"] == 1
+    assert "| 2/3 |" in r.to_markdown()
+
+
+def test_process_pool_and_dask_local_cluster_give_the_same_points():
+    distributed = pytest.importorskip("distributed")
+    ts, specs = _small()
+    orders = "0/1,1/1,1/2,2/2"
+    with cf.ThreadPoolExecutor(1) as ex:
+        ref = qft.order_sweep(ts, specs, orders, executor=ex, limit_poles=0)
+    pool = qft.order_sweep(ts, specs, orders, executor=cf.ProcessPoolExecutor(2), limit_poles=0)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as lc, \
+            distributed.Client(lc) as client:
+        dk = qft.order_sweep(ts, specs, orders, executor=client, limit_poles=0)
+    assert dk.workers == 2
+    for a, b, c in zip(ref.points, pool.points, dk.points):
+        assert a.label == b.label == c.label and a.success == b.success == c.success
+        if a.success:
+            assert math.isclose(a.hf_gain, b.hf_gain, rel_tol=1e-6) and math.isclose(a.hf_gain, c.hf_gain, rel_tol=1e-6)
+
+
+def test_resume_after_an_interruption(tmp_path):
+    ts, specs = _small()
+    store = tmp_path / "sweep.jsonl"
+    orders = "0/1,1/1,1/2,2/2"
+
+    def stop_after_two(pt, done, total):
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with cf.ThreadPoolExecutor(1) as ex, pytest.raises(KeyboardInterrupt):
+        qft.order_sweep(ts, specs, orders, executor=ex, store=store, progress=stop_after_two, limit_poles=0)
+    kept = [json.loads(l) for l in store.read_text().splitlines()]
+    assert len(kept) == 2
+    computed = []
+    with cf.ThreadPoolExecutor(1) as ex:
+        r = qft.order_sweep(ts, specs, orders, executor=ex, store=store, limit_poles=0,
+                            progress=lambda pt, d, n: computed.append(pt.label))
+    done_before = {f"{k['point']['zeros']}/{k['point']['poles']}" for k in kept}
+    assert set(computed) == {p.label for p in r.points} - done_before      # only what was missing
+    assert len(store.read_text().splitlines()) == 4
+    # another problem does not reuse the stored points
+    other = [qft.RobustStability(1.25), qft.Sensitivity(0.5, omega=[0.5])]
+    computed.clear()
+    with cf.ThreadPoolExecutor(1) as ex:
+        qft.order_sweep(ts, other, "1/1", executor=ex, store=store, limit_poles=0,
+                        progress=lambda pt, d, n: computed.append(pt.label))
+    assert computed == ["1/1"]
+
+
+def test_inherited_point_is_the_padded_predecessor():
+    """When the larger structure's own synthesis is no better, its row is the predecessor's controller
+    with a cancelling pair (status inherited), so the chain stays monotone."""
+    from qftopt.sweep import design_point
+
+    ts, specs = _small()
+    small = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1))
+    c = {"num": list(small.controller.num[0][0]), "den": list(small.controller.den[0][0])}
+    warm = {**pad(c, 1, 10.0), "hf_gain": small.hf_gain * 1e-6, "crossover": small.crossover,
+            "worst_margin_db": -0.01, "prefilter": None}       # a predecessor no synthesis can beat
+    pt = design_point(ts, specs, 2, 2, "ipopt", None, warm, "1/1", None)
+    assert isinstance(pt, SweepPoint) and pt.status == "inherited" and pt.success
+    assert pt.hf_gain == warm["hf_gain"] and pt.controller["num"] == warm["num"]
+
+
+def test_sweep_cli_resumes_and_writes_json_markdown_and_chart(tmp_path):
+    from qftopt.cli import main
+
+    problem = tmp_path / "servo.toml"
+    problem.write_text('[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\nnominal = { k = 1 }\n'
+                       'sampling = { method = "grid", points = 4 }\n[design]\nfrequencies = [0.5, 2, 10]\n'
+                       '[[specs]]\nkind = "robust_stability"\nbound = 1.3\n'
+                       '[[specs]]\nkind = "sensitivity"\nbound = 0.5\nfrequencies = [0.5]\n')
+    out, md, png, store = (tmp_path / n for n in ("s.json", "s.md", "s.png", "s.jsonl"))
+    args = ["sweep", str(problem), "--orders", "0/1..1/2", "--jobs", "1", "--limit", "0", "--json", str(out),
+            "--markdown", str(md), "--plot", str(png), "--store", str(store)]
+    assert main(args) == 0
+    d = json.loads(out.read_text())
+    assert [(p["zeros"], p["poles"]) for p in d["points"]] == [(0, 1), (1, 1), (0, 2), (1, 2)]
+    assert "| 1/1 |" in md.read_text() and png.stat().st_size > 1000
+    n = len(store.read_text().splitlines())
+    assert main(args) == 0 and len(store.read_text().splitlines()) == n      # resumed: nothing recomputed
+    assert main(["sweep", str(problem), "--orders", "2/1"]) == 2
