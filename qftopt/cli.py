@@ -285,9 +285,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     ex, close = _sweep_executor(args)
     cb, close_bar = _sweep_progress(len(orders))
     try:
+        # each structure is written as it finishes: to --store, else beside --json (a rerun resumes)
+        store = args.store or (f"{args.json}.partial.jsonl" if args.json else None)
         res = order_sweep(problem.templates, problem.specs, orders, executor=ex, backend=args.backend,
-                          prefilter=_sweep_prefilter(problem, args), progress=cb,
-                          store=args.store, limit_poles=args.limit)
+                          prefilter=_sweep_prefilter(problem, args), progress=cb, store=store, limit_poles=args.limit)
     finally:
         close_bar()
         close()
@@ -301,7 +302,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.plot:
         from .plotting import save_figure
 
-        print(f"wrote {save_figure(res.plot(), args.plot)}")
+        print(f"wrote {save_figure(res.plot()[0].figure, args.plot)}")
     return 0 if res.success else 1
 
 
@@ -363,7 +364,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes (default: one per CPU)")
     w.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (e.g. tcp://host:8786)")
     w.add_argument("--store", metavar="PATH", help="JSON lines file: each structure is written as it finishes "
-                                                   "and a rerun resumes from it")
+                                                   "and a rerun resumes from it (default with --json: "
+                                                   "JSON.partial.jsonl)")
     w.add_argument("--backend", default="ipopt", choices=["ipopt", "convex"])
     w.add_argument("--no-prefilter", dest="prefilter", action="store_false",
                    help="skip the [prefilter] of every verified point (designed when the file has one)")

@@ -1410,10 +1410,11 @@ def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax:
 
 
 def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Mapping[str, Any]] = (),
-                     ax: Any = None) -> Any:
-    """Cost of feedback against controller order: ``20 log10 k_hf`` of each verified point of a sweep
-    (one marker line per relative degree, labelled ``Z/P``), failed points as crosses on the axis,
-    and the high-order asymptote of each relative degree as a dashed horizontal line.
+                     ax: Any = None, *, quantity: str = "hf_gain_db") -> Any:
+    """Controller order against the cost of feedback (``quantity="hf_gain_db"``: ``20 log10 k_hf``) or
+    the crossover (``"crossover"``, rad/s, log axis) of each verified point of a sweep (one marker line
+    per relative degree, labelled ``Z/P``), failed points as crosses below them, and (k_hf only) the
+    high-order asymptote of each relative degree as a dashed horizontal line.
 
     Parameters
     ----------
@@ -1423,6 +1424,7 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
         :func:`qftopt.synthesis.limit.sweep_asymptote` rows (``relative_degree``, ``n_poles``,
         ``success``, ``hf_gain_db``); unsuccessful ones are not drawn.
     ax : matplotlib Axes, optional
+    quantity : {"hf_gain_db", "crossover"}
 
     Returns
     -------
@@ -1439,40 +1441,48 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
     >>> sorted(l.get_gid() for l in ax.get_lines())
     ['qft-asymptote:r1', 'qft-sweep:r1']
     """
+    if quantity not in ("hf_gain_db", "crossover"):
+        raise InputError(f"plot_order_sweep: quantity must be 'hf_gain_db' or 'crossover', got {quantity!r}")
     ax = _new_axes(ax, (7.0, 4.5))
-    ok = [p for p in points if p.get("success") and p.get("hf_gain_db") is not None]
+    ok = [p for p in points if p.get("success") and p.get(quantity) is not None]
     bad = [p for p in points if not p.get("success")]
     rels = sorted({int(p["poles"]) - int(p["zeros"]) for p in ok})
     colors = {r: f"C{i}" for i, r in enumerate(rels)}
     for r in rels:
         pr = sorted((p for p in ok if int(p["poles"]) - int(p["zeros"]) == r), key=lambda p: (p["poles"], p["zeros"]))
         x = [int(p["poles"]) for p in pr]
-        ax.plot(x, [p["hf_gain_db"] for p in pr], "o-", color=colors[r], gid=f"qft-sweep:r{r}",
+        ax.plot(x, [p[quantity] for p in pr], "o-", color=colors[r], gid=f"qft-sweep:r{r}",
                 label=f"relative degree {r}")
         for p in pr:
-            ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), p["hf_gain_db"]), textcoords="offset points",
+            ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), p[quantity]), textcoords="offset points",
                         xytext=(4, 4), fontsize=8)
-    for a in asymptote:
+    for a in asymptote if quantity == "hf_gain_db" else ():
         r = int(a["relative_degree"])
         if a.get("success") and a.get("hf_gain_db") is not None:
             ax.axhline(a["hf_gain_db"], ls="--", color=colors.get(r, "k"), gid=f"qft-asymptote:r{r}",
                        label=f"limit ({a['n_poles']} fixed poles, rel. deg. {r}): {a['hf_gain_db']:.1f} dB")
     if bad:
-        ys = [p["hf_gain_db"] for p in ok] or [0.0]
+        ys = [p[quantity] for p in ok] or [1.0]
+        if quantity == "crossover":
+            ys = list(np.log10(ys))
         y0 = min(ys) - 0.12 * (max(ys) - min(ys) + 1.0)          # a row below the verified points
-        ax.scatter([int(p["poles"]) for p in bad], [y0] * len(bad), marker="x", color="0.4",
+        yb = 10 ** y0 if quantity == "crossover" else y0
+        ax.scatter([int(p["poles"]) for p in bad], [yb] * len(bad), marker="x", color="0.4",
                    gid="qft-sweep-failed", label="no verified design")
         seen: dict[int, int] = {}
         for p in bad:
             k = seen[int(p["poles"])] = seen.get(int(p["poles"]), -1) + 1      # stacked labels per column
-            ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), y0), textcoords="offset points",
+            ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), yb), textcoords="offset points",
                         xytext=(5, -3 - 9 * k), fontsize=7, color="0.4")
-        ax.set_ylim(bottom=y0 - 0.1 * (max(ys) - min(ys) + 1.0) * (1 + max(seen.values())))
+        bottom = y0 - 0.1 * (max(ys) - min(ys) + 1.0) * (1 + max(seen.values()))
+        ax.set_ylim(bottom=10 ** bottom if quantity == "crossover" else bottom)
     from matplotlib.ticker import MaxNLocator
 
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("controller poles")
-    ax.set_ylabel("high-frequency gain k_hf (dB)")
+    if quantity == "crossover":
+        ax.set_yscale("log")
+    ax.set_ylabel("high-frequency gain k_hf (dB)" if quantity == "hf_gain_db" else "crossover (rad/s)")
     ax.grid(True, alpha=0.3)
     if ok or bad:
         ax.legend(fontsize=8, loc="best")

@@ -142,11 +142,19 @@ class SweepResult:
                         f"{a['start']}): {k}")
         return "\n".join(rows) + "\n"
 
-    def plot(self, ax: Any = None) -> Any:
-        """Order against ``k_hf`` with the asymptote (:func:`qftopt.plotting.plot_order_sweep`)."""
+    def plot(self, axes: Any = None) -> Any:
+        """The Pareto chart: order against ``k_hf`` (with the asymptote) and against the crossover, side
+        by side (:func:`qftopt.plotting.plot_order_sweep`); ``axes``: two matplotlib Axes. Returns them."""
         from .plotting import plot_order_sweep
 
-        return plot_order_sweep(self.to_dict()["points"], list(self.asymptote), ax=ax)
+        if axes is None:
+            import matplotlib.pyplot as plt
+
+            _, axes = plt.subplots(1, 2, figsize=(12.0, 4.5))
+        pts = self.to_dict()["points"]
+        plot_order_sweep(pts, list(self.asymptote), ax=axes[0])
+        plot_order_sweep(pts, ax=axes[1], quantity="crossover")
+        return axes
 
     def __repr__(self) -> str:
         ok = sum(p.success for p in self.points)

@@ -146,3 +146,23 @@ def test_sweep_cli_resumes_and_writes_json_markdown_and_chart(tmp_path):
     n = len(store.read_text().splitlines())
     assert main(args) == 0 and len(store.read_text().splitlines()) == n      # resumed: nothing recomputed
     assert main(["sweep", str(problem), "--orders", "2/1"]) == 2
+
+
+def test_pareto_chart_has_both_panels_and_the_asymptote():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from qftopt.sweep import SweepResult
+
+    pts = (SweepPoint(0, 1, False, "infeasible", math.nan, math.nan, math.nan, None, None, None, 0.1, "why"),
+           SweepPoint(1, 2, True, "optimal", 1e3, 60.0, 5.0, -0.01, None, None, 1.0),
+           SweepPoint(2, 3, True, "optimal", 1e2, 40.0, 4.0, -0.01, None, None, 1.0, "", "1/2"))
+    r = SweepResult(pts, ({"relative_degree": 1, "n_poles": 10, "success": True, "hf_gain_db": 30.0,
+                           "start": "2/3"},))
+    a0, a1 = r.plot()
+    assert {l.get_gid() for l in a0.get_lines()} == {"qft-sweep:r1", "qft-asymptote:r1"}
+    assert a1.get_yscale() == "log" and "crossover" in a1.get_ylabel()
+    assert [l.get_gid() for l in a1.get_lines()] == ["qft-sweep:r1"]
+    np.testing.assert_allclose(a1.get_lines()[0].get_ydata(), [5.0, 4.0])
+    with pytest.raises(InputError, match="quantity"):
+        qft.plotting.plot_order_sweep([], quantity="noise")
