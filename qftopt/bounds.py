@@ -320,6 +320,12 @@ class BoundSet:
     templates: TemplateSet = field(repr=False)
     infeasible: tuple = ()
 
+    def __repr__(self) -> str:
+        w = ", ".join(f"{v:g}" for v in np.asarray(self.omega)[:8]) + (", ..." if len(self.omega) > 8 else "")
+        specs = ", ".join(getattr(sp, "kind", type(sp).__name__) for sp in self.specs)
+        return (f"BoundSet({len(self.omega)} frequencies [{w}] rad/s x {len(self.phases_deg)} phases, "
+                f"specs=[{specs}], feasible={self.feasible})")
+
     @property
     def feasible(self) -> bool:
         """True when every design frequency allows some nominal loop value."""

@@ -330,7 +330,13 @@ def build_parser() -> argparse.ArgumentParser:
     >>> p.parse_args(["bounds", "x.toml"]).command
     'bounds'
     """
-    parser = argparse.ArgumentParser(prog="qftopt", description="Automatic QFT robust-control design.")
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="qftopt", description="Automatic QFT robust-control design.",
+        epilog="exit codes: 0 success; 1 a design or verification that fails; 2 bad input, or specs proven "
+               "infeasible before any solve. Example: qftopt design examples/benchmark_ex2.toml --json d.json")
+    parser.add_argument("--version", action="version", version=f"qftopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     b = sub.add_parser("bounds", help="compute QFT bounds of a problem file and plot them on the Nichols chart")
     b.add_argument("problem", help="TOML problem file")

@@ -1275,7 +1275,25 @@ class UncertainPlant:
         plant = cls.__new__(cls)
         plant._setup(_ExpressionFunction(program), parameters, nominal, delay, name,
                      program=program)
+        plant._check_proper(f"plant {expression!r}")
         return plant
+
+    def _check_proper(self, what: str) -> None:
+        """Raise :class:`InputError` when the (rational) plant is improper at the nominal point or at
+        either corner of the box (all parameters low, all high): QFT needs ``|P(jw)|`` bounded as
+        ``w -> inf``, and an improper plant lets the synthesis buy every spec with a vanishing gain."""
+        if not self._is_rational:
+            return
+        points = {"nominal": dict(self._nominal),
+                  "all parameters low": {k: v[0] for k, v in self._box.items()},
+                  "all parameters high": {k: v[1] for k, v in self._box.items()}}
+        for where, vals in points.items():
+            m = self.rational_models({k: float(v) for k, v in vals.items()})
+            num = np.trim_zeros(m.num[0], "f")
+            den = np.trim_zeros(m.den[0], "f")
+            if num.size > den.size:
+                raise InputError(f"{what} is improper: numerator degree {num.size - 1} > denominator degree "
+                                 f"{den.size - 1} (at the {where} parameters); QFT needs a proper plant")
 
     @classmethod
     def from_transfer_function(cls, tf: Any, *, delay: float | tuple[float, float] | None = None,
@@ -1329,6 +1347,9 @@ class UncertainPlant:
             raise InputError("from_transfer_function: the denominator is zero")
         if num.size == 0:
             num = np.zeros(1)
+        if num.size > den.size:
+            raise InputError(f"from_transfer_function: the plant is improper: numerator degree {num.size - 1} > "
+                             f"denominator degree {den.size - 1}; QFT needs a proper plant")
         return cls(_PolynomialRatio(num, den), {}, delay=delay, name=name)
 
     # -- properties -----------------------------------------------------------------------

@@ -416,6 +416,12 @@ class TemplateSet:
         return cls(omega=omega, values=values, nominal_index=nominal_index, models=models)
 
     # ---------------------------------------------------------------- views
+    def __repr__(self) -> str:
+        w = ", ".join(f"{v:g}" for v in np.asarray(self.omega)[:8]) + (", ..." if len(self.omega) > 8 else "")
+        params = f", parameters={list(self.parameter_names)}" if self.parameter_names else ""
+        return (f"TemplateSet({self.n_plants} plants x {self.n_omega} frequencies, omega=[{w}] rad/s{params}, "
+                f"nominal={self.nominal_index}, models={'yes' if self.models is not None else 'no'})")
+
     @property
     def n_omega(self) -> int:
         """Number of design frequencies."""

@@ -293,7 +293,12 @@ _expressions = st.recursive(_leaves, _combine, max_leaves=8)
 def test_property_rational_model_matches_numeric(expr, delayed):
     if delayed:
         expr = f"exp(-tau*s)*({expr})"
-    plant = UncertainPlant.from_expression(expr, {"k": (1, 3), "a": (0.5, 2), "tau": (0, 0.3)})
+    try:
+        plant = UncertainPlant.from_expression(expr, {"k": (1, 3), "a": (0.5, 2), "tau": (0, 0.3)})
+    except InputError as exc:
+        # improper expressions are refused at construction, naming the degrees
+        assert "improper" in str(exc) and "numerator degree" in str(exc)
+        return
     samples = plant.sample("random", samples=4, seed=0)
     omega = np.array([0.013, 0.29, 3.3, 27.0])
     ref = plant.frequency_response(omega, samples, check_finite=False)

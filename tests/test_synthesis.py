@@ -128,7 +128,7 @@ def _independent_check(ts, specs, res):
 def test_catalogue(case, backend):
     ts, specs, structure = case.build()
     res = qft.synthesize(ts, specs, structure, backend=backend)
-    assert res.success and res.status in (qft.Status.OPTIMAL, qft.Status.OPTIMAL_INACCURATE)
+    assert res.success and res.status in (qft.Status.OPTIMAL, qft.Status.VERIFIED)
     assert res.verification.success and res.verification.stable
     _independent_check(ts, specs, res)
     d = res.to_dict()

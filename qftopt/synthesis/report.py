@@ -47,14 +47,14 @@ def infeasible_limits_result(ctx: RunContext, structure: ControllerStructure, vi
 
 def success_result(ctx: RunContext, verified: Checked, outcomes: list[Candidate],
                    on_design_set: bool) -> SynthesisResult:
-    """The verified controller (status ``optimal`` when IPOPT certified it, else ``optimal_inaccurate``)."""
+    """The verified controller (status ``optimal`` when the solver certified it, else ``verified``)."""
     prob, x, v = verified.problem, verified.x, verified.verification
     common = _common(ctx, outcomes)
     ctx.say(f"verified: k_hf = {prob.structure.hf_gain(x):.4g}, worst margin {v.worst_margin_db:.3g} dB")
     where = ("" if not on_design_set else
              " (on the design plants: the templates have no plant to sample densely and no "
              "verification= set was given)")
-    st = Status.OPTIMAL if verified.status == "optimal" else Status.OPTIMAL_INACCURATE
+    st = Status.OPTIMAL if verified.status == "optimal" else Status.VERIFIED
     lo, _ = ctx.settings.root_bounds(prob)
     if x[0] <= lo[0] + 1e-6:
         where += (f" The gain is at the lower end of its range (k_hf = {prob.structure.hf_gain(x):.3g}): the specs "

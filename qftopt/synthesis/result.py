@@ -24,8 +24,8 @@ __all__ = ["Status", "SynthesisResult", "make_result", "binding_from_margins", "
 class Status(str, enum.Enum):
     """Outcome of a synthesis (values are the JSON strings)."""
 
-    OPTIMAL = "optimal"                      #: solver converged, result verified
-    OPTIMAL_INACCURATE = "optimal_inaccurate"  #: solver stopped at an acceptable point, result verified
+    OPTIMAL = "optimal"                      #: verified, and the solver certified a local optimum
+    VERIFIED = "verified"                    #: verified; the solver stopped at an acceptable point (no certificate)
     INFEASIBLE = "infeasible"                #: no feasible controller found (see ``binding``)
     MAX_ITER = "max_iter"                    #: iteration or time limits hit without a verified point
     VERIFICATION_FAILED = "verification_failed"  #: solutions found, none passed verification
