@@ -25,7 +25,7 @@ from .result import SynthesisResult
 __all__ = ["hf_gain_limit", "sweep_asymptote", "start_in_basis", "limit_poles", "fit_numerator"]
 
 #: The fixed poles span ``[lo, POLE_SPAN * hi]`` of the design band ``[lo, hi]`` (the convex backend's
-#: root range ends at 10 hi: Example 2's 1/2 optimum has |p| = 840 for a band ending at 100 rad/s).
+#: root range ends at 10 hi: Example 2's 1/2 optimum has ``|p|`` = 840 for a band ending at 100 rad/s).
 POLE_SPAN = 10.0
 
 
