@@ -147,16 +147,28 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
         bounds = compute_bounds(problem.templates, problem.specs, raise_on_infeasible=False)
         ax = plot_nichols(problem.templates, bounds, res.controller, title=f"{Path(args.problem).name}: "
-                          f"{structure.label} design")
+                          f"{structure.label} design" + ("" if res.success else f" (FAILED: {res.status.value})"))
         save_figure(ax.figure, args.plot)
         print(f"wrote {args.plot}")
-    if not res.success:
-        raise QFTError(res.message)
-    if pres is not None and not pres.success:
-        raise QFTError(f"prefilter: {pres.message}")
-    if rres is not None and not rres.success:
-        raise QFTError(f"reference prefilter: {rres.message}")
-    return 0
+    return _design_exit(res, pres, rres)
+
+
+def _design_exit(res: Any, pres: Any, rres: Any) -> int:
+    """Exit code of ``design``: 2 when the specs are proven infeasible before any solve (the bounds
+    or the limits), 1 when a design, a prefilter or a verification fails, 0 otherwise."""
+    from .synthesis import Status
+
+    failure = None if res.success else res.message
+    if failure is None and pres is not None and not pres.success:
+        failure = f"prefilter: {pres.message}"
+    if failure is None and rres is not None and not rres.success:
+        failure = f"reference prefilter: {rres.message}"
+    if failure is None:
+        return 0
+    if not res.success and res.status is Status.INFEASIBLE and res.n_solves == 0:
+        raise QFTError(failure)                       # proven before any solve: exit 2
+    print(f"qftopt: design failed: {failure}", file=sys.stderr)
+    return 1
 
 
 def _reference_prefilter(problem: Any, res: Any) -> Any:

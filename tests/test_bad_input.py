@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import control
+from pathlib import Path
 import pytest
 
 import qftopt as qft
@@ -43,3 +44,24 @@ def test_version_and_python_m(capsys):
     assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"qftopt {qft.__version__}"
     out = subprocess.run([sys.executable, "-m", "qftopt", "--version"], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == f"qftopt {qft.__version__}"
+
+
+def test_design_exit_codes_distinguish_bad_input_from_a_failed_design(tmp_path, capsys):
+    """2: specs proven infeasible before any solve (here: |T| -> 1 at DC with an integrator, bound 0.5);
+    1: a design that was searched for and not found (operating points, 1/2 with an integrator)."""
+    proven = tmp_path / "proven.toml"
+    proven.write_text('[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\n[design]\n'
+                      'frequencies = [0.5, 2, 10]\n[[specs]]\nkind = "robust_stability"\nbound = 0.5\n'
+                      '[controller]\nzeros = 1\npoles = 1\n')
+    assert main(["design", str(proven)]) == 2
+    assert "omega -> 0" in capsys.readouterr().err
+    src = (Path(__file__).resolve().parent.parent / "examples" / "operating_points.toml").read_text()
+    failing = tmp_path / "failing.toml"
+    failing.write_text(src.replace("zeros = 2\npoles = 3\nintegrators = 1", "zeros = 1\npoles = 2\nintegrators = 1"))
+    out = tmp_path / "f.json"
+    assert main(["design", str(failing), "--json", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("qftopt: design failed: no feasible 1/2+1i controller")
+    import json
+
+    assert json.loads(out.read_text())["success"] is False          # a failed run's JSON says so

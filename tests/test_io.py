@@ -89,8 +89,10 @@ def test_every_example_round_trips(path, tmp_path):
 # feasible frequency by frequency.
 WITNESSES = {
     "benchmark_ex2.toml": ([9.9794, 10.925], [3.6031e-06, 0.0041263, 1.0]),
-    "operating_points.toml": ([2.45882, 1.18632], [0.0006, 0.17023, 1.0, 0.0]),
-    "random_three_param.toml": ([0.23884, 1.41398, 2.07224], [4e-05, 0.02085, 2.39722, 1.0]),
+    # the files' structures have one more zero-pole pair than these witnesses were found with: the
+    # witness is padded with a cancelling pair at -100 (the same transfer function)
+    "operating_points.toml": ([2.45882, 247.06832, 118.632], [0.0006, 0.23023, 18.023, 100.0, 0.0]),
+    "random_three_param.toml": ([0.23884, 25.29798, 143.47024, 207.224], [4e-05, 0.02485, 4.48222, 240.722, 100.0]),
     "unstable_nmp_delay.toml": ([0.09484, 1.06925, 2.55759], [2e-05, 0.00609, 0.56731, 1.0]),
 }
 
@@ -198,7 +200,7 @@ def test_other_examples_exercise_features():
     assert nmp.specs[1].bound.kind == "tf"
     assert nmp.specs[2].bound.kind == "array"
     assert nmp.synthesis["backend"] == "convex"
-    assert nmp.synthesis["options"] == {"max_iter": 200}
+    assert nmp.synthesis["options"] == {"convex": {"max_iter": 200}}
     assert nmp.verify_omega.size == 400
     rnd = load_problem(EXAMPLES / "random_three_param.toml")
     assert rnd.sampling == {"method": "random", "samples": 300, "seed": 7}
