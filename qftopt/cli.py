@@ -109,6 +109,8 @@ def _print_result(res: Any) -> None:
         print(f"k_hf = {res.hf_gain:.6g} ({res.hf_gain_db:.2f} dB), crossover {res.crossover:.4g} rad/s")
     if res.verification is not None:
         print(res.verification.summary())
+    for w in getattr(res, "warnings", ()):
+        print(f"warning: {w}")
     print(f"time: {res.timings.get('total_s', float('nan')):.2f} s "
           f"(build {res.timings.get('build_s', 0):.2f}, solve {res.timings.get('solve_s', 0):.2f}, "
           f"verify {res.timings.get('verify_s', 0):.2f})")

@@ -38,6 +38,8 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Sequence
 
+import numpy as np
+
 from ..controllers import ControllerStructure
 from ..exceptions import InputError, SynthesisError
 from ..specs import Spec
@@ -181,11 +183,24 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
     verified, best_fail, family = verify_candidates(ctx, ranked, templates, specs, verification, resolver=resolver)
     # 6. result
     if verified is not None:
-        return success_result(ctx, verified, outcomes, on_design_set=family.is_design_set)
+        res = success_result(ctx, verified, outcomes, on_design_set=family.is_design_set)
+        return _with_warnings(res, templates, ctx.settings)
     res = failure_result(ctx, structure, outcomes, best_fail)
     if raise_on_failure:
         raise SynthesisError(res.message, res)
     return res
+
+
+def _with_warnings(res: SynthesisResult, templates: TemplateSet, settings: Any) -> SynthesisResult:
+    """The verified result with its diagnostics (:mod:`qftopt.synthesis.diagnostics`)."""
+    import dataclasses
+
+    from .diagnostics import design_warnings
+
+    w = np.asarray(templates.omega, float)
+    rr = (float(w.min()) * settings.root_range[0], float(w.max()) * settings.root_range[1])
+    return dataclasses.replace(res, warnings=design_warnings(templates, res.controller, root_range=rr,
+                                                             crossover=res.crossover))
 
 
 def _check_arguments(templates: Any, structure: Any, backend: str, objective: str = "hf_gain") -> None:

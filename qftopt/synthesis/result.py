@@ -68,6 +68,10 @@ class SynthesisResult:
         violations of the least-violating candidate (or of the bounds check).
     candidates : list of dict
         Every start's outcome (objective, status, pool margin).
+    warnings : list of str
+        For a verified design: slow or lightly damped closed-loop poles, near cancellations, roots on
+        the search range's bound, a crossover outside the design band, the stable gain interval
+        (:func:`qftopt.synthesis.diagnostics.design_warnings`).
     """
 
     success: bool
@@ -91,6 +95,7 @@ class SynthesisResult:
     refinements: int = 0
     binding: list = field(default_factory=list)
     candidates: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)   #: what a verified design should be read with (diagnostics)
 
     def __bool__(self) -> bool:
         return self.success
@@ -112,6 +117,7 @@ class SynthesisResult:
         v = self.verification
         return {
             "status": self.status.value, "success": self.success, "message": self.message,
+            "warnings": list(self.warnings),
             "backend": self.backend, "objective": self.objective, "objective_value": self.objective_value,
             "structure": self.structure.to_dict(), "controller": ctrl, "hf_gain": self.hf_gain,
             "hf_gain_db": self.hf_gain_db, "relative_degree": self.relative_degree, "crossover": self.crossover,

@@ -1,0 +1,167 @@
+"""What a QFT engineer should know about a verified design that verification does not flag.
+
+:func:`design_warnings` inspects a controller against the template plants:
+
+* closed-loop poles that are very slow (a disturbance step takes ``4 / sigma`` to settle) or lightly
+  damped (``zeta < 0.1``), over every template plant with a rational model;
+* near pole-zero cancellations in the controller (a zero within 5 % of a pole);
+* controller roots on the bound of the synthesis' search range (``root_range`` x the design band):
+  the optimizer wanted them further;
+* a nominal crossover outside the design frequencies;
+* the interval of gain factors ``c`` for which ``c G`` keeps every closed loop stable (both gain
+  margins; for an open-loop unstable plant the lower one is the gain below which it goes unstable).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..exceptions import InputError
+
+__all__ = ["design_warnings", "stable_gain_interval", "SLOW_FACTOR", "DAMPING_MIN"]
+
+#: A closed-loop pole slower than this fraction of the lowest design frequency is flagged.
+SLOW_FACTOR = 0.1
+#: Complex closed-loop poles damped less than this are flagged.
+DAMPING_MIN = 0.1
+#: A controller zero within this relative distance of a pole is a near cancellation.
+CANCEL_REL = 0.05
+
+
+def _rows(templates: Any) -> list | None:
+    if templates.models is None:
+        return None
+    from ..verify.stability import plant_rows
+
+    return plant_rows(templates.models)
+
+
+def _max_real(rows: list, G: Any) -> float:
+    from ..verify.stability import closed_loop_poles
+
+    try:
+        return float(max(np.max(p.real) if p.size else -math.inf for p in closed_loop_poles(rows, G)))
+    except InputError:
+        return math.inf
+
+
+def stable_gain_interval(templates: Any, G: Any, *, span: float = 1e4, steps: int = 14) -> tuple[float, float] | None:
+    """``(c_lo, c_hi)``: the gain factors around 1 for which ``c G`` stabilizes every template plant with
+    a rational model (``0`` / ``inf`` when stable down to ``1/span`` / up to ``span``); None without
+    models or when ``G`` itself does not stabilize them. Bisection on the edges (``steps`` halvings
+    of the log interval).
+
+    Examples
+    --------
+    >>> import control, qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s*(s+1)*(s+2))", {"k": (1, 2)})
+    >>> ts = qft.TemplateSet.from_plant(p, [0.1, 1.0], points=2)
+    >>> lo, hi = stable_gain_interval(ts, control.tf([1.0], [1.0]))
+    >>> lo, round(hi, 3)                      # k_max = 6: 6 / 2 = 3 for the k = 2 plant
+    (0.0, 3.0)
+    """
+    rows = _rows(templates)
+    if rows is None or not _max_real(rows, G) < 0:
+        return None
+
+    def stable(c: float) -> bool:
+        return _max_real(rows, G * c) < 0
+
+    def edge(far: float) -> float:
+        if stable(far):
+            return far
+        a, b = 0.0, math.log(far)        # log c: stable at a, unstable at b
+        for _ in range(steps):
+            m = 0.5 * (a + b)
+            a, b = (m, b) if stable(math.exp(m)) else (a, m)
+        return math.exp(a)
+
+    lo, hi = edge(1.0 / span), edge(span)
+    return (0.0 if lo <= 1.0 / span else lo), (math.inf if hi >= span else hi)
+
+
+def design_warnings(templates: Any, G: Any, *, root_range: tuple[float, float] | None = None,
+                    crossover: float | None = None) -> list[str]:
+    """Plain-language warnings about the verified controller ``G`` on ``templates`` (empty: none).
+
+    Examples
+    --------
+    >>> import control, qftopt as qft
+    >>> p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+    >>> ts = qft.TemplateSet.from_plant(p, [1.0, 10.0], points=2)
+    >>> w = design_warnings(ts, control.tf([1.0, 0.001], [1.0, 0.00104]))     # a zero near a slow pole
+    >>> any("slowest closed-loop pole" in s for s in w), any("cancellation" in s for s in w)
+    (True, True)
+    """
+    out: list[str] = []
+    omega = np.asarray(templates.omega, float)
+    out += _closed_loop_warnings(templates, G, float(omega.min()))
+    out += _cancellation_warnings(G)
+    if root_range is not None:
+        out += _range_warnings(G, root_range)
+    if crossover is not None and math.isfinite(crossover) and not (omega.min() <= crossover <= omega.max()):
+        out.append(f"the nominal crossover {crossover:.4g} rad/s lies outside the design frequencies "
+                   f"[{omega.min():g}, {omega.max():g}] rad/s: the templates and bounds there were not designed for")
+    gi = stable_gain_interval(templates, G)
+    if gi is not None and (gi[0] > 0 or math.isfinite(gi[1])):
+        lo = "0" if gi[0] == 0 else f"{gi[0]:.4g} ({20 * math.log10(gi[0]):+.1f} dB)"
+        hi = "inf" if math.isinf(gi[1]) else f"{gi[1]:.4g} ({20 * math.log10(gi[1]):+.1f} dB)"
+        out.append(f"gain margins: every template loop stays stable for gain factors in [{lo}, {hi}]")
+    return out
+
+
+def _closed_loop_warnings(templates: Any, G: Any, w_min: float) -> list[str]:
+    rows = _rows(templates)
+    if rows is None:
+        return []
+    from ..verify.stability import closed_loop_poles
+
+    try:
+        poles = closed_loop_poles(rows, G)
+    except InputError:
+        return []
+    allp = np.concatenate([p for p in poles if p.size]) if poles else np.zeros(0)
+    if allp.size == 0:
+        return []
+    out = []
+    slow = float(np.max(allp.real))
+    if slow < 0 and -slow < SLOW_FACTOR * w_min:
+        k = int(np.argmax([np.max(p.real) if p.size else -math.inf for p in poles]))
+        out.append(f"slowest closed-loop pole at {slow:.3g} rad/s (plant {k}): a disturbance step takes about "
+                   f"{4 / -slow:.3g} s to settle, slower than {SLOW_FACTOR:g} x the lowest design frequency")
+    cplx = allp[np.abs(allp.imag) > 1e-9 * np.abs(allp)]
+    if cplx.size:
+        zeta = -cplx.real / np.abs(cplx)
+        i = int(np.argmin(zeta))
+        if zeta[i] < DAMPING_MIN:
+            out.append(f"lightly damped closed-loop poles: zeta = {zeta[i]:.3g} at |p| = {abs(cplx[i]):.4g} rad/s "
+                       f"(below {DAMPING_MIN:g})")
+    return out
+
+
+def _cancellation_warnings(G: Any) -> list[str]:
+    z, p = np.atleast_1d(G.zeros()), np.atleast_1d(G.poles())
+    out = []
+    for zi in z:
+        for pi in p:
+            scale = max(abs(pi), 1e-12)
+            if abs(zi - pi) <= CANCEL_REL * scale:
+                out.append(f"near pole-zero cancellation in the controller: zero {zi:.4g} and pole {pi:.4g} "
+                           f"({abs(zi - pi) / scale:.1%} apart)")
+    return out
+
+
+def _range_warnings(G: Any, root_range: tuple[float, float]) -> list[str]:
+    lo, hi = root_range
+    out = []
+    for kind, roots in (("zero", np.atleast_1d(G.zeros())), ("pole", np.atleast_1d(G.poles()))):
+        for r in roots:
+            m = abs(r)
+            if m == 0:
+                continue
+            if m >= hi * (1 - 1e-3) or m <= lo * (1 + 1e-3):
+                out.append(f"controller {kind} {r:.4g} sits on the bound of the search range "
+                           f"[{lo:g}, {hi:g}] rad/s: the optimizer wanted it further (widen root_range)")
+    return out
