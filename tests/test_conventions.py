@@ -22,3 +22,24 @@ def test_a_verified_design_reads_as_a_success():
     assert res.success and res.verification.success
     assert res.status in (qft.Status.OPTIMAL, qft.Status.VERIFIED)
     assert res.status.value in ("optimal", "verified")
+
+
+def test_library_code_never_prints_by_default():
+    """Progress goes through callbacks: no library function defaults to print."""
+    import ast
+    from pathlib import Path
+
+    root = Path(qft.__file__).resolve().parent
+    offenders = []
+    for f in root.rglob("*.py"):
+        if f.name in ("cli.py", "__main__.py"):
+            continue
+        tree = ast.parse(f.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "print":
+                offenders.append(f"{f.name}:{node.lineno} print()")
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for d in node.args.defaults + node.args.kw_defaults:
+                    if isinstance(d, ast.Name) and d.id == "print":
+                        offenders.append(f"{f.name}:{node.lineno} {node.name}(... = print)")
+    assert not offenders, offenders

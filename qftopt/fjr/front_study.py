@@ -40,6 +40,10 @@ FLOOR_E_VALUES = (0.04, 0.041, 0.07, 0.1, 0.2, 0.323, 0.5)
 LOOP_SPREAD = {"error": 1e-3, "omega": (0.1, 1.0, 5.0)}
 
 
+def _quiet(message: str) -> None:
+    """The default progress callback: library code never prints (the CLI passes ``print``)."""
+
+
 def loop_spread_spec() -> TrackingError:
     """The spread spec :data:`LOOP_SPREAD` as a :class:`~qftopt.specs.TrackingError`.
 
@@ -52,7 +56,7 @@ def loop_spread_spec() -> TrackingError:
 
 
 def front_design(templates: Any, specs: list, *, verification: Any, parameter_sets: list,
-                 sensing: str = "torque", progress: Callable[[str], None] = print) -> Any:
+                 sensing: str = "torque", progress: Callable[[str], None] = _quiet) -> Any:
     """The front's design (a :class:`qftopt.fjr.report.Design`), or ``None`` if its loop fails.
 
     Parameters

@@ -37,6 +37,10 @@ SINE_T_FINAL = 5.0
 MC_TOL = 1e-9
 
 
+def _quiet(message: str) -> None:
+    """The default progress callback: library code never prints (the CLI passes ``print``)."""
+
+
 @dataclass(frozen=True)
 class Design:
     """A slow controller with the prefilters used for the step and the sin(8t) tests.
@@ -79,7 +83,7 @@ def paper_designs() -> list[Design]:
 VERIFICATION_FAMILY = {"a_points": 17, "extra_samples": 16, "seed": 1}
 
 
-def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None] = print,
+def automatic_designs(templates: Any, specs: Any, progress: Callable[[str], None] = _quiet,
                       structures: tuple = ((2, 2),), verification: Any = "dense", *, sensing: str = "torque",
                       parameter_sets: list | None = None, front: bool = True) -> list[Design]:
     """Automatic (qftopt, IPOPT) controllers for the paper's problem, warm-started at the paper's G.
@@ -342,7 +346,7 @@ def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
 
 
 def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | None = None, n_random: int = 8,
-                   seed: int = 0, progress: Callable[[str], None] = print,
+                   seed: int = 0, progress: Callable[[str], None] = _quiet,
                    design_hook: Callable[..., list[Design]] | None = None, sensing: str = "torque",
                    floor: bool = True, sweep: bool = False) -> CaseStudy:
     """Run the whole case study and write ``report.md``, ``report.json`` and figures to ``out``.
