@@ -195,6 +195,18 @@ def test_qftopt_fjr_end_to_end(tmp_path):
     assert any(r["design"] == a["name"] for r in rep["table1"])
     assert (out / f"step_{a['name'].replace(' ', '_').replace('/', '_')}.png").exists() or \
         any(p.name.startswith("step_qftopt") for p in out.iterdir())
+    # the order sweep 0/1 ... 4/5 (issue 11): 19 structures, monotone along each relative degree, the
+    # sin(8t) metrics of every verified one, the chart
+    pts = rep["sweep"]["sweep"]["points"]
+    assert len(pts) == 19 and (out / "sweep.png").stat().st_size > 10_000
+    ok = [p for p in pts if p["success"]]
+    assert any((p["zeros"], p["poles"]) == (2, 2) for p in ok)
+    for r in range(6):
+        chain = sorted((p for p in ok if p["poles"] - p["zeros"] == r), key=lambda p: p["poles"])
+        assert all(b["hf_gain"] <= a["hf_gain"] * (1 + 1e-9) for a, b in zip(chain, chain[1:]))
+    sine = {s_["structure"] for s_ in rep["sweep"]["sine"]}
+    assert sine == {f"{p['zeros']}/{p['poles']}" for p in ok}
+    assert "Order sweep 0/1" in md
     # the effort-accuracy front (issue 9): entries re-simulated, the paper's rows beaten, the floor beside
     from qftopt.fjr import simulate
     from qftopt.fjr.front import STEP_TOLERANCE
