@@ -65,3 +65,59 @@ def test_design_exit_codes_distinguish_bad_input_from_a_failed_design(tmp_path, 
     import json
 
     assert json.loads(out.read_text())["success"] is False          # a failed run's JSON says so
+
+
+_PLANT = '[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\n'
+_RS = '[[specs]]\nkind = "robust_stability"\nbound = 1.3\n'
+#: (case, problem file text, substrings the one-line message must contain)
+CATALOGUE = [
+    ("malformed TOML", '[plant\nexpression = "k"\n', ["TOML syntax error", "line 1"]),
+    ("unknown spec kind", _PLANT + '[design]\nfrequencies = [1]\n[[specs]]\nkind = "robust_stabilty"\nbound = 1.3\n',
+     ["specs[0]", "unknown spec kind 'robust_stabilty'", "did you mean 'robust_stability'"]),
+    ("unknown key", _PLANT + '[design]\nfrequencies = [1]\n[[specs]]\nkind = "robust_stability"\nbund = 1.3\n',
+     ["unknown key 'bund'", "did you mean 'bound'"]),
+    ("unsafe expression", '[plant]\nexpression = "__import__(\'os\').system(\'ls\')"\nparameters = { k = [1, 4] }\n'
+     '[design]\nfrequencies = [1]\n' + _RS, ["[plant] expression", "not allowed"]),
+    ("unknown name", '[plant]\nexpression = "k/(s*(s+q))"\nparameters = { k = [1, 4] }\n[design]\nfrequencies = [1]\n'
+     + _RS, ["name 'q'", "declared parameters: k"]),
+    ("empty frequencies", _PLANT + '[design]\nfrequencies = []\n' + _RS, ["[design] frequencies", "empty"]),
+    ("non-positive frequency", _PLANT + '[design]\nfrequencies = [0, 1]\n' + _RS, ["frequencies[0]", "positive"]),
+    ("inverted box", '[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [4, 1] }\n[design]\nfrequencies = [1]\n'
+     + _RS, ["parameters.k", "lower bound 4 is greater than upper bound 1"]),
+    ("NaN parameter", '[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, nan] }\n[design]\nfrequencies = [1]\n'
+     + _RS, ["parameters.k", "finite"]),
+    ("lower tracking above upper", _PLANT + '[design]\nfrequencies = [1, 10]\n[[specs]]\nkind = "tracking"\n'
+     'lower = [1.2, 1.0]\nupper = [1.1, 1.1]\nfrequencies = [1, 10]\n', ["specs[0] (tracking)", "omega=1 rad/s"]),
+    ("band outside the design frequencies", _PLANT + '[design]\nfrequencies = [1, 10]\n[[specs]]\nkind = "sensitivity"\n'
+     'bound = 0.5\nfrequencies = [100]\n', ["specs[0] (sensitivity)", "100 rad/s is not one of the [design] frequencies"]),
+    ("improper plant", '[plant]\nexpression = "k*(s+1)**2/(s+a)"\nparameters = { k = [1, 2], a = [1, 3] }\n'
+     '[design]\nfrequencies = [1, 10]\n' + _RS, ["improper", "numerator degree 2 > denominator degree 1"]),
+]
+
+
+@pytest.mark.parametrize("case, text, needles", CATALOGUE, ids=[c[0] for c in CATALOGUE])
+def test_bad_input_catalogue(case, text, needles, tmp_path, capsys):
+    """Each case: a typed InputError from the library, one line and exit code 2 from the CLI, naming what
+    is wrong, and no output file."""
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    with pytest.raises(InputError):
+        qft.load_problem(f)
+    out = tmp_path / "out.json"
+    assert main(["design", str(f), "--json", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("qftopt: error: "), err
+    for n in needles:
+        assert n in err[0], (case, n, err[0])
+    assert not out.exists()
+
+
+def test_missing_dask_is_a_one_line_input_error(tmp_path, capsys, monkeypatch):
+    import sys
+
+    f = tmp_path / "p.toml"
+    f.write_text(_PLANT + '[design]\nfrequencies = [0.5, 2, 10]\n' + _RS)
+    monkeypatch.setitem(sys.modules, "distributed", None)          # import distributed -> ImportError
+    assert main(["sweep", str(f), "--orders", "1/1", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'qftopt[dask]'" in err[0]
