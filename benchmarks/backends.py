@@ -104,6 +104,8 @@ def _limits(rows: list[dict], builders: dict, args) -> list[dict]:
     design of its highest order in this run (the lowest k_hf of that relative degree)."""
     import control
 
+    from qftopt.synthesis.limit import limit_row
+
     out = []
     for prob, cases in (("ex2", ("ex2_2_3", "ex2_1_2")), ("fjr", ("fjr_3_3", "fjr_2_2"))):
         src = next((r for c in cases for r in rows if r["case"] == c and r["ipopt"]["success"]), None)
@@ -117,14 +119,9 @@ def _limits(rows: list[dict], builders: dict, args) -> list[dict]:
             res = qft.hf_gain_limit(ts, specs, start, n, options={"time_limit": args.time_limit})
             if res.success:
                 start = res.controller
-            v = res.verification
             row = {"problem": prob, "start": src["case"], "start_hf_gain_db": src["ipopt"]["hf_gain_db"],
-                   "n_poles": n, "structure": res.structure.label if res.structure else None,
-                   "status": res.status.value, "success": res.success,
-                   "hf_gain_db": res.hf_gain_db if res.success else None,
-                   "worst_margin_db": None if v is None else v.worst_margin_db,
-                   "stable": None if v is None else bool(v.stable), "wall_s": time.perf_counter() - t0,
-                   "message": res.message[:300]}
+                   "n_poles": n, **limit_row(res), "wall_s": time.perf_counter() - t0}
+            row["message"] = row["message"][:300]
             out.append(row)
             print(json.dumps({k: row[k] for k in ("problem", "n_poles", "status", "hf_gain_db", "wall_s")}), flush=True)
     return out

@@ -372,9 +372,8 @@ def order_sweep(templates: TemplateSet, specs: Sequence[Spec], orders: Iterable 
     >>> [p.label for p in r.points], r.point(2, 2).hf_gain <= r.point(1, 1).hf_gain
     (['0/1', '1/1', '1/2', '2/2'], True)
     """
-    pairs = parse_orders(orders) if isinstance(orders, str) else [tuple(int(v) for v in o) for o in orders]
-    if isinstance(orders, str) is False:
-        parse_orders(",".join(f"{z}/{p}" for z, p in pairs))          # the same checks
+    # pairs are checked like text (negative, improper, repeats)
+    pairs = parse_orders(orders if isinstance(orders, str) else ",".join(f"{int(z)}/{int(p)}" for z, p in orders))
     specs = list(specs)
     options = {"fallback": False, **dict(options or {})}
     t0 = time.perf_counter()

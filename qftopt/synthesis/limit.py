@@ -22,7 +22,7 @@ from ..specs import Spec
 from ..templates import TemplateSet
 from .result import SynthesisResult
 
-__all__ = ["hf_gain_limit", "sweep_asymptote", "start_in_basis", "limit_poles", "fit_numerator"]
+__all__ = ["hf_gain_limit", "sweep_asymptote", "limit_row", "start_in_basis", "limit_poles", "fit_numerator"]
 
 #: The fixed poles span ``[lo, POLE_SPAN * hi]`` of the design band ``[lo, hi]`` (the convex backend's
 #: root range ends at 10 hi: Example 2's 1/2 optimum has ``|p|`` = 840 for a band ending at 100 rad/s).
@@ -144,6 +144,17 @@ def hf_gain_limit(templates: TemplateSet, specs: Sequence[Spec], start: Any, n_p
                       progress=progress)
 
 
+def limit_row(res: SynthesisResult) -> dict:
+    """The JSON row of a limit design: ``success``, ``status``, ``structure``, ``hf_gain``, ``hf_gain_db``,
+    ``worst_margin_db``, ``stable``, ``message`` (None where there is no verified design)."""
+    v = res.verification
+    return {"success": bool(res.success), "status": res.status.value,
+            "structure": res.structure.label if res.structure is not None else None,
+            "hf_gain": res.hf_gain if res.success else None, "hf_gain_db": res.hf_gain_db if res.success else None,
+            "worst_margin_db": None if v is None else v.worst_margin_db,
+            "stable": None if v is None else bool(v.stable), "message": res.message}
+
+
 def sweep_asymptote(templates: TemplateSet, specs: Sequence[Spec], points: Sequence[dict], n_poles: int = 10, *,
                     options: dict | None = None) -> list[dict]:
     """The high-order limit of an order sweep, one per relative degree among its verified points.
@@ -189,11 +200,6 @@ def sweep_asymptote(templates: TemplateSet, specs: Sequence[Spec], points: Seque
         t0 = time.perf_counter()
         start = control.tf(p["controller"]["num"], p["controller"]["den"])
         res = hf_gain_limit(templates, specs, start, n, options=options)
-        v = res.verification
         out.append({"relative_degree": rel, "start": f"{p['zeros']}/{p['poles']}", "n_poles": n,
-                    "success": bool(res.success), "status": res.status.value,
-                    "hf_gain": res.hf_gain if res.success else None,
-                    "hf_gain_db": res.hf_gain_db if res.success else None,
-                    "worst_margin_db": None if v is None else v.worst_margin_db,
-                    "time_s": time.perf_counter() - t0, "message": res.message})
+                    **limit_row(res), "time_s": time.perf_counter() - t0})
     return out
