@@ -1289,6 +1289,8 @@ class UncertainPlant:
                   "all parameters high": {k: v[1] for k, v in self._box.items()}}
         for where, vals in points.items():
             m = self.rational_models({k: float(v) for k, v in vals.items()})
+            if m is None:  # singular at this point (e.g. 1/(k-1) at k=1): evaluation reports it
+                continue
             num = np.trim_zeros(m.num[0], "f")
             den = np.trim_zeros(m.den[0], "f")
             if num.size > den.size:

@@ -19,6 +19,15 @@ def test_improper_expression_plant_is_an_input_error_naming_the_degrees(expr, de
     qft.UncertainPlant.from_expression("k*(s+1)/(s+a)", {"k": (1, 2), "a": (1, 3)})     # biproper is fine
 
 
+def test_plant_singular_at_a_box_corner_is_built_and_its_evaluation_names_the_sample():
+    # -1/(k-1) has no rational model at k = 1 (the low corner): construction must not crash on it
+    # (the properness check skips that point), and evaluating there names the sample
+    plant = qft.UncertainPlant.from_expression("-(((k - 1))**-1)", {"k": (1, 3)})
+    import numpy as np
+    with pytest.raises(InputError, match=r"not finite at omega=1 rad/s for sample 0 \(k=1\)"):
+        plant.frequency_response(np.array([1.0]), plant.sample("grid", points=3))
+
+
 def test_improper_transfer_function_plant_is_an_input_error():
     with pytest.raises(InputError, match="numerator degree 2 > denominator degree 1"):
         qft.UncertainPlant.from_transfer_function(control.tf([1, 2, 1], [1, 3]))

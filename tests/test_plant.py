@@ -5,7 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from qftopt.exceptions import ExpressionError, InputError
@@ -290,6 +290,7 @@ _expressions = st.recursive(_leaves, _combine, max_leaves=8)
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(expr=_expressions, delayed=st.booleans())
+@example(expr="-(((k - 1))**-1)", delayed=False)   # singular at the low corner k = 1 (once crashed)
 def test_property_rational_model_matches_numeric(expr, delayed):
     if delayed:
         expr = f"exp(-tau*s)*({expr})"
