@@ -130,3 +130,23 @@ def test_missing_dask_is_a_one_line_input_error(tmp_path, capsys, monkeypatch):
     assert main(["sweep", str(f), "--orders", "1/1", "--scheduler", "tcp://127.0.0.1:1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'qftopt[dask]'" in err[0]
+
+
+def test_spec_infeasible_at_one_frequency_names_it_from_library_and_cli(tmp_path, capsys):
+    """|T| <= 0.4 with |S| <= 0.5 at 1 rad/s: |S| + |T| >= 1, so no loop value works there (and only there)."""
+    plant = qft.UncertainPlant.from_expression("k/((s+1)*(s+2))", {"k": (1, 4)})
+    ts = qft.TemplateSet.from_plant(plant, [0.5, 1.0, 10.0], points=5)
+    specs = [qft.RobustStability(0.4), qft.Sensitivity(0.5, omega=[1.0])]
+    with pytest.raises(qft.InfeasibleSpecError, match=r"omega=1 rad/s") as exc:
+        qft.compute_bounds(ts, specs)
+    assert exc.value.omega == 1.0 and [s.split(":")[0] for s in exc.value.specs] == ["robust_stability", "sensitivity"]
+    res = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1), raise_on_failure=False)
+    assert res.status is qft.Status.INFEASIBLE and res.n_solves == 0 and "omega=1 rad/s" in res.message
+    f = tmp_path / "p.toml"
+    f.write_text('[plant]\nexpression = "k/((s+1)*(s+2))"\nparameters = { k = [1, 4] }\n[design]\n'
+                 'frequencies = [0.5, 1, 10]\n[[specs]]\nkind = "robust_stability"\nbound = 0.4\n[[specs]]\n'
+                 'kind = "sensitivity"\nbound = 0.5\nfrequencies = [1]\n[controller]\nzeros = 1\npoles = 1\n')
+    for cmd in ("bounds", "design"):
+        assert main([cmd, str(f)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "infeasible at omega=1 rad/s" in err[0] and "sensitivity" in err[0], err

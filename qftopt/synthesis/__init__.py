@@ -47,8 +47,9 @@ from ..templates import TemplateSet
 from .candidates import rank_candidates
 from .context import RunContext
 from .multistart import multistart
-from .problems import check_design_frequencies, check_limits, variant_problems
-from .report import failure_result, infeasible_limits_result, infeasible_specs_result, success_result
+from .problems import check_design_frequencies, check_limits, check_stabilizable, describe_plant, variant_problems
+from .report import (failure_result, infeasible_limits_result, infeasible_specs_result, success_result,
+                     unstabilizable_result)
 from .result import Status, SynthesisResult
 from .settings import OPTIONS, Settings
 from .starts import variant_starts
@@ -158,9 +159,11 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
     # 1. the specs at the design frequencies; one problem per structure variant
     infeasible = check_design_frequencies(ctx, templates, specs)
     limits = check_limits(ctx, templates, specs, structure) if infeasible is None else []
-    if infeasible is not None or limits:
+    unstab = check_stabilizable(ctx, templates, structure) if infeasible is None and not limits else []
+    if infeasible is not None or limits or unstab:
         res = (infeasible_specs_result(ctx, structure, infeasible) if infeasible is not None
-               else infeasible_limits_result(ctx, structure, limits))
+               else infeasible_limits_result(ctx, structure, limits) if limits
+               else unstabilizable_result(ctx, structure, unstab, lambda i: describe_plant(templates, i)))
         if raise_on_failure:
             raise SynthesisError(res.message, res) from None
         return res

@@ -12,7 +12,7 @@ from ..specs import Spec
 from ..templates import TemplateSet
 from .context import RunContext
 
-__all__ = ["check_design_frequencies", "check_limits", "rolls_off", "variant_problems"]
+__all__ = ["check_design_frequencies", "check_limits", "check_stabilizable", "describe_plant", "rolls_off", "variant_problems"]
 
 
 def check_design_frequencies(ctx: RunContext, templates: TemplateSet,
@@ -39,6 +39,30 @@ def check_limits(ctx: RunContext, templates: TemplateSet, specs: Sequence[Spec],
         return []
     with ctx.timed("build_s"):
         return structural_violations(specs, templates.models, structure)
+
+
+def check_stabilizable(ctx: RunContext, templates: TemplateSet, structure: ControllerStructure) -> list:
+    """Template plants that no controller of ``structure`` can put in a stable loop
+    (:func:`qftopt.stabilizability.stabilizability_obstructions`: parity interlacing, and the exact
+    root-locus test of a pure gain)."""
+    from ..stabilizability import stabilizability_obstructions
+    from ..verify.stability import plant_rows
+
+    if templates.models is None:
+        return []
+    with ctx.timed("build_s"):
+        found = stabilizability_obstructions(plant_rows(templates.models), structure)
+    nominal = templates.nominal_index                  # name the nominal plant first when it is one of them
+    return sorted(found, key=lambda o: o.plant != nominal)
+
+
+def describe_plant(templates: TemplateSet, i: int) -> str:
+    """``"nominal, k=1, a=2"``: a template plant by its parameters (its index if it has none)."""
+    nominal = i == templates.nominal_index
+    if templates.parameters is None or not templates.parameter_names:
+        return "the nominal plant" if nominal else "no parameters recorded"
+    vals = ", ".join(f"{n}={v:.4g}" for n, v in zip(templates.parameter_names, templates.parameters[i]))
+    return ("nominal, " if nominal else "") + vals
 
 
 def rolls_off(templates: TemplateSet, structure: ControllerStructure) -> bool:

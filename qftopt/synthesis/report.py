@@ -18,7 +18,7 @@ from .context import RunContext
 from .result import Status, SynthesisResult, binding_from_margins, describe_binding, make_result
 from .verification import Checked
 
-__all__ = ["infeasible_specs_result", "infeasible_limits_result", "success_result", "failure_result"]
+__all__ = ["infeasible_specs_result", "infeasible_limits_result", "unstabilizable_result", "success_result", "failure_result"]
 
 
 def _common(ctx: RunContext, outcomes: list[Candidate] | None = None) -> dict[str, Any]:
@@ -43,6 +43,17 @@ def infeasible_limits_result(ctx: RunContext, structure: ControllerStructure, vi
                        binding=[{"spec": v.kind, "kind": v.kind, "omega": 0.0 if v.end == "0" else math.inf,
                                  "margin_db": v.margin_db, "limit": f"omega -> {v.end}", "plant": v.plant}
                                 for v in violations], **_common(ctx))
+
+
+def unstabilizable_result(ctx: RunContext, structure: ControllerStructure, obstructions: list,
+                          describe: Any) -> SynthesisResult:
+    """A template plant that no controller of the structure can put in a stable loop."""
+    msg = obstructions[0].message(describe)
+    more = f" (as do {len(obstructions) - 1} more template plants)" if len(obstructions) > 1 else ""
+    return make_result(success=False, status=Status.INFEASIBLE, message=f"no controller can meet the specs: {msg}{more}",
+                       structure=structure, x=None, verification=None, objective_value=math.nan,
+                       binding=[{"spec": "closed-loop stability", "kind": o.test, "omega": math.nan,
+                                 "margin_db": math.inf, "plant": o.plant} for o in obstructions], **_common(ctx))
 
 
 def success_result(ctx: RunContext, verified: Checked, outcomes: list[Candidate],

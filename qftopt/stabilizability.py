@@ -1,0 +1,228 @@
+"""Plants that no controller of qftopt's class can stabilize, proven before any solve.
+
+qftopt's controllers are ``G(s) = k N(s) / (D(s) s^I)`` with ``k > 0``, ``N``
+and ``D`` Hurwitz (stable, minimum-phase roots in the search range) and ``I``
+integrators.  Two exact tests prove that no such controller puts a plant in a
+stable loop, so that the synthesis can answer *infeasible* at once instead of
+searching:
+
+* **Parity interlacing** (Youla, Bongiorno & Lu, 1974).  A plant is
+  stabilizable by a stable controller only if its denominator has the same
+  sign at every real zero of the plant in ``[0, +inf]`` (the zero at
+  ``+inf`` of a strictly proper or delayed plant included): an odd number of
+  real unstable poles between two such zeros cannot be stabilized.  The
+  integrators of the controller change no sign on ``(0, inf]``; a plant zero
+  at ``s = 0`` with an integrator is an unstable cancellation.
+* **Pure gain** (structure ``0/0``, with or without integrators, rational
+  plant).  The closed-loop poles of ``den s^I + k num`` change stability only
+  at the gains where a root crosses the imaginary axis or the degree drops;
+  testing one gain inside each interval between them gives the exact set of
+  stabilizing gains ``k > 0``, and the intersection over the plants.
+
+Examples
+--------
+>>> import numpy as np, qftopt as qft
+>>> rows = [(np.array([1.0, -1.0]), np.array([1.0, -1.0, -2.0]), 0.0)]   # (s-1)/((s-2)(s+1))
+>>> print(stabilizability_obstructions(rows, qft.ControllerStructure(1, 2))[0].reason)
+its real zeros in the closed right half-plane at s = 1 and s = +inf enclose 1 real unstable pole (2), which no controller with stable poles (and integrators) can stabilize (parity interlacing)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["StabilizabilityObstruction", "stabilizability_obstructions", "stabilizing_gains"]
+
+_REAL_TOL = 1e-9      # relative |Im| below which a root counts as real
+_SIGN_TOL = 1e-9      # relative |den(z)| below which the sign is ambiguous (no claim made)
+
+
+@dataclass(frozen=True)
+class StabilizabilityObstruction:
+    """Why no controller of the structure can put one plant (or the family) in a stable loop.
+
+    Examples
+    --------
+    >>> StabilizabilityObstruction(0, "parity interlacing", "...").plant
+    0
+    """
+
+    plant: int          #: template plant index (-1: the family as a whole)
+    test: str           #: ``"parity interlacing"``, ``"integrator cancellation"`` or ``"pure gain"``
+    reason: str
+
+    def message(self, describe: Any = None) -> str:
+        """One sentence naming the plant (``describe(i)`` gives its parameters)."""
+        who = "the plant family" if self.plant < 0 else f"plant {self.plant}"
+        if describe is not None and self.plant >= 0:
+            who += f" ({describe(self.plant)})"
+        return f"{who} cannot be stabilized by any controller of this structure: {self.reason}"
+
+
+def _fmt(x: float) -> str:
+    return "+inf" if np.isinf(x) else f"{x:.4g}"
+
+
+def _real_rhp(roots: np.ndarray) -> np.ndarray:
+    """The real roots with Re >= 0, sorted."""
+    r = roots[np.abs(roots.imag) <= _REAL_TOL * np.maximum(1.0, np.abs(roots))].real
+    return np.sort(r[r >= -_REAL_TOL])
+
+
+def _parity(num: np.ndarray, den: np.ndarray, delay: float, integrators: int) -> tuple[str, str] | None:
+    """The parity-interlacing or integrator-cancellation obstruction of one plant, or None."""
+    zeros = _real_rhp(np.roots(num)) if num.size > 1 else np.empty(0)
+    if integrators and np.any(np.abs(zeros) <= _REAL_TOL):
+        return ("integrator cancellation", f"its zero at s = 0 cancels the controller's integrator "
+                                           f"(an unstable hidden mode)")
+    scale = np.max(np.abs(den))
+    signs, where = [], []
+    for z in zeros:
+        v = np.polyval(den, z)
+        if abs(v) <= _SIGN_TOL * scale * max(1.0, abs(z)) ** (den.size - 1):
+            return None            # a pole on the zero: ambiguous, claim nothing
+        signs.append(np.sign(v))
+        where.append(float(z))
+    if num.size < den.size or delay > 0:
+        signs.append(np.sign(den[0]))
+        where.append(np.inf)
+    for a in range(len(signs) - 1):
+        if signs[a] != signs[a + 1]:
+            lo, hi = where[a], where[a + 1]
+            poles = _real_rhp(np.roots(den)) if den.size > 1 else np.empty(0)
+            inside = poles[(poles > lo) & (poles < hi)]
+            listed = ", ".join(_fmt(p) for p in inside)
+            return ("parity interlacing",
+                    f"its real zeros in the closed right half-plane at s = {_fmt(lo)} and s = {_fmt(hi)} "
+                    f"enclose {inside.size} real unstable pole{'s' if inside.size != 1 else ''} ({listed}), which "
+                    f"no controller with stable poles (and integrators) can stabilize (parity interlacing)")
+    return None
+
+
+def _hurwitz(poly: np.ndarray) -> bool:
+    p = np.trim_zeros(poly, "f")
+    if p.size <= 1:
+        return p.size == 1
+    return bool(np.all(np.roots(p).real < -1e-9 * max(1.0, np.max(np.abs(np.roots(p))))))
+
+
+def stabilizing_gains(num: np.ndarray, den: np.ndarray, integrators: int = 0) -> list[tuple[float, float]]:
+    """The gains ``k > 0`` for which ``k / s^I`` puts the rational plant ``num/den`` in a stable loop.
+
+    The closed-loop polynomial ``den s^I + k num`` changes its number of
+    unstable roots only where a root is on the imaginary axis (``k =
+    -den(jw)(jw)^I / num(jw)`` real and positive) or its degree drops; one gain
+    inside each interval between those breakpoints decides the interval.
+
+    Parameters
+    ----------
+    num, den : array_like
+        Plant coefficients, highest power first.
+    integrators : int
+        Integrators of the controller.
+
+    Returns
+    -------
+    list of (lo, hi)
+        Open intervals of stabilizing gains (``hi`` may be ``inf``); empty when none.
+
+    Examples
+    --------
+    >>> stabilizing_gains([1.0], [1.0, 1.0, -2.0])           # 1/((s+2)(s-1)): k > 2
+    [(2.0, inf)]
+    >>> stabilizing_gains([1.0], [1.0, 0.0, -1.0])           # 1/(s^2 - 1): never
+    []
+    """
+    num = np.trim_zeros(np.asarray(num, float), "f")
+    dcl = np.polymul(np.trim_zeros(np.asarray(den, float), "f"), np.r_[1.0, np.zeros(integrators)])
+    breaks = _crossing_gains(num, dcl)
+    edges = np.r_[0.0, breaks, np.inf]
+    out: list[tuple[float, float]] = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        k = (lo * 2.0 if lo > 0 else 1e-6 * (breaks[0] if breaks.size else 1.0)) if np.isinf(hi) else (
+            np.sqrt(lo * hi) if lo > 0 else hi * 1e-3)
+        if _hurwitz(np.polyadd(dcl, k * num)):
+            if out and out[-1][1] == lo:
+                out[-1] = (out[-1][0], float(hi))
+            else:
+                out.append((float(lo), float(hi)))
+    return out
+
+
+def _crossing_gains(num: np.ndarray, dcl: np.ndarray) -> np.ndarray:
+    """Positive gains where ``dcl + k num`` has an imaginary-axis root or drops degree, sorted."""
+    ks: list[float] = []
+    if num.size == dcl.size and num[0] != 0:
+        ks.append(-dcl[0] / num[0])
+    # dcl(jw) conj(num(jw)) real  <=>  Im(...) = 0: a polynomial in w
+    jn = np.polyval(np.poly1d(num), np.poly1d([1j, 0]))
+    jd = np.polyval(np.poly1d(dcl), np.poly1d([1j, 0]))
+    prod = jd * np.poly1d(np.conj(jn.coeffs))
+    im = np.trim_zeros(np.imag(prod.coeffs), "f")
+    ws = [0.0]
+    if im.size > 1 and np.any(im != 0):
+        ws += [float(w.real) for w in _real_rhp(np.roots(im))]
+    for w in ws:
+        nv = np.polyval(num, 1j * w)
+        if abs(nv) <= 1e-14 * max(1.0, np.max(np.abs(num))):
+            continue
+        k = -np.polyval(dcl, 1j * w) / nv
+        if abs(k.imag) <= 1e-7 * max(1.0, abs(k)):
+            ks.append(float(k.real))
+    k = np.array([x for x in ks if np.isfinite(x) and x > 0])
+    return np.unique(np.round(k, 12)) if k.size else k
+
+
+def stabilizability_obstructions(rows: Sequence[tuple], structure: Any) -> list[StabilizabilityObstruction]:
+    """Plants (``(num, den, delay)`` rows) that no controller of ``structure`` stabilizes.
+
+    Parameters
+    ----------
+    rows : sequence of (num, den, delay)
+        Rational models of the template plants (e.g.
+        :func:`qftopt.verify.stability.plant_rows`).
+    structure : ControllerStructure
+
+    Returns
+    -------
+    list of StabilizabilityObstruction
+        Empty when no obstruction is proven (which does not prove that a
+        stabilizing controller exists).
+
+    Examples
+    --------
+    >>> import numpy as np, qftopt as qft
+    >>> rows = [(np.array([1.0]), np.array([1.0, 0.0, -1.0]), 0.0)]          # 1/(s^2 - 1)
+    >>> [o.test for o in stabilizability_obstructions(rows, qft.ControllerStructure(0, 0))]
+    ['pure gain']
+    >>> stabilizability_obstructions(rows, qft.ControllerStructure(1, 1))    # a lead can
+    []
+    """
+    integ = int(structure.integrators)
+    out: list[StabilizabilityObstruction] = []
+    for i, (num, den, delay) in enumerate(rows):
+        hit = _parity(np.asarray(num, float), np.asarray(den, float), float(delay), integ)
+        if hit is not None:
+            out.append(StabilizabilityObstruction(i, *hit))
+    if out or structure.zeros or structure.poles or any(float(r[2]) > 0 for r in rows):
+        return out
+    return _pure_gain(rows, integ)
+
+
+def _pure_gain(rows: Sequence[tuple], integ: int) -> list[StabilizabilityObstruction]:
+    """The pure-gain obstruction: a plant with no stabilizing gain, or no gain common to all."""
+    common: list[tuple[float, float]] = [(0.0, np.inf)]
+    for i, (num, den, _) in enumerate(rows):
+        sets = stabilizing_gains(num, den, integ)
+        ctl = "k" if integ == 0 else f"k/s^{integ}"
+        if not sets:
+            return [StabilizabilityObstruction(i, "pure gain", f"no gain k > 0 of the controller {ctl} gives a "
+                                                              f"stable loop (exact root-locus test)")]
+        common = [(max(a, c), min(b, d)) for a, b in common for c, d in sets if max(a, c) < min(b, d)]
+        if not common:
+            return [StabilizabilityObstruction(-1, "pure gain", f"no single gain k > 0 of the controller {ctl} "
+                                                               f"stabilizes every plant (plant {i} leaves none "
+                                                               f"of the gains the earlier plants allow)")]
+    return []
