@@ -3,7 +3,10 @@
 This is the only module of qftopt that imports matplotlib.  It never selects a
 backend: scripts and the CLI choose one (``matplotlib.use("Agg")`` for files).
 Every function draws on a given Axes (``ax=``) or on a new figure, and returns
-the Axes it drew on.
+a :class:`QFTPlot`: the Axes it drew on (``.ax``, ``.figure``) and the artists
+it added, grouped by role (``.artists["bound-lower"]``, ``["loop"]``, ...).  A
+``QFTPlot`` also answers every Axes method and attribute itself, so
+``plot_nichols(...).set_title("x")`` and ``save_figure(p.figure, ...)`` work.
 
 Conventions (as in the QFT literature and toolboxes):
 
@@ -28,6 +31,8 @@ with ``:g``).
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -42,6 +47,7 @@ import numpy as np
 from .exceptions import InputError
 
 __all__ = [
+    "QFTPlot",
     "frequency_colors",
     "bound_curves",
     "plot_templates",
@@ -59,6 +65,84 @@ DEFAULT_M_CONTOURS_DB: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 3.0, 6.0, 0.0, 
 
 _MAG_CAP_DB = 150.0  # automatic magnitude limits never go beyond +-this
 _M_GREY = "0.72"
+
+
+# ----------------------------------------------------------------------------- the result
+class QFTPlot:
+    """What a plot function drew: its Axes and its artists by role.
+
+    Attributes
+    ----------
+    ax : matplotlib Axes
+    figure : matplotlib Figure
+    artists : dict of str to list
+        The artists the call added, keyed by their role: the ``gid`` without
+        its ``"qft-"`` prefix and its ``":<omega>"`` suffix (``"bound-lower"``,
+        ``"template"``, ``"loop"``, ``"mcontour"``, ...); artists without a
+        ``gid`` (titles, legends, ...) under ``"other"``.
+
+    Notes
+    -----
+    Any other attribute is the Axes' own (``p.set_xlim(...)``, ``p.lines``),
+    so code that treated the return value as the Axes keeps working.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> p = plot_time_series(np.linspace(0, 1, 5), {"y": np.ones(5)})
+    >>> p.ax is p.figure.axes[0], len(p.artists["other"]) >= 1
+    (True, True)
+    """
+
+    __slots__ = ("ax", "figure", "artists")
+
+    def __init__(self, ax: Any, artists: dict[str, list[Any]]) -> None:
+        self.ax = ax
+        self.figure = ax.figure
+        self.artists = artists
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(object.__getattribute__(self, "ax"), name)
+
+    def __repr__(self) -> str:
+        roles = ", ".join(f"{k}: {len(v)}" for k, v in self.artists.items())
+        return f"QFTPlot({roles})"
+
+    @staticmethod
+    def collect(ax: Any, before: set[int]) -> QFTPlot:
+        """The plot of the artists of ``ax`` not in ``before`` (ids)."""
+        groups: dict[str, list[Any]] = {}
+        for a in ax.get_children():
+            if id(a) in before:
+                continue
+            gid = a.get_gid()
+            key = "other" if not gid else str(gid).removeprefix("qft-").split(":")[0]
+            groups.setdefault(key, []).append(a)
+        return QFTPlot(ax, groups)
+
+
+def _unwrap_ax(ax: Any) -> Any:
+    return ax.ax if isinstance(ax, QFTPlot) else ax
+
+
+def _returns_plot(fn: Any) -> Any:
+    """Let a plot function that returns its Axes return the :class:`QFTPlot` of what it added."""
+    sig = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> QFTPlot:
+        bound = sig.bind(*args, **kwargs)
+        ax_in = _unwrap_ax(bound.arguments.get("ax"))
+        if "ax" in bound.arguments:
+            bound.arguments["ax"] = ax_in
+        if ax_in is not None and not hasattr(ax_in, "get_children"):
+            raise InputError(f"ax must be a matplotlib Axes, got {type(ax_in).__name__}")
+        before = set() if ax_in is None else {id(a) for a in ax_in.get_children()}
+        ax = _unwrap_ax(fn(*bound.args, **bound.kwargs))
+        return QFTPlot.collect(ax, before)
+
+    return wrapper
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -405,6 +489,7 @@ def _check_mag_range(mag_range: Any, what: str) -> tuple[float, float] | None:
 
 
 # ----------------------------------------------------------------------------- templates
+@_returns_plot
 def plot_templates(templates: Any, ax: Any = None, *, omega: Any = None, colors: Any = None,
                    annotate: bool = True, **kw: Any) -> Any:
     """Plant templates on the Nichols chart, one colour per design frequency.
@@ -428,7 +513,8 @@ def plot_templates(templates: Any, ax: Any = None, *, omega: Any = None, colors:
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
 
     Notes
     -----
@@ -515,6 +601,7 @@ def _spec_selection(bounds: Any, per_spec: Any) -> list[int]:
     return sorted(set(out))
 
 
+@_returns_plot
 def plot_bounds(bounds: Any, ax: Any = None, *, omega: Any = None, colors: Any = None, per_spec: Any = False,
                 legend: bool = True, phase_range: Any = None, **kw: Any) -> Any:
     """QFT bounds on the Nichols chart.
@@ -553,7 +640,8 @@ def plot_bounds(bounds: Any, ax: Any = None, *, omega: Any = None, colors: Any =
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
 
     Examples
     --------
@@ -702,6 +790,7 @@ def _round_out(a: float, b: float, step: float) -> tuple[float, float]:
     return step * math.floor(a / step + 1e-9), step * math.ceil(b / step - 1e-9)
 
 
+@_returns_plot
 def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = None, ax: Any = None, *,
                  omega: Any = None, m_contours: Any = True, phase_range: Any = None, mag_range: Any = None,
                  title: str | None = None) -> Any:
@@ -740,7 +829,8 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
 
     Examples
     --------
@@ -909,6 +999,7 @@ def _family_response(templates: Any, omega: np.ndarray, plant: Any) -> np.ndarra
     return np.asarray(pl.frequency_response(omega, samples), dtype=complex)
 
 
+@_returns_plot
 def plot_closed_loop_bode(templates: Any, controller: Any, tracking: Any, prefilter: Any = None, ax: Any = None, *,
                           omega: Any = None, plant: Any = None) -> Any:
     """Closed-loop magnitudes of the plant family against the tracking tolerances.
@@ -940,7 +1031,8 @@ def plot_closed_loop_bode(templates: Any, controller: Any, tracking: Any, prefil
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
 
     Examples
     --------
@@ -1029,6 +1121,7 @@ def plot_closed_loop_bode(templates: Any, controller: Any, tracking: Any, prefil
     return ax
 
 
+@_returns_plot
 def plot_step_family(t: Any, y_family: Any, lower: Any = None, upper: Any = None, ax: Any = None) -> Any:
     """Step responses of the plant family against tolerance step responses.
 
@@ -1047,7 +1140,8 @@ def plot_step_family(t: Any, y_family: Any, lower: Any = None, upper: Any = None
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
 
     Examples
     --------
@@ -1095,6 +1189,7 @@ def plot_step_family(t: Any, y_family: Any, lower: Any = None, upper: Any = None
     return ax
 
 
+@_returns_plot
 def plot_time_series(t: Any, series: dict, ax: Any = None, *, ylabel: str = "", logy: bool = False,
                      title: str | None = None) -> Any:
     """Several time signals on one axes, one line each (``{label: values}``).
@@ -1113,7 +1208,8 @@ def plot_time_series(t: Any, series: dict, ax: Any = None, *, ylabel: str = "", 
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
 
     Examples
     --------
@@ -1159,6 +1255,7 @@ def _describe_spec(spec: Any) -> str:
     return spec.describe(spread=True) if isinstance(spec, Tracking) else spec.describe()
 
 
+@_returns_plot
 def plot_verification(verification: Any, ax: Any = None, *, title: str | None = None) -> Any:
     """Worst margin over plants of every spec against frequency (the verification grid), with the
     design-frequency margins (dots) and the worst point found (a cross: refined or searched).
@@ -1172,7 +1269,8 @@ def plot_verification(verification: Any, ax: Any = None, *, title: str | None = 
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
 
     Examples
     --------
@@ -1319,6 +1417,7 @@ def _place_labels(ax: Any, anchors: list[tuple[float, float, str]], color: list[
     return out
 
 
+@_returns_plot
 def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax: Any = None) -> Any:
     """Peak torque ``||u||_inf`` against peak error ``||e||_inf`` on log-log axes, with the floor.
 
@@ -1340,7 +1439,8 @@ def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax:
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
         Artists: ``gid="qft-floor"`` (the floor), ``"qft-floor-3x"``,
         ``"qft-effort-row:<name>"`` (markers) and ``"qft-effort-label:<name>"``.
 
@@ -1409,6 +1509,7 @@ def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax:
     return ax
 
 
+@_returns_plot
 def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Mapping[str, Any]] = (),
                      ax: Any = None, *, quantity: str = "hf_gain_db") -> Any:
     """Controller order against the cost of feedback (``quantity="hf_gain_db"``: ``20 log10 k_hf``) or
@@ -1428,7 +1529,8 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
 
     Returns
     -------
-    matplotlib Axes
+    QFTPlot
+        The Axes drawn on and the artists added, by role.
         Artists: ``gid="qft-sweep:r<d>"`` (points of relative degree d), ``"qft-sweep-failed"``,
         ``"qft-asymptote:r<d>"``.
 

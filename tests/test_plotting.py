@@ -444,7 +444,18 @@ def test_step_family():
 def test_draws_on_given_axes(ex2):
     fig, axes = plt.subplots(1, 2)
     out = qp.plot_bounds(ex2["bs"], ax=axes[1], legend=False)
-    assert out is axes[1] and axes[1].get_legend() is None and not axes[0].collections
+    assert out.ax is axes[1] and axes[1].get_legend() is None and not axes[0].collections
+    assert isinstance(out, qp.QFTPlot) and out.figure is fig
+    # the plot's artists are exactly the bound artists it added, grouped by role
+    bound_artists = [a for a in axes[1].get_children() if str(a.get_gid()).startswith("qft-bound")]
+    assert sorted(map(id, bound_artists)) == sorted(id(a) for k, v in out.artists.items()
+                                                    if k.startswith("bound") for a in v)
+    assert "bound-robust_stability" in out.artists or any(k.startswith("bound-") for k in out.artists)
+    # a second call on the same Axes reports only what it added
+    more = qp.plot_templates(ex2["ts"], ax=out)              # a QFTPlot is accepted as ax
+    assert more.ax is axes[1] and not any(k.startswith("bound") for k in more.artists)
+    assert len(more.artists["template"]) >= 1
+    assert out.get_xlim() == axes[1].get_xlim()                # it answers Axes calls itself
     with pytest.raises(InputError):
         qp.plot_bounds(ex2["bs"], ax="not an axes")
 

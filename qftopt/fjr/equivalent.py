@@ -53,6 +53,7 @@ from typing import Any
 
 import numpy as np
 
+from qftopt._results import compact_repr
 from ..exceptions import InputError
 from ..plant import RationalModels
 from ..templates import TemplateSet, unwrap_family_phase
@@ -294,6 +295,8 @@ def paper_family(*, a_points: int = 9, rel: float = 0.1, extra_samples: int = 0,
 @dataclass(frozen=True)
 class FitReport:
     """Quality of the rational fits of the LTIE plants (relative errors on the fit grid)."""
+
+    __repr__ = compact_repr
 
     zeros: int
     poles: int

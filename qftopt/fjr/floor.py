@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike
 from scipy.integrate import solve_ivp
 from scipy.optimize import linprog
 
+from qftopt._results import compact_repr
 from qftopt.exceptions import InputError
 from qftopt.fjr.model import FJRParameters
 
@@ -272,6 +273,8 @@ class PeakInputResult:
         LP size (first stage).
     """
 
+    __repr__ = compact_repr
+
     status: str
     success: bool
     message: str
@@ -283,6 +286,22 @@ class PeakInputResult:
     solve_s: float
     n_variables: int = 0
     n_constraints: int = 0
+
+    def plot(self, ax: Any = None) -> Any:
+        """The torque ``u(t)`` (piecewise constant on its grid) and its peak.
+
+        Examples
+        --------
+        >>> p = res.plot()  # doctest: +SKIP
+        """
+        from qftopt.plotting import plot_time_series
+
+        t = np.repeat(np.asarray(self.t, float), 2)[1:-1]
+        u = np.repeat(np.asarray(self.u, float), 2)
+        p = plot_time_series(t, {"u (N m)": u}, ax=ax, ylabel="torque u (N m)",
+                             title=f"{type(self).__name__}: peak {np.max(np.abs(self.u)):.4g} N m"
+                                   + ("" if self.success else f" (FAILED: {self.status})"))
+        return p
 
     def to_dict(self, signals: bool = True) -> dict[str, Any]:
         """Plain-data summary (the signals as lists when ``signals``).
@@ -814,6 +833,8 @@ class FloorResult:
     t_final : float
     """
 
+    __repr__ = compact_repr
+
     status: str
     success: bool
     message: str
@@ -837,6 +858,22 @@ class FloorResult:
     def n_intervals(self) -> int:
         """Number of torque intervals."""
         return int(self.u.size)
+
+    def plot(self, ax: Any = None) -> Any:
+        """The torque ``u(t)`` (piecewise constant on its grid) and its peak.
+
+        Examples
+        --------
+        >>> p = res.plot()  # doctest: +SKIP
+        """
+        from qftopt.plotting import plot_time_series
+
+        t = np.repeat(np.asarray(self.t, float), 2)[1:-1]
+        u = np.repeat(np.asarray(self.u, float), 2)
+        p = plot_time_series(t, {"u (N m)": u}, ax=ax, ylabel="torque u (N m)",
+                             title=f"{type(self).__name__}: peak {np.max(np.abs(self.u)):.4g} N m"
+                                   + ("" if self.success else f" (FAILED: {self.status})"))
+        return p
 
     def to_dict(self, signals: bool = False) -> dict[str, Any]:
         """Plain-data summary; the time grid and torque too when ``signals``.
@@ -1051,6 +1088,8 @@ class FloorCurve:
     wall_s : float
     """
 
+    __repr__ = compact_repr
+
     points: tuple
     exponent: float
     coefficient: float
@@ -1066,6 +1105,17 @@ class FloorCurve:
     def u_values(self) -> np.ndarray:
         """The LP optima ``u_peak`` (``nan`` where failed)."""
         return np.array([r.u_peak for r in self.points])
+
+    def plot(self, rows: Sequence[Any] = (), ax: Any = None) -> Any:
+        """The floor on the effort-accuracy chart, with designs ``rows`` (:func:`qftopt.plotting.plot_effort_accuracy`).
+
+        Examples
+        --------
+        >>> p = curve.plot([{"name": "QFT (F3)", "e_inf": 0.323, "u_inf": 1e4, "kind": "paper"}])  # doctest: +SKIP
+        """
+        from qftopt.plotting import plot_effort_accuracy
+
+        return plot_effort_accuracy(self, rows, ax=ax)
 
     def to_dict(self, signals: bool = False) -> dict[str, Any]:
         """Plain-data summary.

@@ -45,6 +45,7 @@ from typing import Any, Callable, Sequence
 import control
 import numpy as np
 
+from qftopt._results import compact_repr
 from ..exceptions import InputError, SimulationError
 from ..io import _tf_to_dict as _tf_dict
 from ..prefilter.lp import envelope_lp, reference_lp
@@ -138,6 +139,8 @@ class EffortPrefilterResult:
         Every pole set tried: ``spread``, ``e_inf``, ``u_inf``, ``success``.
     time_s : float
     """
+
+    __repr__ = compact_repr
 
     success: bool
     status: Status
@@ -307,6 +310,8 @@ class EffortFront:
     time_s : float
     """
 
+    __repr__ = compact_repr
+
     points: tuple
     time_s: float
 
@@ -314,6 +319,23 @@ class EffortFront:
     def success(self) -> bool:
         """Every target met."""
         return all(p.success for p in self.points)
+
+    def plot(self, floor: Any = None, ax: Any = None) -> Any:
+        """The front's designs on the effort-accuracy chart, above ``floor`` (a
+        :class:`~qftopt.fjr.FloorCurve` or ``(e, u)`` pairs; :func:`qftopt.plotting.plot_effort_accuracy`).
+
+        Examples
+        --------
+        >>> p = front.plot(curve)  # doctest: +SKIP
+        """
+        from ..exceptions import InputError
+        from ..plotting import plot_effort_accuracy
+
+        rows = [{"name": p.name, "e_inf": p.e_inf, "u_inf": p.u_inf, "kind": "qftopt"}
+                for p in self.points if p.success and p.e_inf > 0 and p.u_inf > 0]
+        if floor is None:
+            raise InputError("EffortFront.plot needs the floor curve (qftopt.fjr.torque_floor_curve) to draw against")
+        return plot_effort_accuracy(floor, rows, ax=ax)
 
     def to_dict(self) -> dict:
         """``{"front": [entry, ...], "success", "time_s"}``.
@@ -395,6 +417,8 @@ class StepPrefilterResult:
         LP + simulation rounds.
     time_s : float
     """
+
+    __repr__ = compact_repr
 
     success: bool
     status: Status

@@ -18,6 +18,7 @@ from typing import Any, Callable
 import control
 import numpy as np
 
+from qftopt._results import compact_repr
 from ..bounds import compute_bounds
 from ..exceptions import SimulationError
 from ..io import write_json
@@ -150,6 +151,8 @@ def hf_gain(G: control.TransferFunction) -> tuple[float, int]:
 @dataclass
 class CaseStudy:
     """Everything ``qftopt fjr`` computed (also written to ``report.json``)."""
+
+    __repr__ = compact_repr
 
     out: Path
     timings: dict = field(default_factory=dict)

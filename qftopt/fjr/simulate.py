@@ -30,6 +30,7 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike
 
+from qftopt._results import compact_repr
 from qftopt.exceptions import InputError, SimulationError
 from qftopt.fjr.model import (Convention, FJRParameters, Sensing, _check_convention, _check_sensing,
                                _law, _manifold, sensing_gain)
@@ -1257,6 +1258,8 @@ class MonteCarloResult:
         they are not in ``metrics``.
     """
 
+    __repr__ = compact_repr
+
     params: tuple
     metrics: tuple
     worst: dict
@@ -1268,6 +1271,50 @@ class MonteCarloResult:
     def n(self) -> int:
         """Number of successful simulations."""
         return len(self.metrics)
+
+    @property
+    def success(self) -> bool:
+        """Every simulation ran (none diverged or failed)."""
+        return not self.failures
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data: the worst metrics with their parameter sets, the nominal metrics, every run.
+
+        Examples
+        --------
+        >>> r = MonteCarloResult((FJRParameters(),), ({"e2": 1.0, "e_inf": 0.5, "u_inf": 3.0},),
+        ...                      {"e2": 1.0, "e_inf": 0.5, "u_inf": 3.0}, {}, {"e2": 1.0, "e_inf": 0.5, "u_inf": 3.0})
+        >>> r.to_dict()["worst"]["u_inf"], r.to_dict()["n"]
+        (3.0, 1)
+        """
+        from dataclasses import asdict
+
+        return {"success": self.success, "n": self.n, "worst": dict(self.worst),
+                "worst_params": {k: asdict(v) for k, v in self.worst_params.items()},
+                "nominal_metrics": dict(self.nominal_metrics),
+                "runs": [{"params": asdict(p), **m} for p, m in zip(self.params, self.metrics)],
+                "failures": [{"params": asdict(p), "error": str(e)} for p, e in self.failures]}
+
+    def plot(self, ax: Any = None, *, metric: str = "e_inf") -> Any:
+        """One metric over the runs, sorted, with the nominal robot's value and the worst marked.
+
+        Examples
+        --------
+        >>> p = mc.plot(metric="u_inf")  # doctest: +SKIP
+        """
+        if metric not in ("e2", "e_inf", "u_inf"):
+            raise InputError(f"metric must be 'e2', 'e_inf' or 'u_inf', got {metric!r}")
+        from ..plotting import plot_time_series
+
+        vals = np.sort([m[metric] for m in self.metrics])
+        p = plot_time_series(np.arange(1, vals.size + 1), {f"{metric} of {vals.size} robots": vals}, ax=ax,
+                             ylabel=metric, title=f"Monte Carlo: worst {metric} = {self.worst[metric]:.4g}, "
+                                                  f"nominal {self.nominal_metrics[metric]:.4g}"
+                                                  + (f", {len(self.failures)} FAILED" if self.failures else ""))
+        p.ax.axhline(self.nominal_metrics[metric], color="k", ls="--", lw=1, label="nominal robot")
+        p.ax.set_xlabel("run (sorted by the metric)")
+        p.ax.legend(fontsize=8)
+        return p
 
 
 def monte_carlo(controller: control.TransferFunction | float,

@@ -151,6 +151,21 @@ class PrefilterResult:
         return (f"PrefilterResult(success={self.success}, status={self.status.value!r}, structure="
                 f"{self.structure.label!r}, worst_margin_db={self.worst_margin_db:.4g})")
 
+    def plot(self, ax: Any = None, **kwargs: Any) -> Any:
+        """The tracking margins over frequency of the verification (:func:`qftopt.plotting.plot_verification`).
+
+        Examples
+        --------
+        >>> p = pre.plot()  # doctest: +SKIP
+        """
+        if self.verification is None:
+            raise InputError(f"this prefilter result ({self.status.value}) has no verification to plot")
+        from ..plotting import plot_verification
+
+        kwargs.setdefault("title", f"prefilter {self.structure.label}: tracking margins"
+                          + ("" if self.success else f" (FAILED: {self.status.value})"))
+        return plot_verification(self.verification, ax=ax, **kwargs)
+
     def to_dict(self) -> dict:
         """JSON-ready summary (the ``prefilter`` block of ``qftopt design --json``)."""
         F = self.prefilter

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from qftopt._results import compact_repr
 from ..exceptions import InputError
 
 if TYPE_CHECKING:                     # python-control imports matplotlib.pyplot: import it lazily
@@ -59,7 +60,13 @@ class ReferencePrefilterResult:
     padé : bool
         Whether a delay was replaced by its Padé approximant.
     time_s : float
+    signals : dict or None
+        The check's signals on (at most 2000 points of) its grid: ``"t"``,
+        ``"r"``, ``"y"`` and ``"u"`` (``(n_plants, n_t)``) and ``"from_time"``;
+        None when no prefilter was found.
     """
+
+    __repr__ = compact_repr
 
     success: bool
     status: str
@@ -74,6 +81,36 @@ class ReferencePrefilterResult:
     poles: tuple
     pade: bool
     time_s: float
+    signals: dict | None = field(default=None, repr=False, compare=False)
+
+    def plot(self, ax: Any = None, *, signal: str = "error") -> Any:
+        """The check's ``|r - y|`` of every plant against ``e_max`` (``signal="error"``), or its plant inputs
+        ``u`` (``signal="input"``), over time.
+
+        Examples
+        --------
+        >>> p = res.plot()  # doctest: +SKIP
+        """
+        if self.signals is None:
+            raise InputError(f"this reference-prefilter result ({self.status}) has no signals to plot")
+        if signal not in ("error", "input"):
+            raise InputError(f"signal must be 'error' or 'input', got {signal!r}")
+        from ..plotting import plot_step_family
+
+        sg = self.signals
+        if signal == "input":
+            p = plot_step_family(sg["t"], sg["u"], ax=ax)
+            p.ax.set_ylabel("plant input u")
+            p.ax.set_title(f"peak input {self.u_inf:.4g} (plant {self.worst_input_plant})")
+            return p
+        e = np.abs(sg["r"][None, :] - sg["y"])
+        bound = np.where(sg["t"] >= sg["from_time"], self.e_max, np.nan)
+        p = plot_step_family(sg["t"], e, upper=bound, ax=ax)
+        p.ax.set_ylabel("|r - y|")
+        p.ax.set_ylim(0, 2.5 * self.e_max)
+        p.ax.set_title(f"tracking error: max {self.e_inf:.4g} against e_max = {self.e_max:g}"
+                       + ("" if self.success else " (FAILED)"))
+        return p
 
     def to_dict(self) -> dict:
         """JSON-ready summary.
@@ -229,8 +266,12 @@ def _checked(F, loops_y, loops_u, reference, grid, e_max, lp_peak, p, pade, t0):
     rc = reference.values(tc)
     on = tc >= from_time
     Fs = control.ss(F)
-    e = [float(np.max(np.abs(rc - control.forced_response(T * Fs, tc, rc).outputs)[on])) for T in loops_y]
-    u = [float(np.max(np.abs(control.forced_response(S * Fs, tc, rc).outputs))) for S in loops_u]
+    ys = np.array([control.forced_response(T * Fs, tc, rc).outputs for T in loops_y])
+    us = np.array([control.forced_response(S * Fs, tc, rc).outputs for S in loops_u])
+    e = [float(v) for v in np.max(np.abs(rc[None, :] - ys)[:, on], axis=1)]
+    u = [float(v) for v in np.max(np.abs(us), axis=1)]
+    keep = np.unique(np.linspace(0, tc.size - 1, min(tc.size, 2000)).astype(int))
+    signals = {"t": tc[keep], "r": rc[keep], "y": ys[:, keep], "u": us[:, keep], "from_time": from_time}
     ke, ku = int(np.argmax(e)), int(np.argmax(u))
     ok = e[ke] <= e_max
     msg = (f"max|r - y| = {e[ke]:.4g} <= {e_max:g} for all {len(loops_y)} plants with peak input {u[ku]:.4g} "
@@ -239,7 +280,8 @@ def _checked(F, loops_y, loops_u, reference, grid, e_max, lp_peak, p, pade, t0):
     if pade:
         msg += f"; delays by their order-{PADE_ORDER} Pade approximants"
     return ReferencePrefilterResult(ok, "optimal" if ok else "infeasible", msg, F, e_max, e[ke], u[ku], ke, ku,
-                                    float(lp_peak), tuple(float(x) for x in p), pade, time.perf_counter() - t0)
+                                    float(lp_peak), tuple(float(x) for x in p), pade, time.perf_counter() - t0,
+                                    signals)
 
 
 def _check(e_max: Any, t_final: Any, n_t: Any, n_poles: Any, relative_degree: Any) -> float:
