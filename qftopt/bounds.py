@@ -389,11 +389,18 @@ class BoundSet:
             ok[applies] &= np.all(m <= tol_db, axis=1)
         return ok.reshape(shape)
 
-    def plot(self, ax: Any = None, **kwargs: Any) -> Any:
-        """Bounds on the Nichols chart (see :func:`qftopt.plotting.plot_bounds`)."""
-        from .plotting import plot_bounds
+    def plot(self, ax: Any = None, *, templates: bool = True, controller: Any = None, **kwargs: Any) -> Any:
+        """The Nichols chart of these bounds: M-contours, bounds, their templates (``templates=True``) and,
+        given a ``controller``, the nominal loop (:func:`qftopt.plotting.plot_nichols`; ``omega=``,
+        ``phase_range=``, ``mag_range=``, ``m_contours=``, ``title=`` as there).
 
-        return plot_bounds(self, ax=ax, **kwargs)
+        Examples
+        --------
+        >>> p = bounds.plot(omega=[0.1, 1.0])  # doctest: +SKIP
+        """
+        from .plotting import plot_nichols
+
+        return plot_nichols(self.templates if templates else None, self, controller, ax=ax, **kwargs)
 
     def to_dict(self) -> dict:
         """JSON-ready bounds: per frequency, per phase, the allowed intervals in dB."""

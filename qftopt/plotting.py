@@ -140,6 +140,12 @@ def _returns_plot(fn: Any) -> Any:
             raise InputError(f"ax must be a matplotlib Axes, got {type(ax_in).__name__}")
         before = set() if ax_in is None else {id(a) for a in ax_in.get_children()}
         ax = _unwrap_ax(fn(*bound.args, **bound.kwargs))
+        if ax_in is None:             # our figure: lay it out so that an outside legend is not clipped
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                ax.figure.tight_layout()
         return QFTPlot.collect(ax, before)
 
     return wrapper
@@ -821,9 +827,11 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
         Phase window (deg).  Default: [-360, 0], widened in steps of 90
         degrees to hold the templates and the loop's design band.
     mag_range : (float, float), optional
-        Magnitude window (dB).  Default: from the finite content (bound
-        endpoints, templates, the loop over the design band), padded, never
-        beyond +-150 dB.
+        Magnitude window (dB).  Default: from the finite content, padded,
+        never beyond +-150 dB: the bound endpoints and the loop over the
+        design band when a controller is given (the chart zooms to where the
+        design is decided; plant templates far below it are cut off), the
+        bounds and the templates otherwise.
     title : str, optional
         Axes title.
 
@@ -871,7 +879,7 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
             fb = bounds.bounds[i]
             mags.append(_finite(fb.lo_db))
             mags.append(_finite(fb.hi_db))
-    if templates is not None:
+    if templates is not None and controller is None:      # with a loop, zoom to the bounds and the loop
         mags.append(_finite(templates.mag_db[sel]))
         phs.append(_finite(templates.phase_deg[sel]))
     loops = []
@@ -931,7 +939,8 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
             plot_bounds(bounds, ax=ax, omega=bsel, phase_range=window, legend=False)
     if templates is not None:
         plot_templates(templates, ax=ax, omega=sel_omega)
-    loop_styles = [("k", "-"), ("tab:blue", "-"), ("tab:green", "--"), ("tab:red", "-."), ("tab:purple", ":")]
+    # loops in black and greys, told apart by the line style: the colours belong to the frequencies
+    loop_styles = [("k", "-"), ("k", "--"), ("0.35", "-."), ("k", ":"), ("0.5", "-")]
     for n_loop, (label, ctrl, dense, Lph, Lmag) in enumerate(loops):
         lc, ls = loop_styles[n_loop % len(loop_styles)]
         ax.plot(Lph, np.clip(Lmag, -1e3, 1e3), color=lc, ls=ls, lw=1.6, zorder=5,
@@ -968,6 +977,7 @@ def plot_nichols(templates: Any = None, bounds: Any = None, controller: Any = No
     ax.set_ylabel("Open-loop magnitude (dB)")
     if title:
         ax.set_title(title)
+    _declutter_labels(ax)
     return ax
 
 
@@ -1380,6 +1390,53 @@ def _floor_points(floor: Any) -> tuple[np.ndarray, np.ndarray, float]:
     pts.sort()
     e, u = (np.array(v) for v in zip(*pts))
     return e, u, expo
+
+
+_LABEL_OFFSETS = [(6, 4, "left", "bottom"), (6, -4, "left", "top"), (-6, 4, "right", "bottom"),
+                  (-6, -4, "right", "top"), (0, 7, "center", "bottom"), (0, -7, "center", "top"),
+                  (14, 0, "left", "center"), (-14, 0, "right", "center"), (12, 14, "left", "bottom"),
+                  (-12, 14, "right", "bottom"), (12, -14, "left", "top"), (-12, -14, "right", "top"),
+                  (0, 22, "center", "bottom"), (0, -22, "center", "top"), (24, 24, "left", "bottom"),
+                  (-24, -24, "right", "top")]
+
+
+def _declutter_labels(ax: Any, prefixes: Sequence[str] = ("qft-loop-label", "qft-template-label")) -> None:
+    """Move the frequency labels of the chart (loop labels first, then template labels) to the offset,
+    among :data:`_LABEL_OFFSETS`, that overlaps the fewest other labels and plotted points and stays
+    inside the axes."""
+    try:
+        renderer = ax.figure.canvas.get_renderer()
+    except AttributeError:          # a backend without a renderer: leave the labels where they are
+        return
+    pts = [c.get_offset_transform().transform(c.get_offsets()) for c in ax.collections
+           if isinstance(c, mcoll.PathCollection) and len(c.get_offsets())]
+    pts += [ln.get_transform().transform(np.c_[ln.get_xdata(), ln.get_ydata()]) for ln in ax.lines
+            if str(ln.get_gid() or "").startswith(("qft-loop-marker", "qft-critical"))]
+    points = np.concatenate(pts) if pts else np.zeros((0, 2))
+    points = points[np.all(np.isfinite(points), axis=1)]
+    frame = ax.get_window_extent(renderer)
+    anns = [t for pre in prefixes for t in ax.texts if str(t.get_gid() or "").startswith(pre)]
+    placed: list[Any] = []
+    for ann in anns:
+        best, best_score = None, math.inf
+        for dx, dy, ha, va in _LABEL_OFFSETS:
+            ann.xyann = (dx, dy)
+            ann.set_ha(ha)
+            ann.set_va(va)
+            box = ann.get_window_extent(renderer)
+            inside = np.sum((points[:, 0] >= box.x0) & (points[:, 0] <= box.x1)
+                            & (points[:, 1] >= box.y0) & (points[:, 1] <= box.y1))
+            score = 100 * sum(box.overlaps(b) for b in placed) + float(inside)
+            score += 1000 * (box.x0 < frame.x0 or box.x1 > frame.x1 or box.y0 < frame.y0 or box.y1 > frame.y1)
+            if score < best_score:
+                best, best_score = (dx, dy, ha, va), score
+            if score == 0:
+                break
+        dx, dy, ha, va = best
+        ann.xyann = (dx, dy)
+        ann.set_ha(ha)
+        ann.set_va(va)
+        placed.append(ann.get_window_extent(renderer))
 
 
 def _place_labels(ax: Any, anchors: list[tuple[float, float, str]], color: list[str]) -> list[Any]:

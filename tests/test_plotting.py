@@ -294,7 +294,16 @@ def test_nichols_loop_passes_through_design_points(ex2, tmp_path):
     assert np.all(bs.contains(ts.omega, ph, 20 * np.log10(np.abs(L))))
     xl, yl = ax.get_xlim(), ax.get_ylim()
     assert np.all(np.isfinite(xl + yl)) and xl == (-360.0, 0.0)
-    assert -150 <= yl[0] < -80 and 57 < yl[1] <= 150  # holds the templates and the 0.1 rad/s bound
+    # with a loop the chart zooms to the bounds and the loop's design band (not the plant templates)
+    finite = np.concatenate([np.r_[np.ravel(b.lo_db), np.ravel(b.hi_db)] for b in bs.bounds])
+    finite = finite[np.isfinite(finite)]
+    band = 20 * np.log10(np.abs(L))
+    assert yl[0] <= min(finite.min(), band.min()) and yl[1] >= max(finite.max(), band.max())
+    assert yl[1] - yl[0] <= 1.3 * (max(finite.max(), band.max()) - min(finite.min(), band.min(), -30)) + 20
+    assert yl[0] > ts.mag_db.min()           # the 100 rad/s template (about -80 dB) lies below the zoom
+    # without a loop, the templates are held
+    yl2 = qp.plot_nichols(ts, bs).get_ylim()
+    assert yl2[0] <= ts.mag_db.min() and yl2[1] >= finite.max()
     crit = one(ax, "qft-critical")
     assert list(crit.get_xdata()) == [-180.0] and list(crit.get_ydata()) == [0.0]
     assert len(by_gid(ax, "qft-mcontour:")) == len(qp.DEFAULT_M_CONTOURS_DB)
@@ -465,3 +474,25 @@ def test_import_does_not_touch_matplotlib():
             "import qftopt.plotting; assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+
+
+def test_nichols_frequency_labels_do_not_overlap(ex2):
+    """Loop and template labels of Example 2 (five frequencies, clustered templates) end up apart."""
+    p = qp.plot_nichols(ex2["ts"], ex2["bs"], ex2["G"])
+    renderer = p.figure.canvas.get_renderer()
+    labels = p.artists["loop-label"] + p.artists["template-label"]
+    assert len(labels) == 2 * ex2["ts"].n_omega
+    boxes = [t.get_window_extent(renderer) for t in labels]
+    clashes = [(labels[i].get_text(), labels[j].get_text()) for i in range(len(boxes))
+               for j in range(i + 1, len(boxes)) if boxes[i].overlaps(boxes[j])]
+    assert not clashes
+    frame = p.ax.get_window_extent(renderer)
+    assert all(frame.x0 <= b.x0 and b.x1 <= frame.x1 for b in boxes)
+
+
+def test_new_figure_keeps_its_outside_legend(ex2, tmp_path):
+    p = ex2["bs"].plot()                            # BoundSet.plot: the full chart, templates and M-contours
+    assert p.artists["template"] and p.artists["mcontour"]
+    p.figure.savefig(tmp_path / "b.png")            # no bbox_inches="tight": the layout must hold the legend
+    renderer = p.figure.canvas.get_renderer()
+    assert p.ax.get_legend().get_window_extent(renderer).x1 <= p.figure.bbox.x1 + 0.5
