@@ -25,6 +25,23 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _message_progress(keep: bool) -> tuple[Callable[[str], None], Callable[[], None]]:
+    """The library's progress messages: on a terminal a tqdm status bar showing the latest message and
+    the elapsed time (``keep``: each message also stays above the bar, as a log); plain lines otherwise.
+    Returns (callback, close)."""
+    if not sys.stdout.isatty():
+        return (lambda m: print(m, flush=True)), (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, bar_format="{elapsed} {desc}", file=sys.stderr, leave=False)
+
+    def cb(msg: str) -> None:
+        if keep:
+            bar.write(msg, file=sys.stdout)
+        bar.set_description_str(msg.strip()[:100])
+    return cb, bar.close
+
+
 def _use_agg() -> None:
     import matplotlib
 
@@ -79,8 +96,12 @@ def _cmd_fjr(args: argparse.Namespace) -> int:
     from .fjr.report import automatic_designs
 
     hook = automatic_designs if args.synthesis else None
-    cs = run_case_study(args.out, n_random=args.random, progress=lambda m: print(m, flush=True), design_hook=hook,
-                        sensing=args.sensing, sweep=args.synthesis and args.sweep)
+    cb, close_bar = _message_progress(keep=True)
+    try:
+        cs = run_case_study(args.out, n_random=args.random, progress=cb, design_hook=hook,
+                            sensing=args.sensing, sweep=args.synthesis and args.sweep)
+    finally:
+        close_bar()
     if args.json:
         write_json(args.json, json.loads((Path(args.out) / "report.json").read_text()))
         print(f"wrote {args.json}")
@@ -128,9 +149,12 @@ def _cmd_design(args: argparse.Namespace) -> int:
     options = dict(syn.get("options") or {})
     if problem.verify_omega is not None:   # added to the verification's own coverage
         options["verify"] = {**dict(options.get("verify") or {}), "extra_omega": problem.verify_omega}
-    res = synthesize(problem.templates, problem.specs, structure, backend=backend, objective=objective,
-                     options=options or None, raise_on_failure=False,
-                     progress=lambda m: print(m, flush=True))
+    cb, close_bar = _message_progress(keep=False)
+    try:
+        res = synthesize(problem.templates, problem.specs, structure, backend=backend, objective=objective,
+                         options=options or None, raise_on_failure=False, progress=cb)
+    finally:
+        close_bar()
     _print_result(res)
     out = res.to_dict()
     pres = _design_prefilter(problem, res) if res.success else None
