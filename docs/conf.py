@@ -38,6 +38,7 @@ extensions = [
     "numpydoc",
     "myst_parser",
     "sphinx_gallery.gen_gallery",
+    "matplotlib.sphinxext.plot_directive",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
@@ -91,6 +92,16 @@ sphinx_gallery_conf = {
     "abort_on_example_error": True,
     "only_warn_on_example_error": False,
 }
+
+# -- matplotlib plot directive (figures drawn during the build by docs/figures/*.py) --------
+# Each script runs in the Sphinx process with docs/figures on sys.path; docs/figures/_figdata.py
+# caches what several figures share (computed by qftopt, or read from benchmarks/results/*.json).
+plot_formats = [("png", 110)]
+plot_html_show_formats = False
+plot_html_show_source_link = True      # every figure links to the script that drew it
+plot_include_source = False
+plot_rcparams = {"savefig.bbox": "tight"}
+plot_apply_rcparams = True
 
 # -- HTML ----------------------------------------------------------------------------------
 html_theme = "pydata_sphinx_theme"
