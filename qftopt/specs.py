@@ -90,6 +90,12 @@ def _as_omega(omega: Any, what: str) -> np.ndarray | None:
     return np.sort(arr)
 
 
+def _band_text(omega: np.ndarray) -> str:
+    """``"omega in [0.1, 15]"``, or ``"omega = 1"`` for a single frequency (rad/s)."""
+    lo, hi = float(omega[0]), float(omega[-1])
+    return f"omega = {lo:g}" if lo == hi else f"omega in [{lo:g}, {hi:g}]"
+
+
 @dataclass(frozen=True, eq=False)
 class Weight:
     """A magnitude weight: a scalar, an array over a spec's ``omega``, or a transfer function.
@@ -391,7 +397,7 @@ class ClosedLoopBound(Spec):
     def describe(self) -> str:
         w = self.bound
         wtxt = f"{w.value:g}" if w.kind == "scalar" else ("W(s)" if w.kind == "tf" else "W(omega)")
-        band = "all omega" if self.omega is None else f"omega in [{self.omega[0]:g}, {self.omega[-1]:g}]"
+        band = "all omega" if self.omega is None else _band_text(self.omega)
         return f"{self.kind}: {self.label} <= {wtxt} ({band})"
 
     def to_dict(self) -> dict:
@@ -603,9 +609,9 @@ class Tracking(Spec):
         Examples
         --------
         >>> Tracking(0.9, 1.1, omega=[1.0]).describe(spread=True)
-        'tracking spread: max|T|/min|T| <= |Tu/Tl| (omega in [1, 1])'
+        'tracking spread: max|T|/min|T| <= |Tu/Tl| (omega = 1)'
         """
-        band = "all omega" if self.omega is None else f"omega in [{self.omega[0]:g}, {self.omega[-1]:g}]"
+        band = "all omega" if self.omega is None else _band_text(self.omega)
         if spread:
             return f"tracking spread: max|T|/min|T| <= |Tu/Tl| ({band})"
         return f"tracking: |Tl| <= |F T| <= |Tu| ({band})"
@@ -680,7 +686,7 @@ class TrackingError(ClosedLoopBound):
     def describe(self) -> str:
         w = self.bound
         wtxt = f"{w.value:g}" if w.kind == "scalar" else ("W(s)" if w.kind == "tf" else "W(omega)")
-        return f"tracking_error: |1 - F T| <= {wtxt} (omega in [{self.omega[0]:g}, {self.omega[-1]:g}])"
+        return f"tracking_error: |1 - F T| <= {wtxt} ({_band_text(self.omega)})"
 
 
 SPEC_KINDS: dict[str, type[Spec]] = {

@@ -1,8 +1,12 @@
 """Bad input: a clear, typed error from the library and one line with exit code 2 from the CLI."""
 from __future__ import annotations
 
-import control
+import contextlib
+import io
+import os
 from pathlib import Path
+
+import control
 import pytest
 
 import qftopt as qft
@@ -150,3 +154,67 @@ def test_spec_infeasible_at_one_frequency_names_it_from_library_and_cli(tmp_path
         assert main([cmd, str(f)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "infeasible at omega=1 rad/s" in err[0] and "sensitivity" in err[0], err
+
+
+_RATIONAL = '[plant]\nexpression = "k/((s+1)*(s+2))"\nparameters = { k = [1, 4] }\n'
+_NMP_UNSTABLE = '[plant]\nexpression = "k*(s-1)/((s-a)*(s+1))"\nparameters = { k = [1, 2], a = [2, 3] }\n'
+#: problem files that load, but that the design proves infeasible before any solve (exit 2, one line)
+DESIGN_TIME = [
+    ("specs infeasible at one frequency", _RATIONAL + '[design]\nfrequencies = [0.5, 1, 10]\n[[specs]]\n'
+     'kind = "robust_stability"\nbound = 0.4\n[[specs]]\nkind = "sensitivity"\nbound = 0.5\nfrequencies = [1]\n'
+     '[controller]\nzeros = 1\npoles = 1\n', ["infeasible at omega=1 rad/s", "robust_stability", "sensitivity"]),
+    ("no controller of the class can stabilize the plant", _NMP_UNSTABLE + '[design]\nfrequencies = [0.5, 1, 5]\n'
+     '[[specs]]\nkind = "robust_stability"\nbound = 1.5\n[controller]\nzeros = 2\npoles = 3\n',
+     ["plant 12 (nominal, k=1.5, a=2.5)", "parity interlacing"]),
+    ("no gain of the structure can stabilize the plant", '[plant]\nexpression = "k/(s**2-a)"\n'
+     'parameters = { k = [1, 2], a = [1, 3] }\n[design]\nfrequencies = [0.5, 1, 5]\n[[specs]]\n'
+     'kind = "robust_stability"\nbound = 1.5\n[controller]\nzeros = 0\npoles = 0\n',
+     ["no gain k > 0", "root-locus"]),
+    ("a band-less spec violated in a limit", '[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\n'
+     '[design]\nfrequencies = [0.5, 2, 10]\n[[specs]]\nkind = "robust_stability"\nbound = 0.5\n'
+     '[controller]\nzeros = 1\npoles = 1\n', ["robust_stability cannot hold as omega -> 0"]),
+]
+
+
+@pytest.mark.parametrize("case, text, needles", DESIGN_TIME, ids=[c[0] for c in DESIGN_TIME])
+def test_design_time_catalogue(case, text, needles, tmp_path, capsys):
+    """Loads (no InputError), then the design proves it infeasible before any solve: a typed
+    SynthesisError with an INFEASIBLE result from the library, one line and exit 2 from the CLI."""
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    problem = qft.load_problem(f)
+    c = problem.controller
+    with pytest.raises(qft.SynthesisError) as exc:
+        qft.synthesize(problem.templates, problem.specs, qft.ControllerStructure(c.zeros, c.poles))
+    assert exc.value.result.status is qft.Status.INFEASIBLE and exc.value.result.n_solves == 0
+    assert main(["design", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("qftopt: error: no controller can meet the specs"), err
+    for n in needles:
+        assert n in err[0], (case, n, err[0])
+
+
+def _messages(tmp_path):
+    out = []
+    for case, text, _ in CATALOGUE + DESIGN_TIME:
+        f = tmp_path / "p.toml"
+        f.write_text(text)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(["design", str(f)])
+        out.append((case, rc, err.getvalue().strip()))
+    return out
+
+
+def test_docs_error_catalogue_is_current(tmp_path):
+    """docs/errors.md quotes every case's message verbatim (QFTOPT_WRITE_ERRORS=1 regenerates its table)."""
+    page = Path(__file__).resolve().parent.parent / "docs" / "errors.md"
+    rows = _messages(tmp_path)
+    table = "\n".join(f"- **{c}** (exit {rc}):\n  ``{m}``" for c, rc, m in rows)
+    text = page.read_text()
+    begin, end = "<!-- catalogue: begin -->", "<!-- catalogue: end -->"
+    if os.environ.get("QFTOPT_WRITE_ERRORS"):
+        head, rest = text.split(begin)
+        text = head + begin + "\n" + table + "\n" + end + rest.split(end, 1)[1]
+        page.write_text(text)
+    assert table in text, "docs/errors.md is stale: rerun with QFTOPT_WRITE_ERRORS=1"
