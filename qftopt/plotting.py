@@ -1416,7 +1416,8 @@ def _declutter_labels(ax: Any, prefixes: Sequence[str] = ("qft-loop-label", "qft
     points = points[np.all(np.isfinite(points), axis=1)]
     frame = ax.get_window_extent(renderer)
     anns = [t for pre in prefixes for t in ax.texts if str(t.get_gid() or "").startswith(pre)]
-    placed: list[Any] = []
+    legend = ax.get_legend()
+    placed: list[Any] = [] if legend is None else [legend.get_window_extent(renderer)]
     for ann in anns:
         best, best_score = None, math.inf
         for dx, dy, ha, va in _LABEL_OFFSETS:
@@ -1614,7 +1615,7 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
                 label=f"relative degree {r}")
         for p in pr:
             ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), p[quantity]), textcoords="offset points",
-                        xytext=(4, 4), fontsize=8)
+                        xytext=(4, 4), fontsize=8, gid=f"qft-sweep-label:{p['zeros']}/{p['poles']}")
     for a in asymptote if quantity == "hf_gain_db" else ():
         r = int(a["relative_degree"])
         if a.get("success") and a.get("hf_gain_db") is not None:
@@ -1643,6 +1644,10 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
         ax.set_yscale("log")
     ax.set_ylabel("high-frequency gain k_hf (dB)" if quantity == "hf_gain_db" else "crossover (rad/s)")
     ax.grid(True, alpha=0.3)
+    cols = [int(p["poles"]) for p in list(ok) + list(bad)]
+    if cols:                               # room for the labels right of the last column
+        ax.set_xlim(min(cols) - 0.4, max(cols) + 0.6)
     if ok or bad:
         ax.legend(fontsize=8, loc="best")
+    _declutter_labels(ax, ("qft-sweep-label",))
     return ax
