@@ -300,7 +300,7 @@ class LimitViolation:
     def message(self) -> str:
         """One sentence naming the spec and the limit."""
         where = "omega -> 0" if self.end == "0" else "omega -> inf"
-        m = "without bound" if math.isinf(self.margin_db) else f"by {self.margin_db:.3g} dB"
+        m = "by a margin that grows without bound" if math.isinf(self.margin_db) else f"by {self.margin_db:.3g} dB"
         return (f"{self.kind} cannot hold as {where}: {self.reason}, above its bound {m} "
                 f"(plant {self.plant}) for every controller of this structure")
 
@@ -365,9 +365,37 @@ def _forced_limit(spec: Any, num: np.ndarray, den: np.ndarray, delay: np.ndarray
         f, why = one, "|L/(1+L)| -> 1 (the loop has an integrator)" if end == "0" else "|L/(1+L)| -> 1"
     elif kind == "P" and np.all(small):
         f, why = p, "|P/(1+L)| -> |P| (the loop gain vanishes)"
-    elif kind == "G" and np.all(large) and end == "0" and i_g > 0:
-        f, why = one / p, "|G/(1+L)| -> 1/|P| (the controller has an integrator)"
+    elif kind == "G" and np.all(large):
+        f, why = one / p, ("|G/(1+L)| -> 1/|P| (the controller has an integrator)" if i_g > 0 else
+                           "|G/(1+L)| -> 1/|P| (the loop gain grows without bound)")
     else:
-        return None, ""
+        return _order_limit(kind, end, w, l_q, g_q, small, large, n)
     m = f / w
     return end_value_db(m.log_a, m.q, end), why
+
+
+def _order_limit(kind: str, end: str, w: Asymptote, l_q: np.ndarray, g_q: int, small: np.ndarray,
+                 large: np.ndarray, n: int) -> tuple[np.ndarray | None, str]:
+    """A gain-dependent limit that still diverges past the bound: near ``end`` the closed-loop function
+    is ``c omega^e`` with ``c > 0`` set by the gains but ``e`` fixed by the structure, so when the
+    bound's weight vanishes faster (``omega^q`` with ``q`` beyond ``e`` in the direction of ``end``)
+    the margin grows without bound for every controller of the structure."""
+    l_q = np.broadcast_to(np.asarray(l_q), (n,))
+    if kind == "1" and np.all(large):
+        e, why = -l_q, "|1/(1+L)| ~ 1/|L|"
+    elif kind == "L" and np.all(small):
+        e, why = l_q, "|L/(1+L)| ~ |L|"
+    elif kind == "P" and np.all(large):
+        e, why = np.full(n, -g_q), "|P/(1+L)| ~ 1/|G|"
+    elif kind == "G" and np.all(small):
+        e, why = np.full(n, g_q), "|G/(1+L)| ~ |G|"
+    else:
+        return None, ""
+    m = Asymptote(np.zeros(n), e) / w
+    val = end_value_db(m.log_a, m.q, end)
+    forced = np.isposinf(val)
+    if not np.any(forced):
+        return None, ""
+    j = int(np.argmax(forced))
+    return (np.where(forced, np.inf, -np.inf),
+            f"{why} ~ omega^{int(e[j])} for any gain, but its bound goes as omega^{int(w.q[j])}")

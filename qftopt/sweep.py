@@ -63,6 +63,7 @@ class SweepPoint:
     time_s: float
     message: str = ""
     warm_from: str | None = None     #: the structure whose design was this one's warm start
+    warnings: tuple = ()             #: the design's warnings (:attr:`SynthesisResult.warnings`)
 
     @property
     def label(self) -> str:
@@ -90,6 +91,7 @@ class SweepPoint:
         d = dict(d)
         for k in ("hf_gain", "hf_gain_db", "crossover"):
             d[k] = math.nan if d.get(k) is None else float(d[k])
+        d["warnings"] = tuple(d.get("warnings") or ())
         return cls(**{k: d.get(k) for k in cls.__dataclass_fields__})
 
 
@@ -284,7 +286,7 @@ def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, pole
                           time.perf_counter() - t0,
                           f"the {warm_from} design with a cancelling zero-pole pair (the synthesis found "
                           + (f"k_hf {res.hf_gain:.4g}" if res.success else f"no design: {res.status.value}") + ")",
-                          warm_from)
+                          warm_from, tuple(warm.get("warnings") or ()))
     ctrl = None
     if res.controller is not None and res.success:
         ctrl = {"num": np.asarray(res.controller.num[0][0], float).tolist(),
@@ -296,7 +298,7 @@ def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, pole
                       float(res.hf_gain_db) if res.success else math.nan,
                       float(res.crossover) if res.success else math.nan,
                       None if v is None else float(v.worst_margin_db), ctrl, pre, time.perf_counter() - t0,
-                      res.message, warm_from)
+                      res.message, warm_from, tuple(res.warnings))
 
 
 def _prefilter(templates: TemplateSet, specs: Sequence[Spec], res: Any, structure: Any) -> dict | None:
@@ -416,7 +418,8 @@ def _run_chains(ex: Any, templates, specs, pairs, backend, options, prefilter, d
                 k = pq[1] - prev.poles
                 top = float(np.max(templates.omega))
                 warm = {**pad(prev.controller, k, top), "hf_gain": prev.hf_gain, "crossover": prev.crossover,
-                        "worst_margin_db": prev.worst_margin_db, "prefilter": prev.prefilter}
+                        "worst_margin_db": prev.worst_margin_db, "prefilter": prev.prefilter,
+                        "warnings": prev.warnings}
                 frm = prev.label
             fut = ex.submit(design_point, templates, specs, pq[0], pq[1], backend, options, warm, frm, prefilter)
             running[fut] = i

@@ -110,3 +110,48 @@ def test_synthesis_reports_a_limit_infeasibility_before_any_solve():
     assert res.status == qft.synthesis.Status.INFEASIBLE and res.n_solves == 0
     assert "sensitivity" in res.message and "omega -> inf" in res.message
     assert res.binding[0]["omega"] == math.inf and res.timings["total_s"] < 5.0
+
+
+# ---------------------------------------------------------------------------------------
+# Order limits: the closed-loop function's power of omega is fixed by the structure, the weight's
+# falls off faster, so every gain fails; checked against the margin of random controllers
+# ---------------------------------------------------------------------------------------
+_W0 = control.tf([0.5, 0.0], [1.0, 2.0])               # zero at DC: ~ 0.25 omega
+_W00 = control.tf([1.0, 0.0, 0.0], [1.0, 2.0, 1.0])    # double zero at DC: ~ omega^2
+_WINF = control.tf([1.0], [1.0, 1.0])                  # ~ 1/omega at infinity
+
+
+@pytest.mark.parametrize("spec, plant, structure, end, forced", [
+    (qft.InputDisturbance(_W0), "k/(s*(s+a))", qft.ControllerStructure(1, 1), "0", True),     # |PS| -> 1/G(0)
+    (qft.InputDisturbance(_W0), "k/(s*(s+a))", qft.ControllerStructure(1, 1, integrators=1), "0", False),
+    (qft.Sensitivity(_W00), "k/(s*(s+a))", qft.ControllerStructure(1, 1), "0", True),         # |S| ~ omega/k
+    (qft.Sensitivity(_W00), "k/(s*(s+a))", qft.ControllerStructure(1, 1, integrators=1), "0", False),
+    (qft.ControlEffort(_WINF), "k/(s+a)", qft.ControllerStructure(1, 1), "inf", True),        # |G S| -> k_hf
+    (qft.ControlEffort(_WINF), "k/(s+a)", qft.ControllerStructure(1, 2), "inf", False),
+])
+def test_order_limits_against_random_controllers(spec, plant, structure, end, forced):
+    p = qft.UncertainPlant.from_expression(plant, {"k": (1, 3), "a": (1, 2)})
+    ts = qft.TemplateSet.from_plant(p, [1.0], points=2)
+    rows = [(np.asarray(ts.models.num[i], float), np.asarray(ts.models.den[i], float), 0.0)
+            for i in range(ts.n_plants)]
+    got = structural_violations([spec], rows, structure)
+    assert bool(got) == forced
+    if forced:
+        assert got[0].end == end and math.isinf(got[0].margin_db) and "for any gain" in got[0].reason
+        assert "grows without bound" in got[0].message()
+    # brute force: random controllers of the structure; the margin far out grows (forced) or can be met
+    rng = np.random.default_rng(0)
+    w_far = np.array([1e-5, 1e-7]) if end == "0" else np.array([1e5, 1e7])
+    P = ts.models.freqresp(w_far)[:, 0]
+    met_somewhere = False
+    for _ in range(40):
+        zs = -rng.uniform(0.1, 10, structure.zeros)
+        ps = -rng.uniform(0.1, 10, structure.poles)
+        k = 10 ** rng.uniform(-2, 4)
+        G = k * control.tf(np.poly(zs), np.polymul(np.poly(ps), np.r_[1.0, np.zeros(structure.integrators)]))
+        Gv = np.array([complex(G(1j * w)) for w in w_far])
+        m = spec.margin_db(w_far, (Gv * P)[:, None], P[:, None], Gv[:, None])[:, 0]
+        if forced:
+            assert m[1] > m[0] + 30 and m[0] > 0            # >= 40 dB per two decades: diverges
+        met_somewhere |= bool(np.all(m <= 0))
+    assert met_somewhere or forced

@@ -64,6 +64,10 @@ def test_monotone_along_nested_structures_on_example2_and_every_row_verified(ex2
     assert not bad.success and bad.status == "infeasible" and "violated by" in bad.message
     d = r.to_dict()
     assert len(d["points"]) == 6 and d["points"][0]["zeros"] == 1
+    # each point carries its design's warnings, and they survive the JSON round trip of the store
+    one = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1), raise_on_failure=False)
+    assert r.point(1, 1).warnings == tuple(one.warnings)
+    assert all(SweepPoint.from_dict(q).warnings == p.warnings for q, p in zip(d["points"], r.points))
     assert "| 2/3 |" in r.to_markdown()
 
 

@@ -41,8 +41,12 @@ class LPOutcome:
 def _solve(prob) -> str:
     import cvxpy as cp
 
+    import warnings
+
     try:
-        prob.solve(solver=cp.CLARABEL)
+        with warnings.catch_warnings():      # "Solution may be inaccurate": the status says it, and
+            warnings.simplefilter("ignore", UserWarning)      # every prefilter is verified independently
+            prob.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:     # pragma: no cover - reported as a failed solve
         return f"solver_error: {exc}"
     return str(prob.status)
