@@ -9,6 +9,8 @@ import time
 import numpy as np
 import pytest
 
+from pathlib import Path
+
 import qftopt as qft
 from qftopt.exceptions import InputError, SynthesisError
 from qftopt.problem import DesignProblem
@@ -55,7 +57,7 @@ def test_public_api_and_option_defaults_are_unchanged():
     assert qft.Status is Status and qft.SynthesisResult is SynthesisResult
     assert BACKENDS == ("ipopt", "convex")
     defaults = {k: v for k, (v, _) in OPTIONS.items()}
-    assert defaults == {"n_starts": 3, "presolve": True, "polish": 1, "fallback": True, "max_rounds": 8,
+    assert defaults == {"n_starts": 3, "presolve": True, "polish": 1, "rescue": 1, "fallback": True, "max_rounds": 8,
                         "max_refinements": 3,
                         "per_decade": 20.0, "backoff_db": 1e-2, "explore_pairs": True, "stability": True,
                         "verify_candidates": 3, "ipopt": None, "convex": None, "verify": None, "pool_tol_db": 1e-6,
@@ -267,3 +269,18 @@ def test_crossover_objective_on_a_small_problem_is_quick():
     res = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1), objective="crossover")
     assert time.perf_counter() - t0 < 20.0
     assert res.success and res.refinements <= 3 and res.objective == "crossover"
+
+
+def test_rescue_reaches_the_complex_pole_variant_the_presolve_misses():
+    """Example 2, 1/2: the SLSQP pre-solve finds no feasible start of the complex-pole variant and a
+    feasible real-pole one (130.20 dB). The IPOPT rescue from the complex variant's least-violating
+    point reaches the IPOPT-only optimum (128.85 dB, the same as presolve=False), verified."""
+    pr = qft.load_problem(Path(__file__).resolve().parent.parent / "examples" / "benchmark_ex2.toml")
+    st = qft.ControllerStructure(1, 2)
+    off = qft.synthesize(pr.templates, pr.specs, st, options={"rescue": 0})
+    on = qft.synthesize(pr.templates, pr.specs, st)
+    ref = qft.synthesize(pr.templates, pr.specs, st, options={"presolve": False})
+    assert on.success and on.verification.success and on.verification.stable
+    assert on.hf_gain_db <= off.hf_gain_db - 1.0
+    assert abs(on.hf_gain_db - ref.hf_gain_db) <= 0.05
+    assert on.structure.pole_pairs == 1 and off.structure.pole_pairs == 0

@@ -23,7 +23,7 @@ from .ipopt import SolveOutcome
 from .presolve import presolve
 from .starts import VariantStarts
 
-__all__ = ["multistart", "presolve_starts", "polish", "ipopt_multistart"]
+__all__ = ["multistart", "presolve_starts", "polish", "rescue", "ipopt_multistart"]
 
 
 def multistart(ctx: RunContext, variants: list[VariantStarts]) -> list[Candidate]:
@@ -34,6 +34,7 @@ def multistart(ctx: RunContext, variants: list[VariantStarts]) -> list[Candidate
         pre = presolve_starts(ctx, variants, outcomes, least)
         if pre:
             polish(ctx, pre, outcomes)
+            rescue(ctx, least, outcomes)
             return outcomes
         if not ctx.settings.fallback:
             # the pre-solve (a phase-1 solve from every start) is the answer: its least violation names
@@ -109,6 +110,17 @@ def polish(ctx: RunContext, found: list[Candidate], outcomes: list[Candidate]) -
         if ctx.out_of_time(f"the IPOPT polish of {variant_label(c.problem.structure)}"):
             return
         final = run_ipopt(ctx, c.problem, [c.outcome.x], near=True, what="IPOPT polish")
+        outcomes.extend(Candidate.of(c.problem, o) for o in final)
+
+
+def rescue(ctx: RunContext, least: list[Candidate], outcomes: list[Candidate]) -> None:
+    """Cutting-plane IPOPT from the least-violating pre-solved point of the ``rescue`` variants nearest
+    to feasible among those whose pre-solve found nothing: the SLSQP pre-solve can miss a variant's
+    feasible region that IPOPT reaches (Example 2 1/2: the complex-pole variant, 1.35 dB lower)."""
+    for c in sorted(least, key=lambda c: c.pool_margin)[:ctx.settings.rescue]:
+        if ctx.out_of_time(f"the IPOPT rescue of {variant_label(c.problem.structure)}"):
+            return
+        final = run_ipopt(ctx, c.problem, [c.outcome.x], near=False, what="IPOPT rescue")
         outcomes.extend(Candidate.of(c.problem, o) for o in final)
 
 

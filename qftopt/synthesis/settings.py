@@ -19,6 +19,8 @@ OPTIONS: Mapping[str, tuple[Any, str]] = MappingProxyType({
     "n_starts": (3, "best deterministic starts per structure variant (the warm start comes on top)"),
     "presolve": (True, "pre-solve every start by dense SQP on the worst-plant rows (qftopt.synthesis.presolve)"),
     "polish": (1, "IPOPT polishes the best `polish` pre-solved points (over all variants)"),
+    "rescue": (1, "IPOPT from the least-violating pre-solved point of up to `rescue` variants whose pre-solve "
+                  "found no feasible start while another's did (nearest to feasible first)"),
     "fallback": (True, "IPOPT multistart from the raw starts when no pre-solved start meets the pool "
                        "(False: the pre-solve's least violation is the answer: infeasible, with the binding spec)"),
     "max_rounds": (8, "cutting-plane rounds of one IPOPT run"),
@@ -58,6 +60,7 @@ class Settings:
     n_starts: int
     presolve: bool
     polish: int
+    rescue: int
     fallback: bool
     max_rounds: int
     max_refinements: int
@@ -87,7 +90,7 @@ class Settings:
             time_limit = float(time_limit)
             if not time_limit >= 0:  # also NaN
                 raise InputError(f"time_limit must be a number of seconds >= 0 or None, got {opts['time_limit']!r}")
-        counts = {k: int(get(k)) for k in ("n_starts", "polish", "max_rounds", "max_refinements",
+        counts = {k: int(get(k)) for k in ("n_starts", "polish", "rescue", "max_rounds", "max_refinements",
                                           "verify_candidates")}
         negative = sorted(k for k, v in counts.items() if v < 0)
         if negative:
