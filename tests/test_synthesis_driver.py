@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-
-from pathlib import Path
 
 import qftopt as qft
 from qftopt.exceptions import InputError, SynthesisError
