@@ -48,3 +48,26 @@ def test_synthesis_result_carries_warnings():
     res = qft.synthesize(ts, [qft.RobustStability(1.3), qft.Sensitivity(0.5, omega=[0.5])], qft.ControllerStructure(1, 1))
     assert res.success and isinstance(res.warnings, list)
     assert res.to_dict()["warnings"] == res.warnings
+
+
+def test_dipole_slow_pole_nearly_cancelled_by_a_controller_zero():
+    """P = k/(s+1), k in [1, 2]; G = 100 (s + 0.01)/s: each loop has a closed-loop pole at about
+    -k/(1 + 100 k), within 1 % of the zero at -0.01 and far below the crossover (~100 rad/s)."""
+    import control
+    import numpy as np
+
+    p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+    ts = qft.TemplateSet.from_plant(p, [1.0, 10.0], points=3)
+    G = control.tf([100.0, 1.0], [1.0, 0.0])
+    w = [s for s in design_warnings(ts, G, crossover=100.0) if "nearly cancelled" in s]
+    assert len(w) == 1
+    # independent: the closed-loop polynomial s (s + 1) + 100 k (s + 0.01) of each template plant
+    ks = ts.parameters[:, 0]
+    slow = [max(np.roots([1.0, 1.0 + 100 * k, k]).real) for k in ks]
+    k_slowest = int(np.argmax(slow))
+    assert f"{slow[k_slowest]:.4g}" in w[0] and f"(plant {k_slowest})" in w[0]
+    assert "controller zero -0.01" in w[0] and f"{4 / -slow[k_slowest]:.3g} s" in w[0]
+    # a PI zero inside the design band (3 rad/s > 1 rad/s) attracts a closed-loop pole too, but that
+    # pole belongs to the designed dynamics: no dipole warning
+    assert not [s for s in design_warnings(ts, control.tf([100.0, 300.0], [1.0, 0.0]), crossover=100.0)
+                if "nearly cancelled" in s]

@@ -98,8 +98,8 @@ plt.tight_layout()
 
 # %%
 # The worst margin of each spec over the plants, on the verification's dense
-# grid: robust stability is active over a wide band around the crossover,
-# the sensitivity spec at its two frequencies.
+# grid: robust stability is active over a wide band around the crossover, the
+# sensitivity spec at 0.3 rad/s (at 0.1 rad/s it has 0.8 dB to spare).
 
 fig, ax = plt.subplots(figsize=(8, 4))
 result.plot(ax)
@@ -130,8 +130,9 @@ plt.tight_layout()
 # %%
 # More delay, same specs
 # ----------------------
-# With the delay interval stretched to [0.05, 0.3] s the templates are twice
-# as wide in phase at every frequency and no 1/1 controller meets the specs
+# With the delay interval stretched to [0.05, 0.3] s the delay's share of each
+# template's phase spread grows 2.5-fold (the templates are 1.4 to 2.5 times as
+# wide, from 0.1 to 30 rad/s) and no 1/1 controller meets the specs
 # any more: the synthesis says which spec binds where.  (This is the answer
 # of a local solver, not a certificate of infeasibility: a richer structure,
 # or looser low-frequency specs, would be the designer's next step.)

@@ -131,11 +131,13 @@ plt.tight_layout()
 # An output-disturbance step
 # --------------------------
 # The response :math:`y = S d` to a unit output-disturbance step for every
-# template plant: it is rejected (the plant's integrator gives
-# :math:`S(0) = 0`) within about 0.3 s, with an undershoot: with an unstable
+# template plant (the plant's integrator gives :math:`S(0) = 0`).  It falls
+# within about 0.3 s, then undershoots to about -0.3: with an unstable
 # open-loop pole the sensitivity must exceed 1 over some band (the Bode
 # sensitivity integral is positive), and the loop overreacts there.  The
-# small slow tail is the almost cancelled mode near -0.08 rad/s.
+# undershoot decays slowly (:math:`|y| \approx 0.14` at 8 s) through the almost
+# cancelled mode near -0.08 rad/s: a slow closed-loop pole that the design
+# warnings flag.
 
 t = np.linspace(0.0, 8.0, 801)
 ys = np.array([control.step_response(control.feedback(1, G * templates.models.tf(k)), t).outputs

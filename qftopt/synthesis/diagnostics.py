@@ -4,7 +4,9 @@
 
 * closed-loop poles that are very slow (a disturbance step takes ``4 / sigma`` to settle) or lightly
   damped (``zeta < 0.1``), over every template plant with a rational model;
-* near pole-zero cancellations in the controller (a zero within 5 % of a pole);
+* near pole-zero cancellations in the controller (a zero within 5 % of a pole), and slow closed-loop
+  poles nearly cancelled by a controller zero (a dipole: hidden in the reference response, excited by
+  disturbances);
 * controller roots on the bound of the synthesis' search range (``root_range`` x the design band):
   the optimizer wanted them further;
 * a nominal crossover outside the design frequencies;
@@ -97,7 +99,8 @@ def design_warnings(templates: Any, G: Any, *, root_range: tuple[float, float] |
     """
     out: list[str] = []
     omega = np.asarray(templates.omega, float)
-    out += _closed_loop_warnings(templates, G, float(omega.min()))
+    band = crossover if crossover is not None and math.isfinite(crossover) and crossover > 0 else float(omega.min())
+    out += _closed_loop_warnings(templates, G, float(omega.min()), band)
     out += _cancellation_warnings(G)
     if root_range is not None:
         out += _range_warnings(G, root_range)
@@ -112,7 +115,7 @@ def design_warnings(templates: Any, G: Any, *, root_range: tuple[float, float] |
     return out
 
 
-def _closed_loop_warnings(templates: Any, G: Any, w_min: float) -> list[str]:
+def _closed_loop_warnings(templates: Any, G: Any, w_min: float, w_c: float) -> list[str]:
     rows = _rows(templates)
     if rows is None:
         return []
@@ -131,6 +134,7 @@ def _closed_loop_warnings(templates: Any, G: Any, w_min: float) -> list[str]:
         k = int(np.argmax([np.max(p.real) if p.size else -math.inf for p in poles]))
         out.append(f"slowest closed-loop pole at {slow:.3g} rad/s (plant {k}): a disturbance step takes about "
                    f"{4 / -slow:.3g} s to settle, slower than {SLOW_FACTOR:g} x the lowest design frequency")
+    out += _dipole_warnings(poles, G, w_c, w_min)
     cplx = allp[np.abs(allp.imag) > 1e-9 * np.abs(allp)]
     if cplx.size:
         zeta = -cplx.real / np.abs(cplx)
@@ -139,6 +143,34 @@ def _closed_loop_warnings(templates: Any, G: Any, w_min: float) -> list[str]:
             out.append(f"lightly damped closed-loop poles: zeta = {zeta[i]:.3g} at |p| = {abs(cplx[i]):.4g} rad/s "
                        f"(below {DAMPING_MIN:g})")
     return out
+
+
+def _root(r: complex) -> str:
+    """``-0.0838`` for a real root, ``-1.2+3.4j`` for a complex one."""
+    r = complex(r)
+    return f"{r.real:.4g}" if abs(r.imag) <= 1e-12 * max(1.0, abs(r)) else f"{r.real:.4g}{r.imag:+.4g}j"
+
+
+def _dipole_warnings(poles: list, G: Any, w_c: float, w_min: float) -> list[str]:
+    """The slowest closed-loop pole below the design band (``w_min``) and a fifth of the crossover
+    ``w_c``, within ``CANCEL_REL`` of a controller zero: the zero hides it from the reference response,
+    a disturbance excites it."""
+    z = np.atleast_1d(G.zeros())
+    best = None
+    for k, pk in enumerate(poles):
+        for p in np.atleast_1d(pk):
+            if p.real >= 0 or abs(p) >= min(0.2 * w_c, w_min) or z.size == 0:
+                continue
+            d = np.abs(z - p) / np.maximum(np.abs(z), 1e-300)
+            j = int(np.argmin(d))
+            if d[j] <= CANCEL_REL and (best is None or p.real > best[0].real):
+                best = (p, z[j], k)
+    if best is None:
+        return []
+    p, zj, k = best
+    return [f"closed-loop pole {_root(p)} (plant {k}) nearly cancelled by the controller zero {_root(zj)}, far below the "
+            f"crossover {w_c:.3g} rad/s and the design band: the reference response hides it, but a disturbance step excites it and "
+            f"takes about {4 / -p.real:.3g} s to settle"]
 
 
 def _cancellation_warnings(G: Any) -> list[str]:
