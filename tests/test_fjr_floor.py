@@ -274,7 +274,7 @@ def test_plot_effort_accuracy(fast_curve):
     assert not any(boxes[i].overlaps(boxes[j]) for i in range(len(boxes)) for j in range(i))
     # its to_dict() works as well, and an existing Axes is used
     fig, ax2 = plt.subplots()
-    assert plot_effort_accuracy(fast_curve.to_dict(), ax=ax2) is ax2
+    assert plot_effort_accuracy(fast_curve.to_dict(), ax=ax2).ax is ax2
     with pytest.raises(InputError, match="rows"):
         plot_effort_accuracy(fast_curve, [{"name": "x", "e_inf": -1.0, "u_inf": 1.0}])
     with pytest.raises(InputError, match="lacks"):
