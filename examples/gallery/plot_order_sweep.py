@@ -80,7 +80,7 @@ print("0/1:", sweep.point(0, 1).status, "-", sweep.point(0, 1).message)
 # as crosses below; right: the crossover frequencies.  For relative degree 0
 # (biproper controllers), going from 1/1 to 2/2 saves 8 dB and 3/3 only half
 # a dB more, about 1 dB above the asymptote: after the second zero-pole pair
-# the returns stop.  For relative degree 1, 2/3 saves 21 dB over 1/2 and 3/4
+# the returns stop.  For relative degree 1, 2/3 saves about 20 dB over 1/2 and 3/4
 # another 7 dB, which brings it within a dB of its asymptote.  The crossover
 # hardly moves: the specs fix the bandwidth, and more order buys a cheaper
 # way of reaching it.
