@@ -1604,6 +1604,7 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
     if quantity not in ("hf_gain_db", "crossover"):
         raise InputError(f"plot_order_sweep: quantity must be 'hf_gain_db' or 'crossover', got {quantity!r}")
     ax = _new_axes(ax, (7.0, 4.5))
+    ax.margins(y=0.08)                  # the top points and their labels stay inside
     ok = [p for p in points if p.get("success") and p.get(quantity) is not None]
     bad = [p for p in points if not p.get("success")]
     rels = sorted({int(p["poles"]) - int(p["zeros"]) for p in ok})
@@ -1641,9 +1642,22 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("controller poles")
     if quantity == "crossover":
+        from matplotlib.ticker import FormatStrFormatter, NullFormatter
+
         ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))          # 5, not 5 x 10^0
+        lo, hi = ax.get_ylim()
+        # a narrow axis (under a decade) has no major tick to read: label the minor ones
+        ax.yaxis.set_minor_formatter(FormatStrFormatter("%g") if hi < 10 * lo else NullFormatter())
     ax.set_ylabel("high-frequency gain k_hf (dB)" if quantity == "hf_gain_db" else "crossover (rad/s)")
     ax.grid(True, alpha=0.3)
+    if ok:                                 # room above the top points and their labels
+        vals = np.array([float(p[quantity]) for p in ok])
+        if quantity == "crossover":
+            lv = np.log10(vals)
+            ax.set_ylim(top=10 ** (lv.max() + 0.1 * (np.ptp(lv) + 0.2)))
+        else:
+            ax.set_ylim(top=vals.max() + 0.1 * (np.ptp(vals) + 1.0))
     cols = [int(p["poles"]) for p in list(ok) + list(bad)]
     if cols:                               # room for the labels right of the last column
         ax.set_xlim(min(cols) - 0.4, max(cols) + 0.6)

@@ -146,17 +146,22 @@ class SweepResult:
 
     def plot(self, axes: Any = None) -> Any:
         """The Pareto chart: order against ``k_hf`` (with the asymptote) and against the crossover, side
-        by side (:func:`qftopt.plotting.plot_order_sweep`); ``axes``: two matplotlib Axes. Returns them."""
+        by side (:func:`qftopt.plotting.plot_order_sweep`); ``axes``: two matplotlib Axes (default: a new
+        figure). Returns the two :class:`~qftopt.plotting.QFTPlot` (each with ``.ax``, ``.figure`` and its
+        artists)."""
         from .plotting import plot_order_sweep
 
-        if axes is None:
+        new = axes is None
+        if new:
             import matplotlib.pyplot as plt
 
             _, axes = plt.subplots(1, 2, figsize=(12.0, 4.5))
         pts = self.to_dict()["points"]
-        plot_order_sweep(pts, list(self.asymptote), ax=axes[0])
-        plot_order_sweep(pts, ax=axes[1], quantity="crossover")
-        return axes
+        out = (plot_order_sweep(pts, list(self.asymptote), ax=axes[0]),
+               plot_order_sweep(pts, ax=axes[1], quantity="crossover"))
+        if new:
+            out[0].figure.tight_layout()
+        return out
 
     def __repr__(self) -> str:
         ok = sum(p.success for p in self.points)
