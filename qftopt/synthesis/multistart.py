@@ -23,7 +23,10 @@ from .ipopt import SolveOutcome
 from .presolve import presolve
 from .starts import VariantStarts
 
-__all__ = ["multistart", "presolve_starts", "polish", "rescue", "ipopt_multistart"]
+__all__ = ["multistart", "presolve_starts", "polish", "rescue", "ipopt_multistart", "RESCUE_MIN_S"]
+
+#: The least time budget of one IPOPT rescue (s); otherwise the time the call has taken so far.
+RESCUE_MIN_S = 2.0
 
 
 def multistart(ctx: RunContext, variants: list[VariantStarts]) -> list[Candidate]:
@@ -116,11 +119,14 @@ def polish(ctx: RunContext, found: list[Candidate], outcomes: list[Candidate]) -
 def rescue(ctx: RunContext, least: list[Candidate], outcomes: list[Candidate]) -> None:
     """Cutting-plane IPOPT from the least-violating pre-solved point of the ``rescue`` variants nearest
     to feasible among those whose pre-solve found nothing: the SLSQP pre-solve can miss a variant's
-    feasible region that IPOPT reaches (Example 2 1/2: the complex-pole variant, 1.35 dB lower)."""
+    feasible region that IPOPT reaches (Example 2 1/2: the complex-pole variant, 1.35 dB lower). Each
+    rescue may take as long as the call so far (at least :data:`RESCUE_MIN_S`): it can at most double
+    the call's time."""
     for c in sorted(least, key=lambda c: c.pool_margin)[:ctx.settings.rescue]:
         if ctx.out_of_time(f"the IPOPT rescue of {variant_label(c.problem.structure)}"):
             return
-        final = run_ipopt(ctx, c.problem, [c.outcome.x], near=False, what="IPOPT rescue")
+        final = run_ipopt(ctx, c.problem, [c.outcome.x], near=False, what="IPOPT rescue",
+                          budget_s=max(RESCUE_MIN_S, ctx.elapsed()))
         outcomes.extend(Candidate.of(c.problem, o) for o in final)
 
 
