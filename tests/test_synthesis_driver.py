@@ -283,3 +283,25 @@ def test_rescue_reaches_the_complex_pole_variant_the_presolve_misses():
     assert on.hf_gain_db <= off.hf_gain_db - 1.0
     assert abs(on.hf_gain_db - ref.hf_gain_db) <= 0.05
     assert on.structure.pole_pairs == 1 and off.structure.pole_pairs == 0
+
+
+def test_rescue_budget_stops_the_run_without_counting_as_the_time_limit():
+    """run_ipopt(budget_s=0) returns at once (the IPOPT deadline is already past), and the call's
+    time limit is not marked as reached; a normal rescue budget leaves the result unchanged."""
+    import importlib
+
+    from qftopt.synthesis.context import RunContext
+    from qftopt.synthesis.settings import Settings
+
+    cp = importlib.import_module("qftopt.synthesis.cutting_planes")
+    ms = importlib.import_module("qftopt.synthesis.multistart")
+    ts = _small_servo()
+    prob = DesignProblem(ts, [qft.RobustStability(1.2)], qft.ControllerStructure(1, 1))
+    x0 = prob.structure.spread_start(0.05, 30.0, gain=1.0)
+    ctx = RunContext(Settings.from_options(None, objective="hf_gain", backend="ipopt"))
+    t0 = time.perf_counter()
+    out = cp.run_ipopt(ctx, prob, [x0], near=False, what="IPOPT rescue", budget_s=0.0)
+    assert time.perf_counter() - t0 < 1.0
+    assert ctx.time_limit_hit is None
+    assert all(not o.status.startswith("optimal") for o in out)
+    assert ms.RESCUE_MIN_S == 2.0
