@@ -1440,41 +1440,6 @@ def _declutter_labels(ax: Any, prefixes: Sequence[str] = ("qft-loop-label", "qft
         placed.append(ann.get_window_extent(renderer))
 
 
-def _place_labels(ax: Any, anchors: list[tuple[float, float, str]], color: list[str]) -> list[Any]:
-    """Annotate ``(x, y, text)`` points, trying offsets until the labels do not overlap."""
-    candidates = [(8, 6, "left", "bottom"), (8, -6, "left", "top"), (-8, 6, "right", "bottom"),
-                  (-8, -6, "right", "top"), (8, 18, "left", "bottom"), (8, -18, "left", "top"),
-                  (-8, 18, "right", "bottom"), (-8, -18, "right", "top"), (0, 30, "center", "bottom"),
-                  (0, -30, "center", "top")]
-    fig = ax.figure
-    try:
-        renderer = fig.canvas.get_renderer()
-    except AttributeError:      # a backend without a renderer: first candidate for all
-        renderer = None
-    placed: list[Any] = []
-    out = []
-    for (x, y, text), col in zip(anchors, color):
-        ann = None
-        for dx, dy, ha, va in candidates:
-            ann = ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va,
-                              fontsize=8, color=col, gid=f"qft-effort-label:{text}")
-            if renderer is None:
-                break
-            box = ann.get_window_extent(renderer)
-            if not any(box.overlaps(b) for b in placed):
-                break
-            ann.remove()
-            ann = None
-        if ann is None:     # every candidate overlapped: keep the first
-            dx, dy, ha, va = candidates[0]
-            ann = ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va,
-                              fontsize=8, color=col, gid=f"qft-effort-label:{text}")
-        if renderer is not None:
-            placed.append(ann.get_window_extent(renderer))
-        out.append(ann)
-    return out
-
-
 @_returns_plot
 def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax: Any = None) -> Any:
     """Peak torque ``||u||_inf`` against peak error ``||e||_inf`` on log-log axes, with the floor.
@@ -1560,10 +1525,12 @@ def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax:
     ax.set_xlabel("Peak tracking error ||e||∞ (rad)")
     ax.set_ylabel("Peak torque ||u||∞ (N m)")
     ax.set_title("Effort against accuracy")
-    if anchors:
-        order = np.argsort([a[0] for a in anchors])
-        _place_labels(ax, [anchors[i] for i in order], [colors[i] for i in order])
     ax.legend(fontsize=8, loc="upper right")
+    for i in np.argsort([a[0] for a in anchors]):       # left to right, then moved apart
+        x, y, text = anchors[i]
+        ax.annotate(text, (x, y), xytext=(8, 6), textcoords="offset points", ha="left", va="bottom",
+                    fontsize=8, color=colors[i], gid=f"qft-effort-label:{text}")
+    _declutter_labels(ax, ("qft-effort-label",))
     return ax
 
 

@@ -245,6 +245,18 @@ def discretize(A: ArrayLike, B: ArrayLike, t_grid: ArrayLike, *, d: ArrayLike | 
                           gamma_c=E[:, :-1, :n, n].copy(), c_c=E[:, :-1, :n, n + 1].copy())
 
 
+def plot_torque(res: Any, ax: Any = None) -> Any:
+    """A torque result's ``u(t)``, piecewise constant on ``res.t``, titled with its peak and status
+    (:class:`FloorResult`, :class:`PeakInputResult`)."""
+    from qftopt.plotting import plot_time_series
+
+    t = np.repeat(np.asarray(res.t, float), 2)[1:-1]
+    u = np.repeat(np.asarray(res.u, float), 2)
+    return plot_time_series(t, {"u (N m)": u}, ax=ax, ylabel="torque u (N m)",
+                            title=f"{type(res).__name__}: peak {np.max(np.abs(res.u)):.4g} N m"
+                                  + ("" if res.success else f" (FAILED: {res.status})"))
+
+
 @dataclass(frozen=True)
 class PeakInputResult:
     """Solution of the least-peak-input LP (:func:`min_peak_input`).
@@ -288,20 +300,13 @@ class PeakInputResult:
     n_constraints: int = 0
 
     def plot(self, ax: Any = None) -> Any:
-        """The torque ``u(t)`` (piecewise constant on its grid) and its peak.
+        """The torque ``u(t)`` (piecewise constant on its grid) and its peak (:func:`plot_torque`).
 
         Examples
         --------
         >>> p = res.plot()  # doctest: +SKIP
         """
-        from qftopt.plotting import plot_time_series
-
-        t = np.repeat(np.asarray(self.t, float), 2)[1:-1]
-        u = np.repeat(np.asarray(self.u, float), 2)
-        p = plot_time_series(t, {"u (N m)": u}, ax=ax, ylabel="torque u (N m)",
-                             title=f"{type(self).__name__}: peak {np.max(np.abs(self.u)):.4g} N m"
-                                   + ("" if self.success else f" (FAILED: {self.status})"))
-        return p
+        return plot_torque(self, ax)
 
     def to_dict(self, signals: bool = True) -> dict[str, Any]:
         """Plain-data summary (the signals as lists when ``signals``).
@@ -860,20 +865,13 @@ class FloorResult:
         return int(self.u.size)
 
     def plot(self, ax: Any = None) -> Any:
-        """The torque ``u(t)`` (piecewise constant on its grid) and its peak.
+        """The torque ``u(t)`` (piecewise constant on its grid) and its peak (:func:`plot_torque`).
 
         Examples
         --------
         >>> p = res.plot()  # doctest: +SKIP
         """
-        from qftopt.plotting import plot_time_series
-
-        t = np.repeat(np.asarray(self.t, float), 2)[1:-1]
-        u = np.repeat(np.asarray(self.u, float), 2)
-        p = plot_time_series(t, {"u (N m)": u}, ax=ax, ylabel="torque u (N m)",
-                             title=f"{type(self).__name__}: peak {np.max(np.abs(self.u)):.4g} N m"
-                                   + ("" if self.success else f" (FAILED: {self.status})"))
-        return p
+        return plot_torque(self, ax)
 
     def to_dict(self, signals: bool = False) -> dict[str, Any]:
         """Plain-data summary; the time grid and torque too when ``signals``.
