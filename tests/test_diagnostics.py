@@ -40,7 +40,24 @@ def test_slow_and_lightly_damped_poles_and_range_and_crossover():
     assert any("lightly damped" in s for s in design_warnings(ts2, control.tf([0.01], [1.0])))
     # a pole on the range's top
     w3 = design_warnings(ts, control.tf([50.0], [1.0, 50.0]), root_range=(0.005, 50.0))
-    assert any("sits on the bound" in s for s in w3)
+    assert any("sits on the upper bound" in s for s in w3)
+
+
+def test_range_warning_states_the_option_factors_and_what_widening_does():
+    """The range in the units of the option root_range (factors of the lowest / highest design frequency)
+    and in rad/s: design frequencies 1 and 10 rad/s, root_range (0.01, 5) -> [0.01, 50] rad/s."""
+    ts = _ts("k/(s+1)", {"k": (1, 2)}, (1.0, 10.0))
+    zero_top = design_warnings(ts, control.tf([1.0, 50.0], [1.0, 2.0]), root_range=(0.01, 50.0), crossover=2.0)
+    [w] = [s for s in zero_top if "search range" in s]
+    assert "root_range = (0.01, 5)" in w and "[0.01, 50] rad/s" in w and "0.01 x 1" in w and "5 x 10" in w
+    assert "upper bound" in w and "constant gain" in w and "25 x above the crossover" in w
+    pole_low = design_warnings(ts, control.tf([1.0], [1.0, 0.01]), root_range=(0.01, 50.0))
+    [w] = [s for s in pole_low if "search range" in s]
+    assert "lower bound" in w and "integrator" in w
+    needed = design_warnings(ts, control.tf([1.0, 50.0], [1.0, 2.0]), root_range=(0.01, 50.0), crossover=2.0,
+                             needed=[("zero", 50.0, "Failed: robust_stability is violated by 0.1 dB")])
+    [w] = [s for s in needed if "search range" in s]
+    assert "it is needed" in w and "violated by 0.1 dB" in w and "constant gain" not in w
 
 
 def test_synthesis_result_carries_warnings():

@@ -187,7 +187,9 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
     # 6. result
     if verified is not None:
         res = success_result(ctx, verified, outcomes, on_design_set=family.is_design_set)
-        return _with_warnings(res, templates, ctx.settings)
+        from .reduce import reduce_structure   # a root parked on the range's bound: the lower structure it is
+
+        return reduce_structure(_with_warnings(res, templates, ctx.settings), templates, specs, ctx.settings, verification)
     res = failure_result(ctx, structure, outcomes, best_fail)
     if raise_on_failure:
         raise SynthesisError(res.message, res)

@@ -16,7 +16,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -85,8 +85,13 @@ def stable_gain_interval(templates: Any, G: Any, *, span: float = 1e4, steps: in
 
 
 def design_warnings(templates: Any, G: Any, *, root_range: tuple[float, float] | None = None,
-                    crossover: float | None = None) -> list[str]:
+                    crossover: float | None = None, needed: Sequence[tuple[str, float, str]] = ()) -> list[str]:
     """Plain-language warnings about the verified controller ``G`` on ``templates`` (empty: none).
+
+    ``root_range``: the root search range in rad/s (the option ``root_range``'s factors times the lowest
+    and highest design frequencies); ``needed``: ``(kind, magnitude, why)`` of roots on its upper bound
+    whose removal failed verification (:func:`qftopt.synthesis.reduce.reduce_structure`), said with
+    their warning.
 
     Examples
     --------
@@ -103,7 +108,7 @@ def design_warnings(templates: Any, G: Any, *, root_range: tuple[float, float] |
     out += _closed_loop_warnings(templates, G, float(omega.min()), band)
     out += _cancellation_warnings(G)
     if root_range is not None:
-        out += _range_warnings(G, root_range)
+        out += _range_warnings(G, root_range, (float(omega.min()), float(omega.max())), band, needed)
     if crossover is not None and math.isfinite(crossover) and not (omega.min() <= crossover <= omega.max()):
         out.append(f"the nominal crossover {crossover:.4g} rad/s lies outside the design frequencies "
                    f"[{omega.min():g}, {omega.max():g}] rad/s: the templates and bounds there were not designed for")
@@ -185,15 +190,40 @@ def _cancellation_warnings(G: Any) -> list[str]:
     return out
 
 
-def _range_warnings(G: Any, root_range: tuple[float, float]) -> list[str]:
+def _range_warnings(G: Any, root_range: tuple[float, float], design: tuple[float, float], w_c: float,
+                    needed: Sequence[tuple[str, float, str]] = ()) -> list[str]:
+    """Roots on the bound of the search range, the range said in the option's units (the factors of
+    ``root_range`` on the lowest / highest design frequency) and in rad/s, with what widening would do."""
     lo, hi = root_range
+    f_lo, f_hi = lo / design[0], hi / design[1]
+    rng = (f"root_range = ({f_lo:g}, {f_hi:g}), i.e. [{f_lo:g} x {design[0]:g}, {f_hi:g} x {design[1]:g}] = "
+           f"[{lo:.4g}, {hi:.4g}] rad/s")
     out = []
     for kind, roots in (("zero", np.atleast_1d(G.zeros())), ("pole", np.atleast_1d(G.poles()))):
         for r in roots:
             m = abs(r)
             if m == 0:
                 continue
-            if m >= hi * (1 - 1e-3) or m <= lo * (1 + 1e-3):
-                out.append(f"controller {kind} {r:.4g} sits on the bound of the search range "
-                           f"[{lo:g}, {hi:g}] rad/s: the optimizer wanted it further (widen root_range)")
+            if m >= hi * (1 - 1e-3):
+                why = next((w for k, mag, w in needed if k == kind and abs(mag - m) <= 1e-6 * m), None)
+                if why is not None:
+                    what = (f"it is needed: the structure without it (the gain rescaled to keep the low-frequency "
+                            f"loop) fails verification ({why})")
+                elif kind == "zero":
+                    what = (f"{m / w_c:.3g} x above the crossover {w_c:.4g} rad/s it acts as a constant gain: widening "
+                            "the upper factor of root_range only moves it to the new bound and lowers k_hf with "
+                            "the same loop")
+                else:
+                    what = ("widening the upper factor of root_range lets it move up (less phase lag at high "
+                            "frequency, a higher k_hf)")
+                out.append(f"controller {kind} {_root(r)} sits on the upper bound of the search range "
+                           f"({rng}): the optimizer wanted it further; {what}")
+            elif m <= lo * (1 + 1e-3):
+                what = ("a pole there acts as an integrator in the band: widening the lower factor of root_range "
+                        "moves it closer to s = 0 (a structure with an integrator, integrators = 1, is what it "
+                        "wants)" if kind == "pole" else
+                        "a zero there acts as a differentiator in the band: widening the lower factor of "
+                        "root_range moves it closer to s = 0")
+                out.append(f"controller {kind} {_root(r)} sits on the lower bound of the search range "
+                           f"({rng}): the optimizer wanted it further; {what}")
     return out

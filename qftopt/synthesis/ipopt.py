@@ -82,6 +82,11 @@ def _take(v: Any, idx: Any) -> Any:
     rows and column explicitly.
     """
     rows = [int(i) for i in np.asarray(idx).ravel()]
+    if isinstance(v, (np.ndarray, float, int)):     # a constant (the phase of a 0/0 structure): numbers
+        import casadi as ca
+
+        a = np.asarray(v, float).ravel()
+        return ca.DM(a[rows] if a.size > 1 else np.full(len(rows), float(a[0]) if a.size else 0.0))
     if v.shape[1] != 1:
         raise ValueError(f"expected a column vector, got shape {v.shape}")
     return v[rows, 0]

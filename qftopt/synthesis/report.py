@@ -32,7 +32,7 @@ def infeasible_specs_result(ctx: RunContext, structure: ControllerStructure,
     return make_result(success=False, status=Status.INFEASIBLE, message=f"no controller can meet the specs: {exc}",
                        structure=structure, x=None, verification=None, objective_value=math.nan,
                        binding=[{"spec": ", ".join(exc.specs), "kind": ", ".join(exc.specs),
-                                 "omega": exc.omega, "margin_db": math.inf}], **_common(ctx))
+                                 "omega": exc.omega, "margin_db": math.inf}], proof="specs", **_common(ctx))
 
 
 def infeasible_limits_result(ctx: RunContext, structure: ControllerStructure, violations: list) -> SynthesisResult:
@@ -42,7 +42,7 @@ def infeasible_limits_result(ctx: RunContext, structure: ControllerStructure, vi
                        structure=structure, x=None, verification=None, objective_value=math.nan,
                        binding=[{"spec": v.kind, "kind": v.kind, "omega": 0.0 if v.end == "0" else math.inf,
                                  "margin_db": v.margin_db, "limit": f"omega -> {v.end}", "plant": v.plant}
-                                for v in violations], **_common(ctx))
+                                for v in violations], proof="limits", **_common(ctx))
 
 
 def unstabilizable_result(ctx: RunContext, structure: ControllerStructure, obstructions: list,
@@ -53,7 +53,8 @@ def unstabilizable_result(ctx: RunContext, structure: ControllerStructure, obstr
     return make_result(success=False, status=Status.INFEASIBLE, message=f"no controller can meet the specs: {msg}{more}",
                        structure=structure, x=None, verification=None, objective_value=math.nan,
                        binding=[{"spec": "closed-loop stability", "kind": o.test, "omega": math.nan,
-                                 "margin_db": math.inf, "plant": o.plant} for o in obstructions], **_common(ctx))
+                                 "margin_db": math.inf, "plant": o.plant} for o in obstructions], proof="stabilizability",
+                       **_common(ctx))
 
 
 def success_result(ctx: RunContext, verified: Checked, outcomes: list[Candidate],

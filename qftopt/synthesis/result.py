@@ -68,6 +68,10 @@ class SynthesisResult:
         violations of the least-violating candidate (or of the bounds check).
     candidates : list of dict
         Every start's outcome (objective, status, pool margin).
+    reduction : Reduction or None
+        Roots parked on the upper bound of the search range that the loop did not need, removed after
+        verification (:func:`qftopt.synthesis.reduce.reduce_structure`; ``structure``, ``hf_gain`` and
+        ``relative_degree`` are then the reduced ones, verified again).
     warnings : list of str
         For a verified design: slow or lightly damped closed-loop poles, near cancellations, roots on
         the search range's bound, a crossover outside the design band, the stable gain interval
@@ -96,6 +100,13 @@ class SynthesisResult:
     binding: list = field(default_factory=list)
     candidates: list = field(default_factory=list)
     warnings: list = field(default_factory=list)   #: what a verified design should be read with (diagnostics)
+    #: the roots removed after verification (:class:`qftopt.synthesis.reduce.Reduction`): the design is then
+    #: reported as the lower structure it is (``structure``, ``hf_gain`` at its relative degree); None: none
+    reduction: Any = None
+    #: status ``infeasible`` with a proof (before any solve): ``"specs"`` (a spec pair impossible at one design
+    #: frequency), ``"limits"`` (a spec violated as omega -> 0 or inf) or ``"stabilizability"`` (parity
+    #: interlacing, the root locus of a gain); ``""``: no proof (a search that found nothing proves nothing)
+    proof: str = ""
 
     def __bool__(self) -> bool:
         return self.success
@@ -125,6 +136,7 @@ class SynthesisResult:
             "verification": None if v is None else _verification_block(v),
             "timings": dict(self.timings), "n_starts": self.n_starts, "n_solves": self.n_solves,
             "rounds": self.rounds, "refinements": self.refinements, "binding": list(self.binding),
+            "reduction": None if self.reduction is None else self.reduction.to_dict(), "proof": self.proof,
         }
 
     def plot(self, ax: Any = None, **kwargs: Any) -> Any:
