@@ -121,13 +121,67 @@ def _structure_from(problem: Any, args: argparse.Namespace) -> Any:
                                complex_pairs=table.complex_pairs if table else True)
 
 
+def _split_message(message: str) -> tuple[str, list[str]]:
+    """(first line, detail lines) of a failure message (one line saying what failed, then details)."""
+    lines = [ln for ln in str(message).splitlines() if ln.strip()]
+    return (lines[0] if lines else ""), lines[1:]
+
+
+def _was_cut(res: Any) -> bool:
+    """Whether the run's time limit stopped the search (the result says so in its message)."""
+    return "time limit of" in res.message and " reached" in res.message
+
+
+def worst_violation(res: Any) -> dict | None:
+    """The worst violation of a failed result's best candidate: ``{"spec", "omega", "margin_db"}``
+    (from its verification, else from the constraint pool's ``binding``); None without one.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace as NS
+    >>> worst_violation(NS(verification=None, binding=[{"kind": "sensitivity", "omega": 2.0, "margin_db": 1.5}]))
+    {'spec': 'sensitivity', 'omega': 2.0, 'margin_db': 1.5}
+    """
+    v = res.verification
+    if v is not None and v.specs:
+        c = max(v.specs, key=lambda c: c.worst_margin_db if np.isfinite(c.worst_margin_db) else -np.inf)
+        if np.isfinite(c.worst_margin_db) and c.worst_margin_db > v.tol_db:
+            return {"spec": c.kind, "omega": float(c.at_omega),
+                    "margin_db": float(c.worst_margin_db)}
+    rows = [b for b in (res.binding or []) if np.isfinite(b.get("margin_db", np.nan))]
+    if rows:
+        b = max(rows, key=lambda b: b["margin_db"])
+        return {"spec": b.get("kind", b.get("spec")), "omega": float(b.get("omega", np.nan)),
+                "margin_db": float(b["margin_db"])}
+    return None
+
+
+def _print_controller(res: Any, title: str) -> None:
+    G = res.controller
+    print(f"{title} {res.structure.label}: num {np.asarray(G.num[0][0]).tolist()}")
+    print(f"{'':>{len(title) + 1}}den {np.asarray(G.den[0][0]).tolist()}")
+
+
 def _print_result(res: Any) -> None:
-    print(f"status: {res.status.value}  ({res.message})")
-    if res.controller is not None:
-        G = res.controller
-        print(f"controller {res.structure.label}: num {np.asarray(G.num[0][0]).tolist()}")
-        print(f"{'':>15}den {np.asarray(G.den[0][0]).tolist()}")
+    first, details = _split_message(res.message)
+    if res.success:
+        print(f"status: {res.status.value}  ({first})")
+        for d in details:
+            print(f"  {d}")
+        _print_controller(res, "controller")
         print(f"k_hf = {res.hf_gain:.6g} ({res.hf_gain_db:.2f} dB), crossover {res.crossover:.4g} rad/s")
+    else:
+        print(f"status: {res.status.value}: no design")
+        print(f"  {first}")
+        for d in details:
+            print(f"  {d}")
+        if res.controller is not None:
+            _print_controller(res, "best infeasible candidate (not a design)")
+            w = worst_violation(res)
+            if w is not None:
+                print(f"  its worst violation: {w['spec']} by {w['margin_db']:.4g} dB at omega = {w['omega']:.4g} rad/s")
+    if _was_cut(res):
+        print(f"cut: the run stopped at its time limit ({'the verified design found by then' if res.success else 'no verified design by then'}; --time-limit to change it)")
     if res.verification is not None:
         print(res.verification.summary())
     for w in getattr(res, "warnings", ()):
@@ -147,6 +201,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     backend = args.backend or syn.get("backend", "ipopt")
     objective = args.objective or syn.get("objective", "hf_gain")
     options = dict(syn.get("options") or {})
+    options = _with_time_limit(options, args.time_limit, DEFAULT_DESIGN_TIME_LIMIT_S)
     if problem.verify_omega is not None:   # added to the verification's own coverage
         options["verify"] = {**dict(options.get("verify") or {}), "extra_omega": problem.verify_omega}
     cb, close_bar = _message_progress(keep=False)
@@ -156,7 +211,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     finally:
         close_bar()
     _print_result(res)
-    out = res.to_dict()
+    out = _design_json(res)
     pres = _design_prefilter(problem, res) if res.success else None
     if pres is not None:
         out["prefilter"] = pres.to_dict()
@@ -179,11 +234,37 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return _design_exit(res, pres, rres)
 
 
-def _design_exit(res: Any, pres: Any, rres: Any) -> int:
-    """Exit code of ``design``: 2 when the specs are proven infeasible before any solve (the bounds
-    or the limits), 1 when a design, a prefilter or a verification fails, 0 otherwise."""
+def _design_json(res: Any) -> dict:
+    """The ``--json`` of ``design``: a failed run has ``controller: null`` and, when there is one,
+    its least-violating candidate under ``best_infeasible_candidate`` (with its worst violation);
+    ``time_limit_reached`` says whether the time limit cut the run."""
+    out = res.to_dict()
+    out["time_limit_reached"] = _was_cut(res)
+    if not res.success:
+        cand = out.get("controller")
+        out["controller"] = None
+        out["best_infeasible_candidate"] = None if cand is None else {
+            **cand, "structure": res.structure.to_dict(), "hf_gain_db": res.hf_gain_db,
+            "worst_violation": worst_violation(res)}
+    return out
+
+
+def _proven_infeasible(res: Any) -> bool:
+    """Infeasibility proven (the bounds, the limits, parity interlacing or the root locus of a gain, on
+    the templates or on a plant the verification saw), not a search that found nothing."""
     from .synthesis import Status
 
+    if res.success or res.status is not Status.INFEASIBLE:
+        return False
+    return res.n_solves == 0 or bool(getattr(res, "proof", "")) or any(
+        b.get("spec") == "closed-loop stability" or "limit" in b for b in res.binding or [])
+
+
+def _design_exit(res: Any, pres: Any, rres: Any) -> int:
+    """Exit code of ``design``: 2 when the specs are proven infeasible (the bounds, the limits, or a plant
+    of the templates or of the verification that no controller of the structure stabilizes), 1 when a
+    design, a prefilter or a verification fails, 0 otherwise. The message's first line is the error,
+    its details follow, indented."""
     failure = None if res.success else res.message
     if failure is None and pres is not None and not pres.success:
         failure = f"prefilter: {pres.message}"
@@ -191,9 +272,12 @@ def _design_exit(res: Any, pres: Any, rres: Any) -> int:
         failure = f"reference prefilter: {rres.message}"
     if failure is None:
         return 0
-    if not res.success and res.status is Status.INFEASIBLE and res.n_solves == 0:
-        raise QFTError(failure)                       # proven before any solve: exit 2
-    print(f"qftopt: design failed: {failure}", file=sys.stderr)
+    if not res.success and _proven_infeasible(res):
+        raise QFTError(failure)                       # proven: exit 2
+    first, details = _split_message(failure)
+    print(f"qftopt: design failed: {first}", file=sys.stderr)
+    for d in details:
+        print(f"  {d}", file=sys.stderr)
     return 1
 
 
@@ -325,8 +409,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         # each structure is written as it finishes: to --store, else beside --json (a rerun resumes)
         store = args.store or (f"{args.json}.partial.jsonl" if args.json else None)
+        options = _with_time_limit({}, args.time_limit, DEFAULT_SWEEP_TIME_LIMIT_S)
         res = order_sweep(problem.templates, problem.specs, orders, executor=ex, backend=args.backend,
-                          prefilter=_sweep_prefilter(problem, args), progress=cb, store=store, limit_poles=args.limit)
+                          prefilter=_sweep_prefilter(problem, args), progress=cb, store=store, limit_poles=args.limit,
+                          options=options or None)
     finally:
         close_bar()
         close()
@@ -347,6 +433,48 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- parser
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "bounds": _cmd_bounds, "fjr": _cmd_fjr, "design": _cmd_design, "verify": _cmd_verify, "sweep": _cmd_sweep}
+
+
+#: default ``--time-limit`` of ``qftopt design`` (s of wall-clock time for the synthesis)
+DEFAULT_DESIGN_TIME_LIMIT_S = 600.0
+#: default ``--time-limit`` of ``qftopt sweep`` (s for each structure's synthesis)
+DEFAULT_SWEEP_TIME_LIMIT_S = 600.0
+_NO_LIMIT = "none"
+
+
+def time_limit_arg(text: str) -> float | str:
+    """``--time-limit``: positive seconds, or ``none`` (also ``0``) for no limit.
+
+    Examples
+    --------
+    >>> time_limit_arg("90"), time_limit_arg("none"), time_limit_arg("0")
+    (90.0, 'none', 'none')
+    """
+    t = text.strip().lower()
+    if t in (_NO_LIMIT, "off", "inf"):
+        return _NO_LIMIT
+    try:
+        v = float(t)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds (a positive number) or 'none', got {text!r}") from None
+    if not np.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"expected seconds (a positive number) or 'none', got {text!r}")
+    return _NO_LIMIT if v == 0 else v
+
+
+def _with_time_limit(options: dict, flag: float | str | None, default: float) -> dict:
+    """``options`` with the synthesis option ``time_limit``: the flag's value, else the problem file's
+    ``[synthesis] options.time_limit``, else ``default``; ``none`` removes it (no limit)."""
+    out = dict(options)
+    if flag is None:
+        out.setdefault("time_limit", default)
+    elif flag == _NO_LIMIT:
+        out["time_limit"] = None
+    else:
+        out["time_limit"] = float(flag)
+    if out.get("time_limit") is None:
+        out.pop("time_limit", None)
+    return out
 
 
 def _non_negative_int(text: str) -> int:
@@ -415,6 +543,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--poles", type=_non_negative_int, default=None, help="controller poles (overrides the file)")
     d.add_argument("--json", metavar="PATH", help="write the result as JSON")
     d.add_argument("--plot", metavar="FILE.png", help="Nichols chart with the designed loop")
+    d.add_argument("--time-limit", type=time_limit_arg, default=None, metavar="SECONDS",
+                   help=f"wall-clock limit of the synthesis (default {DEFAULT_DESIGN_TIME_LIMIT_S:g} s, or the file's "
+                        "[synthesis] options.time_limit; 'none' or 0: no limit). A cut run says so and reports "
+                        "the verified design found by then, if any")
     v = sub.add_parser("verify", help="verify a controller against a problem file on a dense grid",
                        formatter_class=raw, description=_EXAMPLES["verify"])
     v.add_argument("problem", help="TOML problem file")
@@ -439,6 +571,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "and a rerun resumes from it (default with --json: "
                                                    "JSON.partial.jsonl)")
     w.add_argument("--backend", default="ipopt", choices=["ipopt", "convex"])
+    w.add_argument("--time-limit", type=time_limit_arg, default=None, metavar="SECONDS",
+                   help=f"wall-clock limit of each structure's synthesis (default {DEFAULT_SWEEP_TIME_LIMIT_S:g} s; "
+                        "'none' or 0: no limit); a structure cut by it is reported as such")
     w.add_argument("--no-prefilter", dest="prefilter", action="store_false",
                    help="skip the [prefilter] of every verified point (designed when the file has one)")
     f = sub.add_parser("fjr", help="the flexible-joint-robot case study end to end (the main job)",
@@ -474,7 +609,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return _COMMANDS[args.command](args)
     except QFTError as exc:
-        print(f"qftopt: error: {exc}", file=sys.stderr)
+        first, details = _split_message(str(exc))
+        print(f"qftopt: error: {first}", file=sys.stderr)
+        for d in details:
+            print(f"  {d}", file=sys.stderr)
         return 2
     except (OSError, ValueError) as exc:
         print(f"qftopt: error: {exc}", file=sys.stderr)

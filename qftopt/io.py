@@ -844,8 +844,7 @@ def _parse_spec(index: int, table: Any, design_omega: np.ndarray) -> Spec:
     kinds = list(SPEC_KINDS)
     if not isinstance(kind, str) or kind not in SPEC_KINDS:
         hint = _suggest(kind, kinds) if isinstance(kind, str) else ""
-        raise ctx.error("kind", f"unknown spec kind {_show(kind)}{hint} (valid kinds: "
-                        f"{', '.join(kinds)})")
+        raise ctx.error("kind", f"unknown spec kind {_show(kind)}{hint}\nvalid kinds: {', '.join(kinds)}")
     ctx = _Ctx(table_name, label=f"{table_name} ({kind})")
     cls = SPEC_KINDS[kind]
     tracking = issubclass(cls, Tracking)

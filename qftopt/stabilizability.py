@@ -33,7 +33,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["StabilizabilityObstruction", "stabilizability_obstructions", "stabilizing_gains"]
+__all__ = ["StabilizabilityObstruction", "parity_violations", "stabilizability_obstructions", "stabilizing_gains"]
 
 _REAL_TOL = 1e-9      # relative |Im| below which a root counts as real
 _SIGN_TOL = 1e-9      # relative |den(z)| below which the sign is ambiguous (no claim made)
@@ -53,12 +53,27 @@ class StabilizabilityObstruction:
     test: str           #: ``"parity interlacing"``, ``"integrator cancellation"`` or ``"pure gain"``
     reason: str
 
-    def message(self, describe: Any = None) -> str:
-        """One sentence naming the plant (``describe(i)`` gives its parameters)."""
+    def who(self, describe: Any = None) -> str:
+        """``"plant 3 (k=1, a=2)"``: the plant (``describe(i)`` gives its parameters)."""
         who = "the plant family" if self.plant < 0 else f"plant {self.plant}"
         if describe is not None and self.plant >= 0:
             who += f" ({describe(self.plant)})"
-        return f"{who} cannot be stabilized by any controller of this structure: {self.reason}"
+        return who
+
+    def headline(self, describe: Any = None) -> str:
+        """The short form (the first line of a failure message): the plant and the test.
+
+        Examples
+        --------
+        >>> StabilizabilityObstruction(3, "parity interlacing", "...").headline()
+        'plant 3 cannot be stabilized by any controller of this structure (parity interlacing)'
+        """
+        test = "pure gain, exact root-locus test" if self.test == "pure gain" else self.test
+        return f"{self.who(describe)} cannot be stabilized by any controller of this structure ({test})"
+
+    def message(self, describe: Any = None) -> str:
+        """One sentence naming the plant (``describe(i)`` gives its parameters) and the reason."""
+        return f"{self.who(describe)} cannot be stabilized by any controller of this structure: {self.reason}"
 
 
 def _fmt(x: float) -> str:
@@ -99,6 +114,88 @@ def _parity(num: np.ndarray, den: np.ndarray, delay: float, integrators: int) ->
                     f"enclose {inside.size} real unstable pole{'s' if inside.size != 1 else ''} ({listed}), which "
                     f"no controller with stable poles (and integrators) can stabilize (parity interlacing)")
     return None
+
+
+def _padded(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(num, den, delay)`` left-zero-padded arrays from rational models or ``(num, den, delay)`` rows."""
+    if hasattr(rows, "num") and hasattr(rows, "den"):
+        return np.asarray(rows.num, float), np.asarray(rows.den, float), np.asarray(rows.delay, float)
+    wn = max(np.size(r[0]) for r in rows)
+    wd = max(np.size(r[1]) for r in rows)
+    num = np.array([np.pad(np.atleast_1d(np.asarray(r[0], float)), (wn - np.size(r[0]), 0)) for r in rows])
+    den = np.array([np.pad(np.atleast_1d(np.asarray(r[1], float)), (wd - np.size(r[1]), 0)) for r in rows])
+    return num.reshape(len(rows), wn), den.reshape(len(rows), wd), np.array([float(r[2]) for r in rows])
+
+
+def _batched_roots(coef: np.ndarray) -> np.ndarray:
+    """Roots of every row of ``coef`` (left-zero-padded, highest power first), NaN-padded to a
+    common width: companion-matrix eigenvalues (as :func:`numpy.roots`), one batch per degree."""
+    n, w = coef.shape
+    out = np.full((n, max(w - 1, 0)), np.nan + 0j)
+    nz = coef != 0
+    first = np.where(nz.any(axis=1), np.argmax(nz, axis=1), w)
+    deg = w - 1 - first
+    for d in np.unique(deg[deg >= 1]):
+        idx = np.flatnonzero(deg == d)
+        c = coef[idx, w - 1 - d:]
+        comp = np.zeros((idx.size, d, d))
+        comp[:, 0, :] = -c[:, 1:] / c[:, :1]
+        comp[:, np.arange(1, d), np.arange(d - 1)] = 1.0
+        out[idx, :d] = np.linalg.eigvals(comp)
+    return out
+
+
+def parity_violations(rows: Any, integrators: int = 0) -> np.ndarray:
+    """Indices of the plants that no controller with stable poles (and ``integrators``) stabilizes.
+
+    The vectorized screen of the parity-interlacing and integrator-cancellation
+    tests (the same tolerances as :func:`stabilizability_obstructions`, which
+    words the reason): the numerators' roots by batched companion-matrix
+    eigenvalues, the denominators' signs at the real zeros in ``[0, +inf]`` by
+    Horner's rule on all plants at once; a plant is flagged when the signs
+    differ (an odd number of real unstable poles between two of those zeros)
+    and no pole sits on a zero (an ambiguous sign claims nothing).
+
+    Parameters
+    ----------
+    rows : RationalModels or sequence of (num, den, delay)
+    integrators : int
+        Integrators of the controller (a plant zero at ``s = 0`` then cancels one).
+
+    Returns
+    -------
+    ndarray of int
+        Sorted plant indices.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rows = [(np.array([-1.0, 10.0]), np.polymul([1.0, -p], [1.0, 1.0]), 0.0) for p in (0.5, 12.0)]
+    >>> parity_violations(rows).tolist()        # (10 - s)/((s - p)(s + 1)): the pole 12 lies beyond the zero 10
+    [1]
+    """
+    if len(rows) == 0:
+        return np.empty(0, dtype=int)
+    num, den, delay = _padded(rows)
+    z = _batched_roots(num)
+    mag = np.abs(z)
+    real = np.isfinite(z) & (np.abs(z.imag) <= _REAL_TOL * np.maximum(1.0, mag)) & (z.real >= -_REAL_TOL)
+    x = np.where(real, z.real, 0.0)
+    cancel = (integrators > 0) & np.any(real & (np.abs(x) <= _REAL_TOL), axis=1)
+    v = np.zeros_like(x)
+    for c in den.T:                                    # Horner on every (plant, zero) pair
+        v = v * x + c[:, None]
+    nzd = den != 0
+    deg_d = den.shape[1] - 1 - np.argmax(nzd, axis=1)
+    lead = den[np.arange(den.shape[0]), np.argmax(nzd, axis=1)]
+    scale = np.max(np.abs(den), axis=1)[:, None] * np.maximum(1.0, np.abs(x)) ** deg_d[:, None]
+    ambiguous = np.any(real & (np.abs(v) <= _SIGN_TOL * scale), axis=1)
+    sign = np.where(real, np.sign(v), 0.0)
+    deg_n = num.shape[1] - 1 - np.argmax(num != 0, axis=1)
+    at_inf = ((deg_n < deg_d) | (delay > 0))[:, None] * np.sign(lead)[:, None]
+    sign = np.concatenate([sign, at_inf], axis=1)
+    differ = np.any(sign > 0, axis=1) & np.any(sign < 0, axis=1)
+    return np.flatnonzero(cancel | (differ & ~ambiguous))
 
 
 def _hurwitz(poly: np.ndarray) -> bool:
@@ -202,10 +299,11 @@ def stabilizability_obstructions(rows: Sequence[tuple], structure: Any) -> list[
     """
     integ = int(structure.integrators)
     out: list[StabilizabilityObstruction] = []
-    for i, (num, den, delay) in enumerate(rows):
+    for i in parity_violations(rows, integ):          # vectorized screen; the reason worded per flagged plant
+        num, den, delay = rows[i]
         hit = _parity(np.asarray(num, float), np.asarray(den, float), float(delay), integ)
         if hit is not None:
-            out.append(StabilizabilityObstruction(i, *hit))
+            out.append(StabilizabilityObstruction(int(i), *hit))
     if out or structure.zeros or structure.poles or any(float(r[2]) > 0 for r in rows):
         return out
     return _pure_gain(rows, integ)

@@ -73,13 +73,16 @@ def test_design_exit_codes_distinguish_bad_input_from_a_failed_design(tmp_path, 
     failing.write_text(src.replace("zeros = 2\npoles = 3\nintegrators = 1", "zeros = 1\npoles = 2\nintegrators = 1"))
     out = tmp_path / "f.json"
     assert main(["design", str(failing), "--json", str(out)]) == 1
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("qftopt: design failed: no feasible 1/2+1i controller")
+    err = capsys.readouterr().err.rstrip().splitlines()
+    assert err[0].startswith("qftopt: design failed: no feasible 1/2+1i controller") and len(err[0]) < _FIRST_LINE
+    assert all(d.startswith("  ") for d in err[1:])             # the details after the first line
     import json
 
     assert json.loads(out.read_text())["success"] is False          # a failed run's JSON says so
 
 
+#: the first line of an error (what failed, in one sentence) is shorter than this; the details follow
+_FIRST_LINE = 200
 _PLANT = '[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\n'
 _RS = '[[specs]]\nkind = "robust_stability"\nbound = 1.3\n'
 #: (case, problem file text, substrings the one-line message must contain)
@@ -118,8 +121,9 @@ def test_bad_input_catalogue(case, text, needles, tmp_path, capsys):
         qft.load_problem(f)
     out = tmp_path / "out.json"
     assert main(["design", str(f), "--json", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("qftopt: error: "), err
+    err = capsys.readouterr().err.rstrip().splitlines()
+    assert err[0].startswith("qftopt: error: ") and len(err[0]) < _FIRST_LINE, err
+    assert all(d.startswith("  ") for d in err[1:]), err            # details follow, indented
     for n in needles:
         assert n in err[0], (case, n, err[0])
     assert not out.exists()
@@ -152,8 +156,8 @@ def test_spec_infeasible_at_one_frequency_names_it_from_library_and_cli(tmp_path
                  'kind = "sensitivity"\nbound = 0.5\nfrequencies = [1]\n[controller]\nzeros = 1\npoles = 1\n')
     for cmd in ("bounds", "design"):
         assert main([cmd, str(f)]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "infeasible at omega=1 rad/s" in err[0] and "sensitivity" in err[0], err
+        err = capsys.readouterr().err.rstrip().splitlines()
+        assert "infeasible at omega=1 rad/s" in err[0] and "sensitivity" in err[0] and len(err[0]) < _FIRST_LINE, err
 
 
 _RATIONAL = '[plant]\nexpression = "k/((s+1)*(s+2))"\nparameters = { k = [1, 4] }\n'
@@ -169,7 +173,7 @@ DESIGN_TIME = [
     ("no gain of the structure can stabilize the plant", '[plant]\nexpression = "k/(s**2-a)"\n'
      'parameters = { k = [1, 2], a = [1, 3] }\n[design]\nfrequencies = [0.5, 1, 5]\n[[specs]]\n'
      'kind = "robust_stability"\nbound = 1.5\n[controller]\nzeros = 0\npoles = 0\n',
-     ["no gain k > 0", "root-locus"]),
+     ["plant 0 (k=1, a=1)", "root-locus"]),
     ("a band-less spec violated in a limit", '[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\n'
      '[design]\nfrequencies = [0.5, 2, 10]\n[[specs]]\nkind = "robust_stability"\nbound = 0.5\n'
      '[controller]\nzeros = 1\npoles = 1\n', ["robust_stability cannot hold as omega -> 0"]),
@@ -188,10 +192,13 @@ def test_design_time_catalogue(case, text, needles, tmp_path, capsys):
         qft.synthesize(problem.templates, problem.specs, qft.ControllerStructure(c.zeros, c.poles))
     assert exc.value.result.status is qft.Status.INFEASIBLE and exc.value.result.n_solves == 0
     assert main(["design", str(f)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("qftopt: error: no controller can meet the specs"), err
+    err = capsys.readouterr().err.rstrip().splitlines()
+    assert err[0].startswith("qftopt: error: no controller can meet the specs") and len(err[0]) < _FIRST_LINE, err
+    assert len(err) >= 2 and all(d.startswith("  ") for d in err[1:]), err     # the details after
     for n in needles:
         assert n in err[0], (case, n, err[0])
+    msg = exc.value.result.message
+    assert msg.splitlines()[0] in err[0] and len(msg.splitlines()[0]) < _FIRST_LINE
 
 
 def _messages(tmp_path):
@@ -206,11 +213,26 @@ def _messages(tmp_path):
     return out
 
 
+def _catalogue_entry(case: str, rc: int, stderr: str) -> str:
+    """One case of docs/errors.md: the first line of the message, then its details as sub-items."""
+    first, *details = stderr.splitlines()
+    return f"- **{case}** (exit {rc}):\n  ``{first}``" + "".join(f"\n  - ``{d.strip()}``" for d in details)
+
+
+def test_every_catalogue_message_has_a_short_first_line(tmp_path):
+    """Every failure of the catalogue (docs/errors.md) says what failed in a first line under 200
+    characters (prefix included); the details, if any, follow on their own indented lines."""
+    for case, rc, m in _messages(tmp_path):
+        first, *details = m.splitlines()
+        assert rc == 2 and first.startswith("qftopt: error: ") and len(first) < _FIRST_LINE, (case, first)
+        assert all(d.startswith("  ") and d.strip() for d in details), (case, details)
+
+
 def test_docs_error_catalogue_is_current(tmp_path):
     """docs/errors.md quotes every case's message verbatim (QFTOPT_WRITE_ERRORS=1 regenerates its table)."""
     page = Path(__file__).resolve().parent.parent / "docs" / "errors.md"
     rows = _messages(tmp_path)
-    table = "\n".join(f"- **{c}** (exit {rc}):\n  ``{m}``" for c, rc, m in rows)
+    table = "\n".join(_catalogue_entry(c, rc, m) for c, rc, m in rows)
     text = page.read_text()
     begin, end = "<!-- catalogue: begin -->", "<!-- catalogue: end -->"
     if os.environ.get("QFTOPT_WRITE_ERRORS"):

@@ -114,12 +114,13 @@ def test_synthesis_of_a_stabilizable_unstable_plant_is_not_refused():
     assert lead.success and lead.verification.success and lead.verification.stable
 
 
-def test_cli_unstabilizable_plant_exits_2_with_one_line(tmp_path, capsys):
+def test_cli_unstabilizable_plant_exits_2_with_a_one_line_error_then_details(tmp_path, capsys):
     f = tmp_path / "p.toml"
     f.write_text('[plant]\nexpression = "k*(s-1)/((s-a)*(s+1))"\nparameters = { k = [1, 2], a = [2, 3] }\n'
                  '[design]\nfrequencies = [0.5, 1, 5]\n[[specs]]\nkind = "robust_stability"\nbound = 1.5\n'
                  '[controller]\nzeros = 2\npoles = 3\n')
     assert main(["design", str(f)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("qftopt: error: no controller can meet the specs: plant")
-    assert "(nominal, k=1.5, a=2.5)" in err[0] and "real unstable pole (2.5)" in err[0]
+    err = capsys.readouterr().err.rstrip().splitlines()
+    assert err[0].startswith("qftopt: error: no controller can meet the specs: plant") and len(err[0]) < 200
+    assert "(nominal, k=1.5, a=2.5)" in err[0] and "parity interlacing" in err[0]
+    assert "real unstable pole (2.5)" in err[1] and err[1].startswith("  why: ")       # the details after

@@ -53,7 +53,7 @@ from .report import (failure_result, infeasible_limits_result, infeasible_specs_
 from .result import Status, SynthesisResult
 from .settings import OPTIONS, Settings
 from .starts import variant_starts
-from .verification import verify_candidates
+from .verification import family_proof, verify_candidates
 
 __all__ = ["Status", "SynthesisResult", "synthesize", "BACKENDS", "OPTIONS"]
 
@@ -167,6 +167,9 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
         if raise_on_failure:
             raise SynthesisError(res.message, res) from None
         return res
+    proof = family_proof(ctx, templates, specs, structure, verification)   # the verification's plants too
+    if proof is not None:
+        return _refused(proof.result(ctx, structure), raise_on_failure)
     problems = variant_problems(ctx, templates, specs, structure)
     resolver = None
     if backend == "convex":
@@ -184,6 +187,8 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
     ranked = rank_candidates(outcomes, ctx.settings.pool_tol_db)
     # 5. verification with refinement
     verified, best_fail, family = verify_candidates(ctx, ranked, templates, specs, verification, resolver=resolver)
+    if family.proof is not None:       # a plant the verification found that no controller stabilizes
+        return _refused(family.proof.result(ctx, structure), raise_on_failure)
     # 6. result
     if verified is not None:
         res = success_result(ctx, verified, outcomes, on_design_set=family.is_design_set)
@@ -193,6 +198,13 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
     res = failure_result(ctx, structure, outcomes, best_fail)
     if raise_on_failure:
         raise SynthesisError(res.message, res)
+    return res
+
+
+def _refused(res: SynthesisResult, raise_on_failure: bool) -> SynthesisResult:
+    """An infeasibility proof's result, raised as :class:`SynthesisError` when asked to."""
+    if raise_on_failure:
+        raise SynthesisError(res.message, res) from None
     return res
 
 

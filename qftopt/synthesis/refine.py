@@ -26,7 +26,14 @@ from .context import RunContext, variant_label
 from .cutting_planes import cutting_planes
 from .presolve import presolve
 
-__all__ = ["Trial", "VerificationFamily", "verification_failures", "refine", "resolve"]
+__all__ = ["Trial", "VerificationFamily", "verification_failures", "refine", "resolve", "MAX_PLANTS_PER_SPEC",
+           "MAX_UNSTABLE_PLANTS"]
+
+#: counterexample plants of one spec added by one refinement (its worst cases first)
+MAX_PLANTS_PER_SPEC = 4
+#: unstable plants added by one refinement: the checked plants with the largest closed-loop pole
+#: real part, and as many of the unstable plants the worst-case search visited (in visiting order)
+MAX_UNSTABLE_PLANTS = 4
 
 
 @dataclass(eq=False)
@@ -87,20 +94,26 @@ class VerificationFamily:
         self.box = isinstance(obj, UncertainPlant)
         self.is_design_set = obj is templates
         self.added: set[int] = set()
+        #: set when a plant handed back proves that no controller of the structure works
+        self.proof: Any = None
 
     def counterexample_plants(self, v: Any) -> list:
-        """The plants where ``v`` failed: each counterexample's plant (both plants of a tracking
-        spread), the unstable checked plants and the unstable plants the search visited; as
-        parameter dicts (box) or plant indices (sampled family)."""
+        """The plants where ``v`` failed, at most ``MAX_PLANTS_PER_SPEC`` per spec (its worst
+        counterexamples first; both plants of a tracking spread), the ``MAX_UNSTABLE_PLANTS``
+        checked plants with the largest closed-loop pole real part and the first
+        ``MAX_UNSTABLE_PLANTS`` unstable plants the search visited; as parameter dicts (box) or
+        plant indices (sampled family). Deterministic: the same verification gives the same list."""
         if self.is_design_set:
             return []
+        worst = _worst_per_spec(v.counterexamples)
+        unstable = _most_unstable(v)
         if self.box:
-            pts = [p for w in v.counterexamples for p in (w.parameters, w.parameters_low) if p]
-            pts += [v.parameters_of(j) for j in v.unstable_plants]
-            pts += list(v.unstable_parameters)
+            pts = [p for w in worst for p in (w.parameters, w.parameters_low) if p]
+            pts += [v.parameters_of(j) for j in unstable]
+            pts += list(v.unstable_parameters)[:MAX_UNSTABLE_PLANTS]
             return [p for p in pts if p]
-        idx = [j for w in v.counterexamples for j in (w.plant, w.plant_low) if j is not None and j >= 0]
-        return sorted(set(idx) | set(int(j) for j in v.unstable_plants))
+        idx = [j for w in worst for j in (w.plant, w.plant_low) if j is not None and j >= 0]
+        return sorted(set(idx) | set(unstable))
 
     def merge(self, templates: TemplateSet, plants: list) -> TemplateSet | None:
         """``templates`` with the counterexample plants added (None if nothing new)."""
@@ -124,6 +137,26 @@ class VerificationFamily:
             self.added.update(new)
             return templates.with_plants_of(self.obj, new)
         return None
+
+
+def _worst_per_spec(cases: Sequence[Any]) -> list:
+    """The ``MAX_PLANTS_PER_SPEC`` largest-margin counterexamples of each spec (stable order)."""
+    by_spec: dict[int, list] = {}
+    for w in sorted(cases, key=lambda w: (w.spec_index, -w.margin_db)):
+        by_spec.setdefault(w.spec_index, []).append(w)
+    return [w for k in sorted(by_spec) for w in by_spec[k][:MAX_PLANTS_PER_SPEC]]
+
+
+def _most_unstable(v: Any) -> list[int]:
+    """The ``MAX_UNSTABLE_PLANTS`` unstable checked plants with the largest closed-loop pole real
+    part (ties by index)."""
+    idx = np.array([int(j) for j in v.unstable_plants], dtype=int)
+    if idx.size == 0:
+        return []
+    mrp = np.asarray(v.max_real_pole, float)
+    key = np.where(np.isfinite(mrp[idx]), mrp[idx], np.inf) if mrp.size else np.zeros(idx.size)
+    order = np.lexsort((idx, -key))
+    return sorted(int(j) for j in idx[order][:MAX_UNSTABLE_PLANTS])
 
 
 def _needs_roll_off(trial: Trial, v: Any, specs: Sequence[Spec]) -> bool:
