@@ -1535,12 +1535,33 @@ def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax:
 
 
 @_returns_plot
+def _effective_rel(p: Mapping[str, Any]) -> int:
+    """The relative degree a sweep point's ``k_hf`` is measured at (its effective structure's)."""
+    z = p.get("effective_zeros", p["zeros"])
+    q = p.get("effective_poles", p["poles"])
+    return int(p["poles"] if q is None else q) - int(p["zeros"] if z is None else z)
+
+
+def _reduced(p: Mapping[str, Any]) -> bool:
+    z, q = p.get("effective_zeros"), p.get("effective_poles")
+    return z is not None and q is not None and (int(z), int(q)) != (int(p["zeros"]), int(p["poles"]))
+
+
+def _sweep_label(p: Mapping[str, Any]) -> str:
+    """``"2/2"``, or ``"2/2 = 1/2"`` for a design that is the lower structure 1/2."""
+    own = f"{p['zeros']}/{p['poles']}"
+    return f"{own} = {p['effective_zeros']}/{p['effective_poles']}" if _reduced(p) else own
+
+
 def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Mapping[str, Any]] = (),
                      ax: Any = None, *, quantity: str = "hf_gain_db") -> Any:
     """Controller order against the cost of feedback (``quantity="hf_gain_db"``: ``20 log10 k_hf``) or
     the crossover (``"crossover"``, rad/s, log axis) of each verified point of a sweep (one marker line
-    per relative degree, labelled ``Z/P``), failed points as crosses below them, and (k_hf only) the
-    high-order asymptote of each relative degree as a dashed horizontal line.
+    per *effective* relative degree, labelled ``Z/P``), failed points below them (crosses: none found;
+    squares: proved infeasible), and (k_hf only) the high-order asymptote of each relative degree as a
+    dashed horizontal line. A design reported as a lower structure (``effective_zeros`` /
+    ``effective_poles``, :mod:`qftopt.synthesis.reduce`) joins the series of its effective relative
+    degree, ringed and labelled ``"2/2 = 1/2"``: ``k_hf`` is compared only at equal relative degree.
 
     Parameters
     ----------
@@ -1556,8 +1577,9 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
     -------
     QFTPlot
         The Axes drawn on and the artists added, by role.
-        Artists: ``gid="qft-sweep:r<d>"`` (points of relative degree d), ``"qft-sweep-failed"``,
-        ``"qft-asymptote:r<d>"``.
+        Artists: ``gid="qft-sweep:r<d>"`` (points of effective relative degree d),
+        ``"qft-sweep-reduced:r<d>"`` (the reduced ones among them), ``"qft-sweep-failed"`` (not found),
+        ``"qft-sweep-infeasible"`` (proved), ``"qft-asymptote:r<d>"``.
 
     Examples
     --------
@@ -1574,15 +1596,21 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
     ax.margins(y=0.08)                  # the top points and their labels stay inside
     ok = [p for p in points if p.get("success") and p.get(quantity) is not None]
     bad = [p for p in points if not p.get("success")]
-    rels = sorted({int(p["poles"]) - int(p["zeros"]) for p in ok})
+    rels = sorted({_effective_rel(p) for p in ok})
     colors = {r: f"C{i}" for i, r in enumerate(rels)}
     for r in rels:
-        pr = sorted((p for p in ok if int(p["poles"]) - int(p["zeros"]) == r), key=lambda p: (p["poles"], p["zeros"]))
+        # one series per *effective* relative degree: k_hf = lim s^r G(s) compares only at equal r
+        pr = sorted((p for p in ok if _effective_rel(p) == r), key=lambda p: (p["poles"], p["zeros"]))
         x = [int(p["poles"]) for p in pr]
         ax.plot(x, [p[quantity] for p in pr], "o-", color=colors[r], gid=f"qft-sweep:r{r}",
-                label=f"relative degree {r}")
+                label=f"relative degree {r}" + (" (effective)" if any(_reduced(p) for p in pr) else ""))
+        red = [p for p in pr if _reduced(p)]
+        if red:                            # reduced designs: a hollow ring, labelled with the structure they are
+            ax.scatter([int(p["poles"]) for p in red], [p[quantity] for p in red], s=110, facecolors="none",
+                       edgecolors=colors[r], gid=f"qft-sweep-reduced:r{r}",
+                       label=f"reduced to relative degree {r} (root on the search bound removed)")
         for p in pr:
-            ax.annotate(f"{p['zeros']}/{p['poles']}", (int(p["poles"]), p[quantity]), textcoords="offset points",
+            ax.annotate(_sweep_label(p), (int(p["poles"]), p[quantity]), textcoords="offset points",
                         xytext=(4, 4), fontsize=8, gid=f"qft-sweep-label:{p['zeros']}/{p['poles']}")
     for a in asymptote if quantity == "hf_gain_db" else ():
         r = int(a["relative_degree"])
@@ -1595,8 +1623,14 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
             ys = list(np.log10(ys))
         y0 = min(ys) - 0.12 * (max(ys) - min(ys) + 1.0)          # a row below the verified points
         yb = 10 ** y0 if quantity == "crossover" else y0
-        ax.scatter([int(p["poles"]) for p in bad], [yb] * len(bad), marker="x", color="0.4",
-                   gid="qft-sweep-failed", label="no verified design")
+        proved = [p for p in bad if p.get("status") == "infeasible"]
+        found = [p for p in bad if p.get("status") != "infeasible"]
+        if found:
+            ax.scatter([int(p["poles"]) for p in found], [yb] * len(found), marker="x", color="0.4",
+                       gid="qft-sweep-failed", label="no verified design found")
+        if proved:
+            ax.scatter([int(p["poles"]) for p in proved], [yb] * len(proved), marker="s", color="0.2",
+                       gid="qft-sweep-infeasible", label="infeasible (proved)")
         seen: dict[int, int] = {}
         for p in bad:
             k = seen[int(p["poles"])] = seen.get(int(p["poles"]), -1) + 1      # stacked labels per column

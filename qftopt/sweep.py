@@ -9,18 +9,27 @@ high-order convex asymptote, ``to_dict`` / ``to_markdown`` / ``plot``).
   ``Client`` (through ``client.get_executor()``), which is how a sweep goes to a
   cluster.
 * **Monotone by construction.** Structures of equal relative degree form a chain
-  ``z/p -> (z+1)/(p+1) -> ...``: each starts from its predecessor's verified
-  controller with a cancelling zero-pole pair added (:func:`pad`), which the
-  larger structure represents exactly; when its own synthesis is no better, the
-  padded predecessor is its result (status ``inherited``). So ``k_hf`` never rises
-  along a chain. Chains run in parallel; each chain is serial.
-* **Fast answers for what cannot be done.** Specs infeasible at a design
-  frequency and structures that violate a spec in a limit (``omega -> 0, inf``)
-  are reported before any solve (:func:`qftopt.synthesize`'s checks); otherwise
-  the pre-solve from every start is the phase-1 solve: when no start reaches a
-  feasible point, its least violation is the answer (``fallback=False``), with
-  the binding spec and frequency, instead of the IPOPT multistart from the raw
-  starts.
+  ``z/p -> (z+1)/(p+1) -> ...``. Each structure gets its own cold synthesis (exactly
+  what :func:`qftopt.synthesize` gives with the same options, so the sweep finds every
+  structure that ``qftopt design`` finds), a synthesis warm-started from its
+  predecessor's verified controller (:func:`pad_to`), and the predecessor itself with a
+  cancelling zero-pole pair added (:func:`pad`), which the larger structure represents
+  exactly; the best verified of the three is its point (status ``inherited`` when it is
+  the padded predecessor). So ``k_hf`` never rises along a chain. Chains run in
+  parallel; each chain is serial.
+* **k_hf at the effective relative degree.** A design whose root sat on the bound of
+  the search range is reported as the lower structure it is
+  (:mod:`qftopt.synthesis.reduce`): the point's ``effective_zeros/effective_poles`` say
+  which, and its ``hf_gain`` is at that relative degree. Designs are compared by
+  :meth:`SweepPoint.rank` (a higher effective relative degree first: its ``k_hf`` at a
+  lower one is 0; then the lower ``k_hf``), and the chart draws each effective relative
+  degree as its own series.
+* **Infeasible only with a proof.** A point is ``infeasible`` only when the synthesis
+  proved it before any solve (a spec pair impossible at one design frequency, a spec
+  violated in a limit ``omega -> 0, inf``, a plant no controller of the structure
+  stabilizes: :attr:`SynthesisResult.proof`); a search that found nothing is
+  ``not_found``, with its evidence (the least violation, the binding spec and
+  frequency, what was searched: :attr:`SweepPoint.evidence`).
 * **Resumable.** With ``store=PATH`` every finished point is appended to a JSON
   lines file keyed by the problem's fingerprint; a rerun skips what is there.
 """
@@ -32,6 +41,7 @@ import json
 import math
 import os
 import time
+import dataclasses
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -43,7 +53,7 @@ from .exceptions import InputError
 from .specs import Spec, Tracking
 from .templates import TemplateSet
 
-__all__ = ["SweepPoint", "SweepResult", "order_sweep", "parse_orders", "pad", "chains"]
+__all__ = ["SweepPoint", "SweepResult", "order_sweep", "parse_orders", "pad", "pad_to", "chains"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +74,14 @@ class SweepPoint:
     message: str = ""
     warm_from: str | None = None     #: the structure whose design was this one's warm start
     warnings: tuple = ()             #: the design's warnings (:attr:`SynthesisResult.warnings`)
+    #: the structure the controller is (``None``: the one searched): lower when a root parked on the bound of
+    #: the search range was removed (:mod:`qftopt.synthesis.reduce`); ``hf_gain`` is at its relative degree
+    effective_zeros: int | None = None
+    effective_poles: int | None = None
+    reduction: dict | None = None    #: :meth:`qftopt.synthesis.reduce.Reduction.to_dict` of the design
+    #: ``not_found``: the search's evidence (least violation, binding spec and frequency, what was searched);
+    #: ``infeasible``: the proof (``{"proof": "specs" | "limits" | "stabilizability", "binding": [...]}``)
+    evidence: dict | None = None
 
     @property
     def label(self) -> str:
@@ -72,6 +90,29 @@ class SweepPoint:
     @property
     def relative_degree(self) -> int:
         return self.poles - self.zeros
+
+    @property
+    def effective_label(self) -> str:
+        """``"Z/P"`` of the structure the controller is (the searched one unless reduced)."""
+        return f"{self.effective_structure[0]}/{self.effective_structure[1]}"
+
+    @property
+    def effective_structure(self) -> tuple[int, int]:
+        """``(zeros, poles)`` of the structure the controller is."""
+        if self.effective_zeros is None or self.effective_poles is None:
+            return self.zeros, self.poles
+        return int(self.effective_zeros), int(self.effective_poles)
+
+    @property
+    def effective_relative_degree(self) -> int:
+        """The relative degree ``hf_gain`` is measured at (``k_hf = lim s^r G(s)``)."""
+        z, p = self.effective_structure
+        return p - z
+
+    def rank(self) -> tuple[int, float]:
+        """Sort key of verified designs of one structure: a higher effective relative degree first (its
+        ``k_hf`` at a lower relative degree is 0), then the lower ``k_hf``."""
+        return (-self.effective_relative_degree, self.hf_gain if self.success else math.inf)
 
     def tf(self) -> Any:
         """The controller as a ``control.TransferFunction`` (None without one)."""
@@ -84,6 +125,8 @@ class SweepPoint:
         for k in ("hf_gain", "hf_gain_db", "crossover"):
             if not math.isfinite(d[k]):
                 d[k] = None
+        d["effective_zeros"], d["effective_poles"] = self.effective_structure
+        d["effective_relative_degree"] = self.effective_relative_degree
         return d
 
     @classmethod
@@ -131,13 +174,14 @@ class SweepResult:
 
     def to_markdown(self) -> str:
         """A table: structure, status, k_hf (dB), crossover, worst margin, time, warm start."""
-        rows = ["| structure | status | k_hf dB | crossover rad/s | worst margin dB | s | warm start |",
-                "|---|---|---|---|---|---|---|"]
+        rows = ["| structure | status | is (r) | k_hf dB | crossover rad/s | worst margin dB | s | warm start |",
+                "|---|---|---|---|---|---|---|---|"]
         for p in self.points:
-            k = f"{p.hf_gain_db:.2f}" if p.success else "—"
+            k = f"{p.hf_gain_db:.2f}" if p.success else _why_not(p)
             c = f"{p.crossover:.4g}" if p.success and math.isfinite(p.crossover) else "—"
             m = f"{p.worst_margin_db:.3g}" if p.worst_margin_db is not None else "—"
-            rows.append(f"| {p.label} | {p.status} | {k} | {c} | {m} | {p.time_s:.1f} | {p.warm_from or ''} |")
+            eff = f"{p.effective_label} ({p.effective_relative_degree})" if p.success else "—"
+            rows.append(f"| {p.label} | {p.status} | {eff} | {k} | {c} | {m} | {p.time_s:.1f} | {p.warm_from or ''} |")
         for a in self.asymptote:
             k = f"{a['hf_gain_db']:.2f} dB" if a.get("success") else a.get("status", "failed")
             rows.append(f"\nlimit, relative degree {a['relative_degree']} ({a['n_poles']} fixed poles from "
@@ -166,6 +210,19 @@ class SweepResult:
     def __repr__(self) -> str:
         ok = sum(p.success for p in self.points)
         return f"SweepResult({len(self.points)} structures, {ok} verified, {self.total_s:.1f} s)"
+
+
+def _why_not(p: SweepPoint) -> str:
+    """``—``, or for a failed point its proof / least violation, short."""
+    e = p.evidence or {}
+    if e.get("proof"):
+        return f"proof: {e['proof']}"
+    lv = e.get("least_violation_db")
+    b = (e.get("binding") or [{}])[0]
+    if lv is not None:
+        where = f" ({b.get('kind', '')} at {b['omega']:.4g} rad/s)" if b.get("omega") is not None else ""
+        return f"least violation {lv:.3g} dB{where}"
+    return "—"
 
 
 # ----------------------------------------------------------------------------- orders
@@ -234,6 +291,31 @@ def pad(controller: dict, k: int, at: float) -> dict:
     return {"num": np.polymul(controller["num"], f).tolist(), "den": np.polymul(controller["den"], f).tolist()}
 
 
+def pad_to(controller: dict, have: tuple[int, int], want: tuple[int, int], at: float, far: float) -> dict:
+    """A controller of ``want = (zeros, poles)`` roots near ``controller`` (``have`` roots): cancelling
+    zero-pole pairs at ``-at`` where both counts grow (exact), the roots left over placed at ``-far``
+    with the gain rescaled so that the loop is unchanged at low frequency (the limit ``far -> inf`` of
+    the same loop: a reduced design's warm start in the structure it was reduced from).
+
+    Examples
+    --------
+    >>> c = pad_to({"num": [2.0], "den": [1.0, 1.0]}, (0, 1), (2, 2), 10.0, 1000.0)
+    >>> len(c["num"]) - 1, len(c["den"]) - 1, round(c["num"][-1] / c["den"][-1], 9)
+    (2, 2, 2.0)
+    """
+    dz, dp = want[0] - have[0], want[1] - have[1]
+    if dz < 0 or dp < 0:
+        raise InputError(f"pad_to: {have[0]}/{have[1]} does not fit in {want[0]}/{want[1]}")
+    k = min(dz, dp)
+    out = pad(controller, k, at)
+    num, den = np.asarray(out["num"], float), np.asarray(out["den"], float)
+    for _ in range(dz - k):
+        num = np.polymul(num, [1.0 / far, 1.0])
+    for _ in range(dp - k):
+        den = np.polymul(den, [1.0 / far, 1.0])
+    return {"num": num.tolist(), "den": den.tolist()}
+
+
 # ----------------------------------------------------------------------------- fingerprint and store
 def fingerprint(templates: TemplateSet, specs: Sequence[Spec], backend: str, options: dict | None,
                 prefilter: Any) -> str:
@@ -270,40 +352,86 @@ def _append_store(path: Path, key: str, point: SweepPoint) -> None:
 # ----------------------------------------------------------------------------- one point (runs in a worker)
 def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, poles: int, backend: str,
                  options: dict | None, warm: dict | None, warm_from: str | None, prefilter: Any) -> SweepPoint:
-    """Synthesize one structure (in a worker process): screening, synthesis from the warm start, the
-    padded warm start kept when the synthesis is no better, the prefilter when asked."""
+    """Synthesize one structure (in a worker process): the structure's own cold synthesis (what
+    :func:`qftopt.synthesize` gives with the same options), the synthesis from the warm start when
+    there is one, and the padded predecessor itself; the best verified of these (:meth:`SweepPoint.rank`)
+    is the point. No verified design: ``infeasible`` with the synthesis' proof, else ``not_found`` with
+    the search's evidence."""
     from .synthesis import synthesize
 
     t0 = time.perf_counter()
     st = ControllerStructure(zeros, poles)
-    G0 = None
-    if warm is not None:
+    cold = synthesize(templates, specs, st, backend=backend, options=options, raise_on_failure=False)
+    results = [cold]
+    if warm is not None and not cold.proof:
         import control
 
-        G0 = control.tf(warm["num"], warm["den"])
-    res = synthesize(templates, specs, st, backend=backend, options=options, warm_start=G0, raise_on_failure=False)
-    if warm is not None and warm.get("hf_gain") is not None and \
-            (not res.success or res.hf_gain > warm["hf_gain"] * (1 + 1e-9)):
-        # no better than the padded predecessor: that controller is this structure's design
-        return SweepPoint(zeros, poles, True, "inherited", float(warm["hf_gain"]), float(20 * math.log10(warm["hf_gain"])),
-                          float(warm["crossover"]), warm.get("worst_margin_db"),
-                          {"num": list(warm["num"]), "den": list(warm["den"])}, warm.get("prefilter"),
-                          time.perf_counter() - t0,
-                          f"the {warm_from} design with a cancelling zero-pole pair (the synthesis found "
-                          + (f"k_hf {res.hf_gain:.4g}" if res.success else f"no design: {res.status.value}") + ")",
-                          warm_from, tuple(warm.get("warnings") or ()))
-    ctrl = None
-    if res.controller is not None and res.success:
-        ctrl = {"num": np.asarray(res.controller.num[0][0], float).tolist(),
-                "den": np.asarray(res.controller.den[0][0], float).tolist()}
-    pre = _prefilter(templates, specs, res, prefilter) if res.success and prefilter is not None else None
+        G0 = control.tf(warm["warm_num"], warm["warm_den"])
+        results.append(synthesize(templates, specs, st, backend=backend, options=options, warm_start=G0,
+                                  raise_on_failure=False))
+    own = [_point_of(zeros, poles, r, warm_from if r is not cold else None) for r in results]
+    # the best verified one (the cold run first among equals: it is what qftopt design gives)
+    verified = [(q, r) for q, r in zip(own, results) if q.success]
+    best, res = min(verified, key=lambda qr: qr[0].rank()) if verified else (None, None)
+    if warm is not None and warm.get("hf_gain") is not None:
+        inh = _inherited(zeros, poles, warm, warm_from, results)
+        if best is None or inh.rank() < best.rank():
+            best, res = inh, None
+    if best is None:
+        best = own[0]                       # the cold run's failure: its proof or its evidence
+    elif res is not None and prefilter is not None:
+        best = dataclasses.replace(best, prefilter=_prefilter(templates, specs, res, prefilter))
+    return dataclasses.replace(best, time_s=time.perf_counter() - t0)
+
+
+def _point_of(zeros: int, poles: int, res: Any, warm_from: str | None) -> SweepPoint:
+    """The :class:`SweepPoint` of one synthesis result of ``zeros/poles``."""
+    if not res.success:
+        status = "infeasible" if res.proof else "not_found"
+        return SweepPoint(zeros, poles, False, status, math.nan, math.nan, math.nan, None, None, None,
+                          float(res.timings.get("total_s", math.nan)), res.message, warm_from, (),
+                          evidence=_evidence(res))
+    ctrl = {"num": np.asarray(res.controller.num[0][0], float).tolist(),
+            "den": np.asarray(res.controller.den[0][0], float).tolist()}
     v = res.verification
-    return SweepPoint(zeros, poles, bool(res.success), res.status.value,
-                      float(res.hf_gain) if res.success else math.nan,
-                      float(res.hf_gain_db) if res.success else math.nan,
-                      float(res.crossover) if res.success else math.nan,
-                      None if v is None else float(v.worst_margin_db), ctrl, pre, time.perf_counter() - t0,
-                      res.message, warm_from, tuple(res.warnings))
+    eff = res.structure
+    return SweepPoint(zeros, poles, True, res.status.value, float(res.hf_gain), float(res.hf_gain_db),
+                      float(res.crossover), None if v is None else float(v.worst_margin_db), ctrl, None,
+                      float(res.timings.get("total_s", math.nan)), res.message, warm_from, tuple(res.warnings),
+                      eff.zeros, eff.poles, None if res.reduction is None else res.reduction.to_dict())
+
+
+def _evidence(res: Any) -> dict:
+    """Why a structure has no verified design: the proof, or what the search found and covered."""
+    binding = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in b.items()
+                if k in ("spec", "kind", "omega", "margin_db", "limit", "plant")} for b in list(res.binding)[:3]]
+    if res.proof:
+        return {"proof": res.proof, "binding": binding}
+    v = res.verification
+    least = (max(b["margin_db"] for b in res.binding) if res.binding else
+             float(v.worst_margin_db) if v is not None else None)
+    cov = getattr(res, "global_coverage", None)
+    searched = {"starts": res.n_starts, "solves": res.n_solves, "rounds": res.rounds,
+                "refinements": res.refinements, "variants": len(res.structure.variants())
+                if res.structure.complex_pairs else 1}
+    if cov is not None and hasattr(cov, "to_dict"):
+        searched["global_phase"] = cov.to_dict()
+    return {"synthesis_status": res.status.value,
+            "least_violation_db": None if least is None or not math.isfinite(least) else float(least),
+            "binding": binding, "verification": None if v is None else v.message.split("\n")[0],
+            "searched": searched}
+
+
+def _inherited(zeros: int, poles: int, warm: dict, warm_from: str | None, results: list) -> SweepPoint:
+    """The padded predecessor as this structure's design (status ``inherited``)."""
+    found = [f"k_hf {r.hf_gain:.4g} ({r.structure.label})" if r.success else f"no design: {r.status.value}"
+             for r in results]
+    return SweepPoint(zeros, poles, True, "inherited", float(warm["hf_gain"]), float(20 * math.log10(warm["hf_gain"])),
+                      float(warm["crossover"]), warm.get("worst_margin_db"),
+                      {"num": list(warm["num"]), "den": list(warm["den"])}, warm.get("prefilter"), 0.0,
+                      f"the {warm_from} design with a cancelling zero-pole pair (the synthesis found "
+                      + ", ".join(found) + ")", warm_from, tuple(warm.get("warnings") or ()),
+                      *warm.get("effective", (None, None)), warm.get("reduction"))
 
 
 def _prefilter(templates: TemplateSet, specs: Sequence[Spec], res: Any, structure: Any) -> dict | None:
@@ -353,8 +481,8 @@ def order_sweep(templates: TemplateSet, specs: Sequence[Spec], orders: Iterable 
     prefilter : PrefilterStructure, optional
         When given and the specs have a tracking spec, the prefilter of every verified point.
     options : dict, optional
-        Options of :func:`qftopt.synthesize` for every structure (``fallback`` defaults to False here:
-        a structure that no start pre-solves to a feasible point is reported infeasible at once).
+        Options of :func:`qftopt.synthesize` for every structure, used as given (the same defaults as
+        ``qftopt design``: a structure ``qftopt design`` verifies is verified here too).
     progress : callable(point, done, total), optional
         Called in the calling process as each structure finishes (the library never prints).
     store : path, optional
@@ -382,7 +510,7 @@ def order_sweep(templates: TemplateSet, specs: Sequence[Spec], orders: Iterable 
     # pairs are checked like text (negative, improper, repeats)
     pairs = parse_orders(orders if isinstance(orders, str) else ",".join(f"{int(z)}/{int(p)}" for z, p in orders))
     specs = list(specs)
-    options = {"fallback": False, **dict(options or {})}
+    options = dict(options or {})          # the options of qftopt.synthesize, as qftopt design uses them
     t0 = time.perf_counter()
     key = fingerprint(templates, specs, backend, options, prefilter)
     path = None if store is None else Path(store)
@@ -398,8 +526,28 @@ def order_sweep(templates: TemplateSet, specs: Sequence[Spec], orders: Iterable 
     if limit_poles:
         from .synthesis.limit import sweep_asymptote
 
-        asym = tuple(sweep_asymptote(templates, specs, [p.to_dict() for p in points], limit_poles, options=options))
+        # each point at its effective structure (k_hf of a reduced design is at that relative degree)
+        eff = [{**p.to_dict(), "zeros": p.effective_structure[0], "poles": p.effective_structure[1]} for p in points]
+        asym = tuple(sweep_asymptote(templates, specs, eff, limit_poles, options=options))
     return SweepResult(points, asym, time.perf_counter() - t0, workers, key)
+
+
+def _warm_of(prev: SweepPoint, pq: tuple[int, int], templates: TemplateSet, options: dict) -> dict:
+    """What ``pq`` gets from its chain predecessor ``prev``: the predecessor padded with cancelling pairs
+    (``num``/``den``: exactly the same controller, its effective structure grown by the pairs: the
+    inherited candidate) and a warm start with all of ``pq``'s roots (``warm_num``/``warm_den``: roots a
+    reduction removed come back near the top of the root search range, :func:`pad_to`)."""
+    from .synthesis.settings import OPTIONS
+
+    top = float(np.max(templates.omega))
+    far = top * float((options.get("root_range") or OPTIONS["root_range"][0])[1]) * 0.99
+    ez, ep = prev.effective_structure
+    k = pq[1] - prev.poles
+    exact = pad(prev.controller, k, top)
+    full = pad_to(prev.controller, (ez, ep), pq, top, far)
+    return {**exact, "warm_num": full["num"], "warm_den": full["den"], "hf_gain": prev.hf_gain,
+            "crossover": prev.crossover, "worst_margin_db": prev.worst_margin_db, "prefilter": prev.prefilter,
+            "warnings": prev.warnings, "effective": (ez + k, ep + k), "reduction": prev.reduction}
 
 
 def _run_chains(ex: Any, templates, specs, pairs, backend, options, prefilter, done, path, key, progress) -> None:
@@ -420,12 +568,7 @@ def _run_chains(ex: Any, templates, specs, pairs, backend, options, prefilter, d
             warm, frm = None, None
             prev = last[i]
             if prev is not None and prev.success and prev.controller is not None:
-                k = pq[1] - prev.poles
-                top = float(np.max(templates.omega))
-                warm = {**pad(prev.controller, k, top), "hf_gain": prev.hf_gain, "crossover": prev.crossover,
-                        "worst_margin_db": prev.worst_margin_db, "prefilter": prev.prefilter,
-                        "warnings": prev.warnings}
-                frm = prev.label
+                warm, frm = _warm_of(prev, pq, templates, options), prev.label
             fut = ex.submit(design_point, templates, specs, pq[0], pq[1], backend, options, warm, frm, prefilter)
             running[fut] = i
             return

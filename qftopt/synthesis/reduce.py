@@ -223,6 +223,8 @@ def _reduce(res: SynthesisResult, templates: TemplateSet, specs: Sequence[Spec],
     for factor in parked_roots(st, x, upper):
         # the indices move as factors are removed: find this factor again by its magnitude
         f = _find(st, x, res.params[factor[1]], factor)
+        if not _removable(st, f):
+            continue                        # a pole that keeps the controller proper: the warning stays
         low, x_low, rem = remove_root(st, x, f)
         v = _verify(templates, specs, low.to_tf(x_low), settings, verification)
         if not v.success:
@@ -281,6 +283,13 @@ def _from_polish(res: SynthesisResult, polished: SynthesisResult, removed: list,
     return dataclasses.replace(polished, message=msg, reduction=red, timings=timings,
                                n_starts=res.n_starts + polished.n_starts, n_solves=res.n_solves + polished.n_solves,
                                candidates=list(res.candidates) + list(polished.candidates))
+
+
+def _removable(st: ControllerStructure, factor: tuple) -> bool:
+    """Whether the structure stays proper without ``factor``."""
+    kind, _, pair = factor
+    n = 2 if pair else 1
+    return kind == "zero" or st.zeros <= st.poles - n + st.integrators
 
 
 def _find(st: ControllerStructure, x: np.ndarray, log_mag: float, factor: tuple) -> tuple:
