@@ -1534,7 +1534,6 @@ def plot_effort_accuracy(floor: Any, rows: Sequence[Mapping[str, Any]] = (), ax:
     return ax
 
 
-@_returns_plot
 def _effective_rel(p: Mapping[str, Any]) -> int:
     """The relative degree a sweep point's ``k_hf`` is measured at (its effective structure's)."""
     z = p.get("effective_zeros", p["zeros"])
@@ -1553,6 +1552,7 @@ def _sweep_label(p: Mapping[str, Any]) -> str:
     return f"{own} = {p['effective_zeros']}/{p['effective_poles']}" if _reduced(p) else own
 
 
+@_returns_plot
 def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Mapping[str, Any]] = (),
                      ax: Any = None, *, quantity: str = "hf_gain_db") -> Any:
     """Controller order against the cost of feedback (``quantity="hf_gain_db"``: ``20 log10 k_hf``) or

@@ -50,18 +50,22 @@ def test_monotone_along_nested_structures_on_example2_and_every_row_verified(ex2
         r = qft.order_sweep(ts, specs, "1/1,2/2,3/3,0/1,1/2,2/3", executor=ex, limit_poles=0)
     assert [p.label for p in r.points] == ["1/1", "2/2", "3/3", "0/1", "1/2", "2/3"]
     for chain in (["1/1", "2/2", "3/3"], ["1/2", "2/3"]):
-        k = [r.point(*map(int, c.split("/"))).hf_gain for c in chain]
-        assert all(np.isfinite(k))
-        assert all(b <= a * (1 + 1e-9) for a, b in zip(k, k[1:])), (chain, k)
+        pts = [r.point(*map(int, c.split("/"))) for c in chain]
+        assert all(p.success and np.isfinite(p.hf_gain) for p in pts)
+        # monotone at the effective relative degree: a higher one first, then k_hf
+        k = [p.rank() for p in pts]
+        assert all(b[0] < a[0] or (b[0] == a[0] and b[1] <= a[1] * (1 + 1e-9)) for a, b in zip(k, k[1:])), (chain, k)
     assert r.point(2, 2).warm_from == "1/1" and r.point(2, 3).warm_from == "1/2"
     pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
     for p in r.points:
         if p.success:
             v = qft.verify(pr.plant, specs, p.tf(), design_omega=pr.omega)
             assert v.success and v.stable, (p.label, v.message)
-            assert p.controller["den"] and len(p.controller["den"]) - 1 == p.poles
-    bad = r.point(0, 1)
-    assert not bad.success and bad.status == "infeasible" and "violated by" in bad.message
+            assert p.controller["den"] and len(p.controller["den"]) - 1 == p.effective_structure[1]
+            assert len(p.controller["num"]) - 1 == p.effective_structure[0]
+    bad = r.point(0, 1)             # no proof: the search found nothing (tracking violated by ~28 dB)
+    assert not bad.success and bad.status == "not_found" and "violated by" in bad.message
+    assert bad.evidence["least_violation_db"] > 20 and bad.evidence["binding"][0]["kind"] == "tracking"
     d = r.to_dict()
     assert len(d["points"]) == 6 and d["points"][0]["zeros"] == 1
     # each point carries its design's warnings, and they survive the JSON round trip of the store
@@ -125,11 +129,79 @@ def test_inherited_point_is_the_padded_predecessor():
     ts, specs = _small()
     small = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1))
     c = {"num": list(small.controller.num[0][0]), "den": list(small.controller.den[0][0])}
-    warm = {**pad(c, 1, 10.0), "hf_gain": small.hf_gain * 1e-6, "crossover": small.crossover,
-            "worst_margin_db": -0.01, "prefilter": None}       # a predecessor no synthesis can beat
+    padded = pad(c, 1, 10.0)
+    warm = {**padded, "warm_num": padded["num"], "warm_den": padded["den"], "hf_gain": small.hf_gain * 1e-6,
+            "crossover": small.crossover, "worst_margin_db": -0.01, "prefilter": None,
+            "effective": (2, 2)}                               # a predecessor no synthesis can beat
     pt = design_point(ts, specs, 2, 2, "ipopt", None, warm, "1/1", None)
     assert isinstance(pt, SweepPoint) and pt.status == "inherited" and pt.success
     assert pt.hf_gain == warm["hf_gain"] and pt.controller["num"] == warm["num"]
+    assert pt.effective_structure == (2, 2) and "the synthesis found" in pt.message
+
+
+def test_a_structure_that_synthesize_verifies_is_verified_by_the_sweep():
+    """The sweep runs each structure's own synthesis with the same options (no fallback=False, no warm
+    start alone): every structure qft.synthesize verifies is verified, at least as good (effective
+    relative degree first, then k_hf)."""
+    ts, specs = _small()
+    orders = [(0, 1), (1, 1), (1, 2), (2, 2)]
+    with cf.ThreadPoolExecutor(2) as ex:
+        r = qft.order_sweep(ts, specs, orders, executor=ex, limit_poles=0)
+    for z, p in orders:
+        res = qft.synthesize(ts, specs, qft.ControllerStructure(z, p), raise_on_failure=False)
+        pt = r.point(z, p)
+        if res.success:
+            assert pt.success, (pt.label, pt.status, pt.message)
+            mine = (-res.relative_degree, res.hf_gain)
+            assert pt.rank()[0] < mine[0] or (pt.rank()[0] == mine[0] and pt.hf_gain <= res.hf_gain * (1 + 1e-9))
+
+
+def _examples_quick():
+    out = []
+    for name, orders in (("benchmark_ex2.toml", "0/1,1/1,1/2,2/2,2/3"), ("operating_points.toml", "0/1,1/1,1/2,2/2"),
+                         ("random_three_param.toml", "0/1,1/1,1/2"), ("unstable_nmp_delay.toml", "1/2,2/2,2/3")):
+        out.append(pytest.param(name, orders, marks=pytest.mark.slow, id=name))
+    return out
+
+
+@pytest.mark.parametrize("name, orders", _examples_quick())
+def test_sweep_finds_every_structure_that_synthesize_verifies_on_the_shipped_examples(name, orders):
+    pr = qft.load_problem(EXAMPLES / name)
+    syn = dict(pr.synthesis or {})
+    backend, options = syn.get("backend", "ipopt"), dict(syn.get("options") or {})
+    with cf.ThreadPoolExecutor(2) as ex:
+        r = qft.order_sweep(pr.templates, pr.specs, orders, executor=ex, backend=backend, options=options or None,
+                            limit_poles=0)
+    for pt in r.points:
+        res = qft.synthesize(pr.templates, pr.specs, qft.ControllerStructure(pt.zeros, pt.poles), backend=backend,
+                             options=options or None, raise_on_failure=False)
+        if res.success:
+            assert pt.success, (name, pt.label, pt.status, pt.message)
+            assert pt.rank()[0] < -res.relative_degree or pt.hf_gain <= res.hf_gain * (1 + 1e-9), (name, pt.label)
+        if pt.status == "infeasible":
+            assert res.proof and pt.evidence["proof"] == res.proof
+
+
+def test_not_found_point_carries_the_search_evidence_and_infeasible_one_its_proof():
+    """P = k/(s+1): |S| <= 0.001 at 1 rad/s with |T| <= 1.2 is beyond a 0/1 controller (the search misses by
+    8.6 dB) but no early check proves it: ``not_found``. |T| <= 0.4 with |S| <= 0.5 at 1 rad/s is impossible
+    at that frequency (|S| + |T| >= |S + T| = 1): ``infeasible``, with the proof."""
+    p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)}, nominal={"k": 1})
+    ts = qft.TemplateSet.from_plant(p, [1.0, 10.0], points=3)
+    hard = [qft.RobustStability(1.2), qft.Sensitivity(0.001, omega=[1.0])]
+    impossible = [qft.RobustStability(0.4), qft.Sensitivity(0.5, omega=[1.0])]
+    with cf.ThreadPoolExecutor(1) as ex:
+        nf = qft.order_sweep(ts, hard, "0/1", executor=ex, limit_poles=0).point(0, 1)
+        inf = qft.order_sweep(ts, impossible, "0/1", executor=ex, limit_poles=0).point(0, 1)
+    assert not nf.success and nf.status == "not_found"
+    e = nf.evidence
+    assert "proof" not in e and e["least_violation_db"] > 1.0 and e["synthesis_status"] == "infeasible"
+    assert e["binding"][0]["kind"] in ("sensitivity", "robust_stability") and e["binding"][0]["omega"] > 0
+    assert e["searched"]["starts"] > 0 and e["searched"]["solves"] > 0
+    assert "least violation" in qft.order_sweep.__globals__["SweepResult"]((nf,)).to_markdown()
+    assert not inf.success and inf.status == "infeasible"
+    assert inf.evidence["proof"] == "specs" and inf.evidence["binding"][0]["omega"] == 1.0
+    assert SweepPoint.from_dict(json.loads(json.dumps(inf.to_dict()))).evidence == inf.evidence
 
 
 def test_sweep_cli_resumes_and_writes_json_markdown_and_chart(tmp_path):
@@ -158,7 +230,7 @@ def test_pareto_chart_has_both_panels_and_the_asymptote():
     matplotlib.use("Agg")
     from qftopt.sweep import SweepResult
 
-    pts = (SweepPoint(0, 1, False, "infeasible", math.nan, math.nan, math.nan, None, None, None, 0.1, "why"),
+    pts = (SweepPoint(0, 1, False, "not_found", math.nan, math.nan, math.nan, None, None, None, 0.1, "why"),
            SweepPoint(1, 2, True, "optimal", 1e3, 60.0, 5.0, -0.01, None, None, 1.0),
            SweepPoint(2, 3, True, "optimal", 1e2, 40.0, 4.0, -0.01, None, None, 1.0, "", "1/2"))
     r = SweepResult(pts, ({"relative_degree": 1, "n_poles": 10, "success": True, "hf_gain_db": 30.0,
@@ -170,3 +242,30 @@ def test_pareto_chart_has_both_panels_and_the_asymptote():
     np.testing.assert_allclose(a1.get_lines()[0].get_ydata(), [5.0, 4.0])
     with pytest.raises(InputError, match="quantity"):
         qft.plotting.plot_order_sweep([], quantity="noise")
+
+
+def test_pareto_chart_compares_k_hf_at_the_effective_relative_degree():
+    """A 2/2 design that is the 1/2 structure (a zero removed) joins the relative-degree-1 series, ringed and
+    labelled "2/2 = 1/2"; a proved-infeasible point is drawn apart from a not-found one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from qftopt.sweep import SweepResult
+
+    pts = (SweepPoint(1, 1, True, "verified", 10.0, 20.0, 1.0, -0.01, None, None, 1.0),
+           SweepPoint(1, 2, True, "verified", 1e3, 60.0, 1.0, -0.01, None, None, 1.0),
+           SweepPoint(2, 2, True, "verified", 900.0, 59.1, 1.0, -0.01, None, None, 1.0, effective_zeros=1,
+                      effective_poles=2),
+           SweepPoint(0, 1, False, "infeasible", math.nan, math.nan, math.nan, None, None, None, 0.1, "proof"),
+           SweepPoint(0, 2, False, "not_found", math.nan, math.nan, math.nan, None, None, None, 0.1, "none"))
+    a0, _ = SweepResult(pts).plot()
+    lines = {l.get_gid(): l for l in a0.get_lines()}
+    assert set(lines) == {"qft-sweep:r0", "qft-sweep:r1"}
+    np.testing.assert_allclose(lines["qft-sweep:r0"].get_ydata(), [20.0])      # 2/2 is not in the r0 series
+    np.testing.assert_allclose(lines["qft-sweep:r1"].get_ydata(), [60.0, 59.1])
+    gids = {c.get_gid() for c in a0.collections}
+    assert {"qft-sweep-reduced:r1", "qft-sweep-infeasible", "qft-sweep-failed"} <= gids
+    assert "2/2 = 1/2" in [t.get_text() for t in a0.texts]
+    d = pts[2].to_dict()
+    assert (d["effective_zeros"], d["effective_poles"], d["effective_relative_degree"]) == (1, 2, 1)
+    assert "| 2/2 | verified | 1/2 (1) |" in SweepResult(pts).to_markdown()
