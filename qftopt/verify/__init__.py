@@ -20,7 +20,14 @@ sampled plants, nor that the closed loops are stable.  :func:`verify` checks
   points; a family given only by samples is checked as sampled, and says so;
 * **closed-loop stability** (:mod:`.stability`) of every sampled plant and of
   every plant the search visits, from eigenvalues of state-space
-  realizations (never from frequency-domain margins alone).
+  realizations (never from frequency-domain margins alone);
+* **stability over the whole box** (:mod:`.zero_exclusion`): a search for
+  plants of the box on the stability boundary (``1 + L = 0`` on the axis)
+  from the grid's smallest ``|1 + L| / (1 + |L|)``, an unstable plant next
+  to one confirmed by eigenvalues; and, for a plant given as an expression,
+  a proof by zero exclusion (interval enclosures over the box and the whole
+  axis).  ``Verification.box_stability`` says which: ``"proved"``,
+  ``"violated"`` or ``"sampled"`` (and why).
 
 The result (:mod:`.result`) names the worst points found (frequency, plant,
 parameters) and what was covered.
@@ -49,9 +56,10 @@ from .margins import Peak, SpecCurve, design_margins, evaluate_on_grid, nominal_
 from .result import Coverage, NominalMargins, SpecCheck, Verification, WorstCase
 from .stability import FamilyStability, closed_loop_poles, family_stability, pade_coefficients, prefilter_stable
 from .worst_case import SearchOutcome, SearchStart, search_box
+from .zero_exclusion import NODE_BUDGET, BoxStability, box_stability
 
 __all__ = ["verify", "Verification", "SpecCheck", "NominalMargins", "WorstCase", "Coverage", "closed_loop_poles",
-           "pade_coefficients", "log_grid", "family_stability", "dense_samples"]
+           "pade_coefficients", "log_grid", "family_stability", "dense_samples", "BoxStability", "NODE_BUDGET"]
 
 _SEARCH_STARTS = 3          # local searches per spec (from its worst refined peaks)
 _SEARCH_WINDOW_DB = 3.0     # ... that are within this of the spec's worst or of the tolerance
@@ -248,20 +256,21 @@ def _spec_check(spec: Any, curve: SpecCurve, cands: list[WorstCase], design_row:
                      frac, curve.omega, curve.margin, tol_db, band, lim_db, w)
 
 
-def _verdicts(stab: FamilyStability | None, n: int, pf_ok: bool | None, unstable_visited: list
-              ) -> tuple[bool | None, list[int], list[int]]:
+def _verdicts(stab: FamilyStability | None, n: int, pf_ok: bool | None, unstable_visited: list,
+              box: BoxStability | None = None) -> tuple[bool | None, list[int], list[int]]:
     if stab is None:
         unstable, unproven = [], list(range(n))
     else:
         unstable, unproven = list(stab.unstable), list(stab.unproven)
-    if unstable or pf_ok is False or unstable_visited:
+    if unstable or pf_ok is False or unstable_visited or (box is not None and box.status == "violated"):
         return False, unstable, unproven
     return (None if unproven else True), unstable, unproven
 
 
 def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unstable: list[int],
              unproven: list[int], stab: FamilyStability | None, pf_ok: bool | None, n: int, n_omega: int,
-             assumed: bool, unstable_visited: list[dict], coverage: Coverage) -> str:
+             assumed: bool, unstable_visited: list[dict], coverage: Coverage, box: BoxStability | None = None
+             ) -> str:
     parts = []
     for c in checks:
         if np.isnan(c.worst_margin_db):
@@ -281,6 +290,10 @@ def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unsta
         p = unstable_visited[0]
         parts.append(f"the closed loop is unstable for {len(unstable_visited)} plants found by the worst-case "
                      "search (e.g. " + ", ".join(f"{k} = {v:.6g}" for k, v in p.items()) + ")")
+    if box is not None and box.status == "violated":
+        par = ", ".join(f"{k} = {v:.8g}" for k, v in box.counterexample.items())
+        parts.append(f"the closed loop is unstable for a plant of the box between the samples ({par}: max real "
+                     f"pole {box.counterexample_max_real_pole:.3g}; {box.reason})")
     if pf_ok is False:
         parts.append("the prefilter is unstable")
     if stable is None and not assumed:
@@ -292,7 +305,7 @@ def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unsta
     worst = max((c.worst_margin_db for c in checks), default=-np.inf)
     nspec = f"{len(checks)} spec{' holds' if len(checks) == 1 else 's hold'}"
     stab_txt = (f"closed-loop stability of {len(unproven) or n} plants is assumed, not proven" if assumed
-                else "every closed loop is stable")
+                else _stability_text(box, n, coverage))
     cov = {"box": f"{n} plants of the box and a worst-case search ({coverage.search_plants} more plants)",
            "sampled": f"{n} sampled plants", "frd": f"{n} plants (design frequencies only)"}[coverage.family]
     span = f"[{coverage.omega_range[0]:.3g}, {coverage.omega_range[1]:.3g}] rad/s"
@@ -301,10 +314,45 @@ def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unsta
             f"and {stab_txt}.")
 
 
+def _stability_text(box: BoxStability | None, n: int, coverage: Coverage) -> str:
+    """What the success message says of stability: proved for the box, or for the samples only."""
+    if box is not None and box.status == "proved":
+        return "closed-loop stability is proved for every plant of the box (zero exclusion)"
+    more = f" and the {coverage.search_plants} searched plants" if coverage.search_plants else ""
+    why = f" ({box.reason})" if box is not None else ""
+    return (f"the closed loops of the {n} sampled plants{more} are stable; stability between them is not "
+            f"proven{why}")
+
+
+def _box_stability(fam: Family, stab: FamilyStability | None, grid: np.ndarray, ctrl: tuple, g_eval: Any,
+                   dom: np.ndarray | None, enabled: bool, node_budget: int) -> BoxStability:
+    """Stability over the box (:mod:`.zero_exclusion`), or why only the samples were checked."""
+    if fam.kind == "frd":
+        return BoxStability("sampled", "frequency-response data: the plants are known at the design frequencies only")
+    if fam.kind != "box" or fam.plant is None:
+        return BoxStability("sampled", "the family is given by its samples (no parameter box between them)")
+    if stab is None:
+        return BoxStability("sampled", "no rational plant models")
+    if not fam.plant.uncertain_names:
+        return (BoxStability("proved", "the box is a single plant, checked by eigenvalues")
+                if all(s is True for s in stab.status) else
+                BoxStability("sampled", "the plant's closed loop is not proven stable"))
+    if not enabled:
+        return BoxStability("sampled", "the box check was not requested (prove_stability=False)")
+    names = fam.plant.uncertain_names
+    cols = [fam.samples.names.index(k) for k in names]
+    theta = np.asarray(fam.samples.values[:, cols], dtype=float)
+    ref = dom if dom is not None else np.array([float(grid[0]), float(grid[-1])])
+    return box_stability(fam.plant, theta, stab.status, grid, fam.evaluate(grid), ctrl, g_eval,
+                         (float(np.min(ref)), float(np.max(ref))), anchor_index=fam.nominal_index,
+                         node_budget=node_budget)
+
+
 def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, prefilter: Any = None,
            omega: Any = None, plants: Mapping[str, Any] | str | None = None, tol_db: float = 1e-6,
            design_omega: Any = None, pade_order: int | None = None, assume_stable: bool = False,
-           nyquist: bool | None = None, extra_omega: Any = None, search: bool = True) -> Verification:
+           nyquist: bool | None = None, extra_omega: Any = None, search: bool = True,
+           prove_stability: bool = True, node_budget: int = NODE_BUDGET) -> Verification:
     """Verify a QFT design on the whole frequency axis, for the worst plant of the box, with stability.
 
     Parameters
@@ -354,6 +402,15 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         Frequencies added to the grid (a problem file's ``verify_frequencies``).
     search : bool
         Run the worst-case search over the parameter box (default True).
+    prove_stability : bool
+        Check stability over the whole box (default True,
+        :mod:`.zero_exclusion`): search for plants on the stability boundary
+        and, for an expression plant, prove zero exclusion; the outcome is
+        ``Verification.box_stability``.
+    node_budget : int
+        Boxes of (parameters, frequency) the proof may evaluate (a
+        deterministic budget; when spent, stability is reported as checked
+        on the sampled plants only).
 
     Returns
     -------
@@ -423,7 +480,8 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     worst = max(finite) if finite else (float("nan") if checks else -np.inf)
     feasible = all(c.ok for c in checks)
     pf_ok = None if pf is None else prefilter_stable(*pf)
-    stable, unstable, unproven = _verdicts(stab, fam.n_plants, pf_ok, unstable_visited)
+    box = _box_stability(fam, stab, grid, ctrl, g_eval, dom, prove_stability, int(node_budget))
+    stable, unstable, unproven = _verdicts(stab, fam.n_plants, pf_ok, unstable_visited, box)
     assumed = bool(assume_stable and stable is None and stab is None)
     success = bool(feasible and (stable is True or assumed))
     if stab is not None:
@@ -439,7 +497,7 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
                         extra_omega=() if extra_omega is None or omega is not None else
                         tuple(float(w) for w in np.atleast_1d(np.asarray(extra_omega, float))))
     message = _message(checks, feasible, stable, unstable, unproven, stab, pf_ok, fam.n_plants, int(grid.size),
-                       assumed, unstable_visited, coverage)
+                       assumed, unstable_visited, coverage, box)
     n = fam.n_plants
     return Verification(
         feasible=bool(feasible), stable=stable, success=success, worst_margin_db=float(worst), specs=tuple(checks),
@@ -451,7 +509,9 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         nyquist_rhp=stab.nyquist_rhp if stab else np.full(n, np.nan),
         nyquist_disagreements=stab.disagreements if stab else (), prefilter_stable=pf_ok,
         dense=fam.response is not None, closed_loop_poles=stab.poles if stab else tuple(np.empty(0) for _ in range(n)),
-        notes=tuple(notes), worst_cases=worst_cases, coverage=coverage, unstable_parameters=tuple(unstable_visited),
+        notes=tuple(notes), worst_cases=worst_cases, coverage=coverage,
+        unstable_parameters=tuple(unstable_visited) + ((box.counterexample,) if box.status == "violated" else ()),
+        box_stability=box,
         **_parameter_table(fam))
 
 

@@ -396,6 +396,12 @@ class Verification:
         The uncertain parameters (box families).
     plant_parameters : ndarray or None
         Their values for every checked plant, shape (n_plants, n_uncertain).
+    box_stability : BoxStability or None
+        Stability over the whole parameter box (:mod:`.zero_exclusion`):
+        ``status`` ``"proved"`` (every plant of the box), ``"violated"`` (an
+        unstable plant between the samples: then ``stable`` is False and its
+        parameters are in ``unstable_parameters``) or ``"sampled"`` (the
+        sampled plants only; ``reason`` says why).
 
     Examples
     --------
@@ -435,6 +441,21 @@ class Verification:
     unstable_parameters: tuple[dict, ...] = ()
     parameter_names: tuple[str, ...] = ()
     plant_parameters: np.ndarray | None = field(default=None, repr=False)
+    box_stability: Any = None
+
+    @property
+    def stability_coverage(self) -> str:
+        """``"proved"``, ``"violated"`` or ``"sampled"``: how far the stability verdict reaches (the box,
+        or the checked plants only).
+
+        Examples
+        --------
+        >>> import qftopt as qft
+        >>> p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+        >>> qft.verify(p, [qft.Sensitivity(2.0)], 1.0, design_omega=[1.0]).stability_coverage
+        'proved'
+        """
+        return "sampled" if self.box_stability is None else self.box_stability.status
 
     def __repr__(self) -> str:
         return (f"Verification(success={self.success}, feasible={self.feasible}, stable={self.stable}, "
@@ -513,6 +534,8 @@ class Verification:
             "tol_db": float(self.tol_db),
             "message": self.message,
             "notes": list(self.notes),
+            "stability_coverage": self.stability_coverage,
+            "box_stability": None if self.box_stability is None else self.box_stability.to_dict(),
         }
 
     def summary(self) -> str:
@@ -554,6 +577,8 @@ class Verification:
         finite = self.max_real_pole[~np.isnan(self.max_real_pole)] if self.max_real_pole.size else np.empty(0)
         mrp = f"; max real part of the closed-loop poles {finite.max():.4g}" if finite.size else ""
         lines.append(f"Closed-loop stability over {self.n_plants} plants: {stab}{mrp}.")
+        if self.box_stability is not None:
+            lines.append(self.box_stability.describe())
         if self.unstable_plants:
             lines.append(f"Unstable plants: {_index_list(self.unstable_plants)}.")
         if self.unstable_parameters:
