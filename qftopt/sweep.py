@@ -82,6 +82,9 @@ class SweepPoint:
     #: ``not_found``: the search's evidence (least violation, binding spec and frequency, what was searched);
     #: ``infeasible``: the proof (``{"proof": "specs" | "limits" | "stabilizability", "binding": [...]}``)
     evidence: dict | None = None
+    #: which run gave the point: ``"cold"`` (the structure's own synthesis, as ``qftopt design``), ``"warm"``
+    #: (the synthesis from the predecessor's design), ``"inherited"`` (the padded predecessor), ``""``: none
+    source: str = ""
 
     @property
     def label(self) -> str:
@@ -369,7 +372,8 @@ def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, pole
         G0 = control.tf(warm["warm_num"], warm["warm_den"])
         results.append(synthesize(templates, specs, st, backend=backend, options=options, warm_start=G0,
                                   raise_on_failure=False))
-    own = [_point_of(zeros, poles, r, warm_from if r is not cold else None) for r in results]
+    own = [dataclasses.replace(_point_of(zeros, poles, r, warm_from), source="cold" if r is cold else "warm")
+           for r in results]
     # the best verified one (the cold run first among equals: it is what qftopt design gives)
     verified = [(q, r) for q, r in zip(own, results) if q.success]
     best, res = min(verified, key=lambda qr: qr[0].rank()) if verified else (None, None)
@@ -378,7 +382,7 @@ def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, pole
         if best is None or inh.rank() < best.rank():
             best, res = inh, None
     if best is None:
-        best = own[0]                       # the cold run's failure: its proof or its evidence
+        best = dataclasses.replace(own[0], source="")   # the cold run's failure: its proof or its evidence
     elif res is not None and prefilter is not None:
         best = dataclasses.replace(best, prefilter=_prefilter(templates, specs, res, prefilter))
     return dataclasses.replace(best, time_s=time.perf_counter() - t0)
@@ -431,7 +435,7 @@ def _inherited(zeros: int, poles: int, warm: dict, warm_from: str | None, result
                       {"num": list(warm["num"]), "den": list(warm["den"])}, warm.get("prefilter"), 0.0,
                       f"the {warm_from} design with a cancelling zero-pole pair (the synthesis found "
                       + ", ".join(found) + ")", warm_from, tuple(warm.get("warnings") or ()),
-                      *warm.get("effective", (None, None)), warm.get("reduction"))
+                      *warm.get("effective", (None, None)), warm.get("reduction"), source="inherited")
 
 
 def _prefilter(templates: TemplateSet, specs: Sequence[Spec], res: Any, structure: Any) -> dict | None:

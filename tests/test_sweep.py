@@ -41,6 +41,7 @@ def test_parse_orders_chains_and_pad():
                                np.polyval([3.0, 6.0], 1j * w) / np.polyval([1.0, 4.0, 3.0], 1j * w), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_monotone_along_nested_structures_on_example2_and_every_row_verified(ex2):
     """Within a relative degree, a larger structure starts from the smaller one's design padded with a
     cancelling pair: k_hf never rises along 1/1 -> 2/2 -> 3/3 and 0/1 -> 1/2 -> 2/3. Every verified row
@@ -56,6 +57,7 @@ def test_monotone_along_nested_structures_on_example2_and_every_row_verified(ex2
         k = [p.rank() for p in pts]
         assert all(b[0] < a[0] or (b[0] == a[0] and b[1] <= a[1] * (1 + 1e-9)) for a, b in zip(k, k[1:])), (chain, k)
     assert r.point(2, 2).warm_from == "1/1" and r.point(2, 3).warm_from == "1/2"
+    assert r.point(1, 1).source == "cold" and r.point(2, 2).source in ("cold", "warm", "inherited")
     pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
     for p in r.points:
         if p.success:
@@ -154,6 +156,12 @@ def test_a_structure_that_synthesize_verifies_is_verified_by_the_sweep():
             assert pt.success, (pt.label, pt.status, pt.message)
             mine = (-res.relative_degree, res.hf_gain)
             assert pt.rank()[0] < mine[0] or (pt.rank()[0] == mine[0] and pt.hf_gain <= res.hf_gain * (1 + 1e-9))
+    # monotone along the chains 1/1 -> 2/2 and 0/1 -> 1/2 (effective relative degree first, then k_hf)
+    for a, b in (((1, 1), (2, 2)), ((0, 1), (1, 2))):
+        pa, pb = r.point(*a), r.point(*b)
+        if pa.success:
+            assert pb.success and pb.warm_from == pa.label
+            assert pb.rank()[0] < pa.rank()[0] or pb.rank()[1] <= pa.rank()[1] * (1 + 1e-9), (pa, pb)
 
 
 def _examples_quick():
