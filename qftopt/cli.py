@@ -409,8 +409,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     try:
         # each structure is written as it finishes: to --store, else beside --json (a rerun resumes)
         store = args.store or (f"{args.json}.partial.jsonl" if args.json else None)
-        options = _with_time_limit({}, args.time_limit, DEFAULT_SWEEP_TIME_LIMIT_S)
-        res = order_sweep(problem.templates, problem.specs, orders, executor=ex, backend=args.backend,
+        # the synthesis options of qftopt design on the same file: a structure design verifies, the sweep does
+        syn = dict(problem.synthesis or {})
+        options = _with_time_limit(dict(syn.get("options") or {}), args.time_limit, DEFAULT_SWEEP_TIME_LIMIT_S)
+        if problem.verify_omega is not None:
+            options["verify"] = {**dict(options.get("verify") or {}), "extra_omega": problem.verify_omega}
+        res = order_sweep(problem.templates, problem.specs, orders, executor=ex,
+                          backend=args.backend or syn.get("backend", "ipopt"),
                           prefilter=_sweep_prefilter(problem, args), progress=cb, store=store, limit_poles=args.limit,
                           options=options or None)
     finally:
@@ -570,7 +575,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--store", metavar="PATH", help="JSON lines file: each structure is written as it finishes "
                                                    "and a rerun resumes from it (default with --json: "
                                                    "JSON.partial.jsonl)")
-    w.add_argument("--backend", default="ipopt", choices=["ipopt", "convex"])
+    w.add_argument("--backend", default=None, choices=["ipopt", "convex"],
+                   help="default: the file's [synthesis] backend, else ipopt (as qftopt design)")
     w.add_argument("--time-limit", type=time_limit_arg, default=None, metavar="SECONDS",
                    help=f"wall-clock limit of each structure's synthesis (default {DEFAULT_SWEEP_TIME_LIMIT_S:g} s; "
                         "'none' or 0: no limit); a structure cut by it is reported as such")
