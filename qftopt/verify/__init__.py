@@ -343,7 +343,7 @@ def _box_stability(fam: Family, stab: FamilyStability | None, grid: np.ndarray, 
     cols = [fam.samples.names.index(k) for k in names]
     theta = np.asarray(fam.samples.values[:, cols], dtype=float)
     ref = dom if dom is not None else np.array([float(grid[0]), float(grid[-1])])
-    return box_stability(fam.plant, theta, stab.status, grid, fam.evaluate(grid), ctrl, g_eval,
+    return box_stability(fam.plant, theta, stab.status, grid, fam.evaluate, ctrl, g_eval,
                          (float(np.min(ref)), float(np.max(ref))), anchor_index=fam.nominal_index,
                          node_budget=node_budget)
 

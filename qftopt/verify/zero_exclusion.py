@@ -66,9 +66,9 @@ __all__ = ["BoxStability", "ZeroSearch", "distance", "search_zero", "confirm_uns
            "box_stability", "NODE_BUDGET"]
 
 NODE_BUDGET = 20000          # default: boxes of (parameters, frequency) evaluated by the proof
-_STARTS = 4                  # local minimizations of the scaled distance
-_MAX_ITER = 60
-_FOUND = 1e-9                # a start stops once the scaled distance is below this (a zero of 1 + L)
+_STARTS = 6                  # local minimizations of the scaled distance
+_MAX_ITER = 40               # Levenberg-Marquardt iterations (all starts at once)
+_FOUND = 1e-9                # the search stops once every start's scaled distance is below this
 _FD_STEP = 1e-7
 _CONFIRM_BELOW = 1e-2        # a searched distance below this is checked for a nearby unstable plant
 _STEPS = (1e-9, 1e-7, 1e-5, 1e-4, 1e-3, 1e-2)
@@ -219,25 +219,116 @@ def distance(plant: Any, theta: np.ndarray, omega: np.ndarray, g_eval: Callable)
     return np.where(np.isfinite(d), d, np.where(np.isinf(np.abs(L)), 1.0, np.inf))
 
 
-def _grid_starts(D: np.ndarray, Z: np.ndarray, k: int) -> list[tuple[int, int]]:
-    """Up to ``k`` (omega index, plant) pairs of smallest distance, spread out."""
-    flat = np.argsort(D, axis=None, kind="stable")[:4000]
+def _grid_minima(values: Any, omega: np.ndarray, g_eval: Callable) -> tuple[np.ndarray, np.ndarray]:
+    """Per plant, the grid index of its smallest scaled distance and that distance (the responses
+    ``values`` as an (n_omega, n_plants) array, or a function of omega evaluated in chunks)."""
+    chunk = 200 if callable(values) else omega.size
+    iw, dmin = None, None
+    for a in range(0, omega.size, chunk):
+        w = omega[a:a + chunk]
+        P = values(w) if callable(values) else values
+        with np.errstate(all="ignore"):
+            L = g_eval(w)[:, None] * P
+            D = np.abs(1.0 + L) / (1.0 + np.abs(L))
+        D = np.where(np.isfinite(D), D, np.inf)
+        i = np.argmin(D, axis=0)
+        m = D[i, np.arange(D.shape[1])]
+        if dmin is None:
+            iw, dmin = i + a, m
+        else:
+            better = m < dmin
+            iw, dmin = np.where(better, i + a, iw), np.where(better, m, dmin)
+    return iw, dmin
+
+
+def _grid_starts(iw: np.ndarray, dmin: np.ndarray, Z: np.ndarray, k: int) -> list[tuple[int, int]]:
+    """Up to ``k`` (omega index, plant) pairs of smallest distance (each plant at its own minimum
+    over the grid), spread out: a start is skipped if an earlier one is within 20 grid points and
+    0.25 (normalized) in every parameter."""
     out: list[tuple[int, int]] = []
-    for f in flat:
-        i, j = np.unravel_index(int(f), D.shape)
-        if not np.isfinite(D[i, j]):
+    for j in np.argsort(dmin, kind="stable"):
+        i = int(iw[j])
+        if not np.isfinite(dmin[j]):
             break
         if any(abs(i - a) < 20 and (Z.shape[1] == 0 or np.max(np.abs(Z[j] - Z[b])) < 0.25) for a, b in out):
             continue
-        out.append((int(i), int(j)))
+        out.append((i, int(j)))
         if len(out) >= k:
             break
     return out
 
 
+def _residual(plant: Any, g_eval: Callable, lo: np.ndarray, span: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``(1 + L) / (1 + |L|)`` as (real, imaginary) rows at normalized points ``X = [z, log10 omega]``."""
+    d = lo.size
+    names = plant.uncertain_names
+    th = lo + X[:, :d] * span
+    w = 10.0 ** X[:, d]
+    with np.errstate(all="ignore"):
+        L = g_eval(w) * np.asarray(plant.evaluate(1j * w, {k: th[:, j] for j, k in enumerate(names)},
+                                                  check_finite=False), dtype=complex)
+        r = (1.0 + L) / (1.0 + np.abs(L))
+    r = np.where(np.isfinite(r), r, 1.0 + 0j)
+    return np.stack([r.real, r.imag], axis=1)
+
+
+def _levenberg_marquardt(res: Callable, x0: np.ndarray, blo: np.ndarray, bhi: np.ndarray, iterations: int
+                         ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Box-projected Levenberg-Marquardt on the 2-vector residual ``res``, all starts at once.
+
+    ``x0``, ``blo``, ``bhi`` have shape (k, m); returns the best points, their
+    residual norms and the number of points evaluated.
+    """
+    k, m = x0.shape
+    x = np.clip(x0, blo, bhi)
+    rx = res(x)
+    f = np.sum(rx ** 2, axis=1)
+    lam = np.full(k, 1e-3)
+    evals = k
+    eye = np.eye(m)
+    for _ in range(iterations):
+        if np.all(f < _FOUND ** 2):
+            break
+        h = np.full((k, m), _FD_STEP)
+        xp = np.minimum(x + h, bhi)
+        xm = np.maximum(x - h, blo)
+        P = (x[:, None, :] + eye[None] * (xp - x)[:, None, :]).reshape(-1, m)
+        M = (x[:, None, :] + eye[None] * (xm - x)[:, None, :]).reshape(-1, m)
+        R = res(np.vstack([P, M]))
+        evals += 2 * k * m
+        rp, rm = R[:k * m].reshape(k, m, 2), R[k * m:].reshape(k, m, 2)
+        dx = np.where(xp - xm > 0, xp - xm, 1.0)
+        J = np.transpose((rp - rm) / dx[:, :, None], (0, 2, 1))          # (k, 2, m)
+        JtJ = np.einsum("kim,kin->kmn", J, J)
+        g = np.einsum("kim,ki->km", J, rx)
+        A = JtJ + lam[:, None, None] * (np.einsum("kmm->km", JtJ)[:, :, None] * eye + 1e-12 * eye)
+        try:
+            step = -np.linalg.solve(A, g[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            step = -g * 1e-3
+        xn = np.clip(x + np.where(np.isfinite(step), step, 0.0), blo, bhi)
+        rn = res(xn)
+        evals += k
+        fn = np.sum(rn ** 2, axis=1)
+        better = fn < f
+        x = np.where(better[:, None], xn, x)
+        rx = np.where(better[:, None], rn, rx)
+        f = np.where(better, fn, f)
+        lam = np.clip(np.where(better, lam / 3.0, lam * 4.0), 1e-12, 1e12)
+    return x, np.sqrt(f), evals
+
+
 def search_zero(plant: Any, theta_samples: np.ndarray, omega: np.ndarray, values: np.ndarray, g_eval: Callable,
                 *, starts: int = _STARTS) -> ZeroSearch:
     """Local minimizations of the scaled distance over (parameters, log omega) from the grid's minima.
+
+    From the ``starts`` smallest (spread-out) values of ``|1 + L| / (1 + |L|)``
+    on the grid, a box-projected Levenberg-Marquardt iteration on the
+    residual ``(1 + L) / (1 + |L|)`` (two real equations: a zero is a plant
+    with a closed-loop pole on the imaginary axis) runs for all starts at
+    once, over the normalized parameters and ``log10 omega`` (within a
+    decade of the start and the grid's range), with batched central
+    differences.
 
     Parameters
     ----------
@@ -246,8 +337,9 @@ def search_zero(plant: Any, theta_samples: np.ndarray, omega: np.ndarray, values
         The sampled plants' uncertain parameters.
     omega : ndarray
         The verification grid (rad/s); the search stays within its range.
-    values : ndarray, shape (n_omega, n_plants)
-        The sampled plants' responses on the grid.
+    values : ndarray, shape (n_omega, n_plants), or callable
+        The sampled plants' responses on the grid (or ``omega -> responses``,
+        evaluated in chunks).
     g_eval : callable
         Controller frequency response.
     starts : int
@@ -264,73 +356,51 @@ def search_zero(plant: Any, theta_samples: np.ndarray, omega: np.ndarray, values
     >>> w = np.logspace(-1, 1, 50); th = np.array([[1.0], [5.0]])
     >>> vals = np.stack([p.evaluate(1j * w, {"k": t[0]}) for t in th], axis=1)
     >>> out = search_zero(p, th, w, vals, lambda om: np.ones(np.shape(om), complex))
-    >>> round(out.distance, 6), round(float(out.theta[0]), 4), round(out.omega, 4)   # k = 8: -1 at sqrt(3)
-    (0.0, 8.0, 1.7321)
+    >>> out.distance < 1e-9, round(float(out.theta[0]), 4), round(out.omega, 4)   # k = 8: -1 at sqrt(3)
+    (True, 8.0, 1.7321)
     """
-    from scipy.optimize import minimize
-
     names, lo, hi = _box(plant)
     d = len(names)
     span = np.where(hi > lo, hi - lo, 1.0)
     out = ZeroSearch()
     omega = np.asarray(omega, dtype=float)
-    with np.errstate(all="ignore"):
-        L = g_eval(omega)[:, None] * values
-        D = np.abs(1.0 + L) / (1.0 + np.abs(L))
-    D = np.where(np.isfinite(D), D, np.inf)
-    if D.size == 0:
+    if omega.size == 0:
         return out
-    Z = (np.asarray(theta_samples, float) - lo) / span if d else np.zeros((D.shape[1], 0))
+    iw, dmin = _grid_minima(values, omega, g_eval)
+    Z = (np.asarray(theta_samples, float) - lo) / span if d else np.zeros((dmin.size, 0))
     u_lo, u_hi = math.log10(omega[0]), math.log10(omega[-1])
-    i0, j0 = np.unravel_index(int(np.argmin(D)), D.shape)
-    out.distance, out.theta, out.omega = float(D[i0, j0]), lo + Z[j0] * span, float(omega[i0])
-    for i, j in _grid_starts(D, Z, starts):
-        u0 = math.log10(omega[i])
-        bounds = [(0.0, 1.0)] * d + [(max(u_lo, u0 - 1.0), min(u_hi, u0 + 1.0))]
-        b = np.array(bounds)
-        x0 = np.concatenate([Z[j], [u0]])
-        best = [math.inf, x0.copy()]
-
-        def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
-            n = x.size
-            xp, xm = np.minimum(x + _FD_STEP, b[:, 1]), np.maximum(x - _FD_STEP, b[:, 0])
-            X = np.vstack([x, x + np.diag(xp - x), x + np.diag(xm - x)])
-            v = distance(plant, lo + X[:, :d] * span, 10.0 ** X[:, -1], g_eval) ** 2
-            out.evaluations += X.shape[0]
-            f0 = float(v[0])
-            if f0 < best[0]:
-                best[0], best[1] = f0, x.copy()
-            dx = xp - xm
-            g = np.where(dx > 0, (v[1:n + 1] - v[n + 1:]) / np.where(dx > 0, dx, 1.0), 0.0)
-            g = np.where(np.isfinite(g), g, 0.0)
-            return (f0 if np.isfinite(f0) else 1e30), g
-
-        def stop(intermediate_result: Any) -> None:
-            if best[0] < _FOUND ** 2:
-                raise StopIteration
-
-        with np.errstate(all="ignore"):
-            minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, callback=stop,
-                     options={"maxiter": _MAX_ITER, "ftol": 0.0, "gtol": 1e-14})
-        out.starts += 1
-        dist = math.sqrt(best[0]) if np.isfinite(best[0]) else math.inf
-        th = lo + best[1][:d] * span
-        out.points.append((dist, th, 10.0 ** best[1][-1]))
-        if dist < out.distance:
-            out.distance, out.theta, out.omega = dist, th, float(10.0 ** best[1][-1])
+    j0 = int(np.argmin(dmin))
+    out.distance, out.theta, out.omega = float(dmin[j0]), lo + Z[j0] * span, float(omega[iw[j0]])
+    st = _grid_starts(iw, dmin, Z, starts)
+    if not st:
+        return out
+    u0 = np.array([math.log10(omega[i]) for i, _ in st])
+    x0 = np.column_stack([Z[[j for _, j in st]], u0])
+    blo = np.column_stack([np.zeros((len(st), d)), np.maximum(u_lo, u0 - 1.0)])
+    bhi = np.column_stack([np.ones((len(st), d)), np.minimum(u_hi, u0 + 1.0)])
+    x, dist, evals = _levenberg_marquardt(lambda X: _residual(plant, g_eval, lo, span, X), x0, blo, bhi,
+                                          _MAX_ITER)
+    out.starts, out.evaluations = len(st), evals
+    for q in range(len(st)):
+        th, w = lo + x[q, :d] * span, float(10.0 ** x[q, d])
+        out.points.append((float(dist[q]), th, w))
+        if dist[q] < out.distance:
+            out.distance, out.theta, out.omega = float(dist[q]), th, w
     return out
 
 
 # ------------------------------------------------------------------ confirmation by eigenvalues
-def _stability_of(plant: Any, theta: np.ndarray, ctrl: tuple, ref: tuple[float, float]) -> tuple[list, np.ndarray]:
-    """Eigenvalue verdicts (True/False/None) and max real poles of plants ``theta`` (rows)."""
+def _stability_of(plant: Any, theta: np.ndarray, ctrl: tuple, ref: tuple[float, float], nyquist: bool | None = False
+                  ) -> tuple[list, np.ndarray]:
+    """Eigenvalue verdicts (True/False/None) and max real poles of plants ``theta`` (rows); ``nyquist``
+    as in :func:`~.stability.family_stability` (the Nyquist cross-check of delayed plants)."""
     from .stability import family_stability, plant_rows
 
     names = plant.uncertain_names
     models = plant.rational_models({k: theta[:, j] for j, k in enumerate(names)})
     if models is None:
         return [None] * theta.shape[0], np.full(theta.shape[0], np.nan)
-    st = family_stability(plant_rows(models), ctrl, w_lo=ref[0], w_hi=ref[1])
+    st = family_stability(plant_rows(models), ctrl, w_lo=ref[0], w_hi=ref[1], nyquist=nyquist)
     return list(st.status), np.asarray(st.max_real_pole, float)
 
 
@@ -342,7 +412,9 @@ def confirm_unstable(plant: Any, theta: np.ndarray, anchor: np.ndarray, ctrl: tu
     stable ``anchor`` through ``theta``) around ``theta`` are checked; of the
     unstable ones the one with the largest real pole is returned, with that
     pole and a boundary plant on the segment from ``anchor`` (bisection,
-    16 points a round, 5 rounds).
+    16 points a round, 5 rounds).  The candidates are decided by eigenvalues
+    (a delay by its Padé approximant); the one returned also by the Nyquist
+    cross-check of :func:`~.stability.family_stability` when it has a delay.
 
     Returns
     -------
@@ -373,10 +445,13 @@ def confirm_unstable(plant: Any, theta: np.ndarray, anchor: np.ndarray, ctrl: tu
             cand += [z + h * r / nr, z - h * r / nr]
     Zc = np.unique(np.clip(np.array(cand), 0.0, 1.0), axis=0)
     status, max_re = _stability_of(plant, lo + Zc * span, ctrl, ref)
-    bad = [i for i, s in enumerate(status) if s is False]
-    if not bad:
+    bad = sorted((i for i, s in enumerate(status) if s is False),
+                 key=lambda q: -(max_re[q] if np.isfinite(max_re[q]) else -np.inf))
+    for i in bad[:3]:      # the most unstable first, confirmed with the Nyquist cross-check of a delay
+        if _stability_of(plant, (lo + Zc[i] * span)[None, :], ctrl, ref, nyquist=None)[0][0] is False:
+            break
+    else:
         return None
-    i = max(bad, key=lambda q: (max_re[q] if np.isfinite(max_re[q]) else -np.inf))
     zu = Zc[i]
     t_lo, t_hi = 0.0, 1.0
     for _ in range(5):
@@ -474,12 +549,14 @@ class _Prover:
         d = c.zlo.shape[1]
         zm = 0.5 * (c.zlo + c.zhi)
         wm = np.sqrt(c.wlo * c.whi)
-        rad = np.empty((c.n, d + 1))
+        za, zb, wa, wb = [], [], [], []          # one batch: each coordinate alone at full width
         for k in range(d):
             a, b = zm.copy(), zm.copy()
             a[:, k], b[:, k] = c.zlo[:, k], c.zhi[:, k]
-            rad[:, k] = -self.disc_margin(a, b, wm, wm)
-        rad[:, d] = -self.disc_margin(zm, zm, c.wlo, c.whi)
+            za.append(a), zb.append(b), wa.append(wm), wb.append(wm)
+        za.append(zm), zb.append(zm), wa.append(c.wlo), wb.append(c.whi)
+        m = self.disc_margin(np.concatenate(za), np.concatenate(zb), np.concatenate(wa), np.concatenate(wb))
+        rad = -m.reshape(d + 1, c.n).T
         wide = (c.zhi - c.zlo) > _TINY
         rad[:, :d] = np.where(wide, rad[:, :d], -np.inf)
         rad[:, d] = np.where(c.whi / c.wlo - 1 > _TINY, rad[:, d], -np.inf)
@@ -664,8 +741,8 @@ def box_stability(plant: Any, theta_samples: np.ndarray, sample_status: Sequence
         Their eigenvalue verdicts (all True: the sampled loops are stable).
     omega : ndarray
         Verification grid (rad/s).
-    values : ndarray, shape (n_omega, n_plants)
-        The sampled plants' responses on it.
+    values : ndarray, shape (n_omega, n_plants), or callable
+        The sampled plants' responses on it (or ``omega -> responses``).
     ctrl : (num, den)
     g_eval : callable
     ref : (float, float)
