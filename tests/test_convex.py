@@ -176,3 +176,28 @@ def test_sweep_cli_writes_the_asymptote_and_the_chart(tmp_path):
         same = [p["hf_gain"] for p in ok if p["poles"] - p["zeros"] == a["relative_degree"]]
         assert a["success"] and a["hf_gain"] <= min(same) * (1 + 1e-6)
     assert png.stat().st_size > 1000
+
+
+def test_a_structure_without_pairs_keeps_real_poles_and_its_structure():
+    """complex_pairs=False: the convex backend never returns a complex pole (its moving pole pairs keep
+    a damping of at least 1) and the reported structure is the one asked for. Without the restriction
+    this problem's best 1/2 design has the poles -9.09 +- 23.0j and the structure flips to a pair."""
+    p = qft.UncertainPlant.from_expression("k/(s*(s+2))", {"k": (1, 4)}, nominal={"k": 1})
+    ts = qft.TemplateSet.from_plant(p, [0.5, 2.0, 10.0], points=4)
+    st = qft.ControllerStructure(1, 2, complex_pairs=False)
+    res = qft.synthesize(ts, [qft.RobustStability(1.2), qft.Sensitivity(0.1, omega=[0.5])], st, backend="convex")
+    assert res.success and res.verification.success
+    poles = np.roots(res.controller.den[0][0])
+    assert np.all(np.abs(poles.imag) <= 1e-6 * np.abs(poles)), poles
+    assert res.structure == st and res.to_dict()["structure"] == st.to_dict()
+    zeros = np.roots(res.controller.num[0][0])
+    assert np.all(np.abs(zeros.imag) <= 1e-6 * np.maximum(1.0, np.abs(zeros))), zeros
+    assert cx.pair_damping(cx.ConvexOptions(real_poles=True))[0] == 1.0
+
+
+def test_to_structure_refuses_complex_roots_for_a_structure_without_pairs():
+    st, _ = cx.to_structure([1.0, 2.0], [1.0, 3.0, 2.0], complex_pairs=False)
+    assert st.complex_pairs is False and (st.zero_pairs, st.pole_pairs) == (0, 0)
+    with pytest.raises(InputError, match="complex_pairs=False"):
+        cx.to_structure([1.0], [1.0, 1.0, 1.0], complex_pairs=False)
+    assert cx.to_structure([1.0], [1.0, 1.0, 1.0])[0].pole_pairs == 1

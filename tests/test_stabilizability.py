@@ -124,3 +124,21 @@ def test_cli_unstabilizable_plant_exits_2_with_a_one_line_error_then_details(tmp
     assert err[0].startswith("qftopt: error: no controller can meet the specs: plant") and len(err[0]) < 200
     assert "(nominal, k=1.5, a=2.5)" in err[0] and "parity interlacing" in err[0]
     assert "real unstable pole (2.5)" in err[1] and err[1].startswith("  why: ")       # the details after
+
+
+def test_vectorized_parity_screen_agrees_with_the_per_plant_test():
+    """parity_violations (batched roots, Horner signs) flags exactly the plants the per-plant test
+    words an obstruction for, on random plants of mixed degrees, with delays and integrators."""
+    from qftopt.stabilizability import _parity, parity_violations
+
+    rng = np.random.default_rng(7)
+    rows = []
+    for _ in range(400):
+        nz, npl = rng.integers(0, 3), rng.integers(1, 4)
+        num = np.poly(rng.uniform(-3, 3, nz)) * rng.choice([-1.0, 1.0]) if nz else np.array([rng.uniform(0.5, 2)])
+        den = np.poly(rng.uniform(-3, 3, npl))
+        rows.append((num, den, float(rng.choice([0.0, 0.1]))))
+    for integ in (0, 1):
+        want = [i for i, (n, d, t) in enumerate(rows) if _parity(n, d, t, integ) is not None]
+        assert parity_violations(rows, integ).tolist() == want
+    assert 20 < len(want) < 380                                     # both verdicts occur

@@ -91,6 +91,9 @@ class ConvexOptions:
     presolved: int = 3              #: placements from the shared pre-solve (SLSQP) per structure variant
     pole_factors: tuple = (2.0, 1.25)  #: step factors of the coordinate search
     merit_tol: float = 1e-6         #: phase-2 acceptance tolerance of a row (normalized units)
+    #: every pole stays real (the pole pairs' damping at least 1); set by the backend from a structure with
+    #: ``complex_pairs=False``: a backend never changes the structure asked for
+    real_poles: bool = False
 
     @classmethod
     def from_mapping(cls, opts: Any) -> "ConvexOptions":
@@ -361,7 +364,9 @@ class _Motion:
     upper: np.ndarray
 
     @classmethod
-    def of(cls, basis: FixedPoleBasis, omega: np.ndarray, G0: np.ndarray, pole_range: tuple) -> "_Motion":
+    def of(cls, basis: FixedPoleBasis, omega: np.ndarray, G0: np.ndarray, pole_range: tuple,
+           damping: tuple = None) -> "_Motion":
+        damping = PAIR_DAMPING if damping is None else damping
         factors = _pole_factors(basis.poles)
         theta0, J = _pole_jacobian(factors, omega, G0)
         lo, hi = [], []
@@ -370,8 +375,8 @@ class _Motion:
                 lo.append(math.log(pole_range[0]))
                 hi.append(math.log(pole_range[1]))
             if f[0] == "pair":
-                lo.append(math.log(PAIR_DAMPING[0]))
-                hi.append(math.log(PAIR_DAMPING[1]))
+                lo.append(math.log(damping[0]))
+                hi.append(math.log(damping[1]))
         return cls(factors, theta0, J, np.asarray(lo), np.asarray(hi))
 
     def poles(self, theta: np.ndarray) -> np.ndarray:
@@ -725,7 +730,8 @@ def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: 
             message = "time limit"
             break
         phase1 = merit > o.merit_tol
-        motion = None if pole_range is None else _Motion.of(data.basis, prob.pool.omega, data.Phi @ y, pole_range)
+        motion = None if pole_range is None else _Motion.of(data.basis, prob.pool.omega, data.Phi @ y, pole_range,
+                                                            damping=pair_damping(o))
         yn, thn, status = _step(data, y, rows, active, rho, phase1, backoff_db, zero_range[1], motion,
                                 guard_zeros=guard)
         n_prog += 1
@@ -835,9 +841,22 @@ def _grow(active: list, rows: list, delta: list, active_db: float) -> bool:
 
 
 # ----------------------------------------------------------------------------- mapping
-def to_structure(num: np.ndarray, den: np.ndarray, integrators: int = 0) -> tuple[ControllerStructure, np.ndarray]:
+def to_structure(num: np.ndarray, den: np.ndarray, integrators: int = 0,
+                 complex_pairs: bool = True) -> tuple[ControllerStructure, np.ndarray]:
     """The :class:`ControllerStructure` variant (real/complex split of the roots) and its parameters
-    for ``num / den`` (stable, minimum phase; raises :class:`InputError` otherwise)."""
+    for ``num / den`` (stable, minimum phase; raises :class:`InputError` otherwise, and when
+    ``complex_pairs`` is False and a root is complex: the structure asked for is never changed).
+
+    Examples
+    --------
+    >>> st, x = to_structure([1.0, 2.0], [1.0, 3.0, 2.0], complex_pairs=False)
+    >>> st.label, st.complex_pairs
+    ('1/2', False)
+    >>> to_structure([1.0], [1.0, 1.0, 1.0], complex_pairs=False)
+    Traceback (most recent call last):
+    ...
+    qftopt.exceptions.InputError: 1 complex pole pair(s) and 0 zero pair(s) in a structure with complex_pairs=False
+    """
     import control
 
     num = np.trim_zeros(np.asarray(num, float), "f")
@@ -848,7 +867,10 @@ def to_structure(num: np.ndarray, den: np.ndarray, integrators: int = 0) -> tupl
     p = p[np.abs(p) > tolp]
     zp = int(np.sum(z.imag > 1e-6 * np.abs(z))) if z.size else 0
     pp = int(np.sum(p.imag > 1e-6 * np.abs(p))) if p.size else 0
-    st = ControllerStructure(num.size - 1, den.size - 1 - integrators, integrators, True, zp, pp)
+    if not complex_pairs and (zp or pp):
+        raise InputError(f"{pp} complex pole pair(s) and {zp} zero pair(s) in a structure with complex_pairs=False")
+    st = ControllerStructure(num.size - 1, den.size - 1 - integrators, integrators, complex_pairs,
+                             zp if complex_pairs else None, pp if complex_pairs else None)
     return st, st.from_tf(control.tf(num, den))
 
 
@@ -871,16 +893,19 @@ def pole_range(settings: Any, prob: DesignProblem, o: "ConvexOptions") -> tuple[
 
 
 def _candidate(ctx: RunContext, templates: Any, specs: Sequence[Spec], pool: Any, stability: bool,
-               out: ScpOutcome, integrators: int, what: str) -> Candidate | None:
+               out: ScpOutcome, integrators: int, what: str, complex_pairs: bool = True) -> Candidate | None:
     """An SCP outcome as a candidate of the synthesis (its structure variant's problem).
 
     An infeasible outcome (the least violation phase 1 reached) is a candidate
     with status ``"infeasible"``: never verified or returned as a design, it
     lets the result name the binding spec and frequency instead of saying that
-    no solver ran."""
+    no solver ran. An outcome with complex roots for a structure without pairs is
+    no candidate (the numerator is free: its zeros can turn complex)."""
     try:
-        st, x = to_structure(out.num, out.den, integrators)
-    except InputError:
+        st, x = to_structure(out.num, out.den, integrators, complex_pairs=complex_pairs)
+    except InputError as exc:
+        if not complex_pairs:
+            ctx.say(f"convex: {what}: not a candidate ({exc})")
         return None
     prob = DesignProblem(templates, specs, st, ctx.settings.objective, pool=pool, stability=stability)
     status = ("optimal" if out.converged else "optimal_inaccurate") if out.feasible else "infeasible"
@@ -1001,6 +1026,7 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
         raise InputError(f"backend='convex' minimizes hf_gain only, not {s.objective!r}")
     base = problems[0]
     st = base.structure
+    o = replace(o, real_poles=o.real_poles or not st.complex_pairs)   # never a pair the structure forbids
     real = ControllerStructure(st.zeros, st.poles, st.integrators, complex_pairs=False)
     with ctx.timed("build_s"):
         pool = guarded_pool(base, s.per_decade)
@@ -1010,7 +1036,7 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
             num = np.asarray(warm_start.num[0][0], float)
             den = np.asarray(warm_start.den[0][0], float)
             if np.trim_zeros(den, "f").size - 1 == st.poles + st.integrators and \
-                    np.trim_zeros(num, "f").size - 1 <= st.zeros:
+                    np.trim_zeros(num, "f").size - 1 <= st.zeros and (st.complex_pairs or _real_roots(den)):
                 starts.append(("warm start", num / den[0], den / den[0]))
         # the deterministic starts of every real/complex split (pole pairs too: Example 2's 1/2
         # optimum has poles -597 +- 590j), best scores first over all splits
@@ -1055,7 +1081,8 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
         ctx.n_solves += out.n_programs
         ctx.rounds += len(out.history) - 1
         runs.append(out)
-        c = _candidate(ctx, base.templates, base.specs, pool, base.stability, out, st.integrators, what)
+        c = _candidate(ctx, base.templates, base.specs, pool, base.stability, out, st.integrators, what,
+                       complex_pairs=st.complex_pairs)
         ctx.say(f"convex SCP from {what}: {out.message}, " +
                 (f"k_hf {out.hf_gain:.5g}" if out.feasible else "no feasible point") + f" ({out.n_programs} SOCPs)")
         if c is not None:
@@ -1067,11 +1094,17 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
         best = min(runs, key=_key)          # the least violation when no run is feasible (phase 1)
         best = pole_search(ctx, rprob, best, o)
         c = _candidate(ctx, base.templates, base.specs, pool, base.stability, best, st.integrators,
-                       "pole search")
+                       "pole search", complex_pairs=st.complex_pairs)
         if c is not None:
             outcomes.append(c)
             ctx.note_objective(c.outcome.objective)
     return outcomes
+
+
+def _real_roots(den: np.ndarray) -> bool:
+    """Whether every root of ``den`` is real (relative imaginary part below 1e-6)."""
+    r = np.roots(np.trim_zeros(np.asarray(den, float), "f"))
+    return bool(np.all(np.abs(r.imag) <= 1e-6 * np.maximum(1.0, np.abs(r))))
 
 
 def _merit_of(out: ScpOutcome) -> float:
@@ -1127,9 +1160,21 @@ def _poles_of(factors: list[tuple]) -> np.ndarray:
 PAIR_DAMPING = (0.1, 1e4)
 
 
-def _moves(factors: list[tuple], f: float) -> list[tuple]:
-    """(label, moved factors) of every single move by ``f``: each pair's natural frequency and damping,
-    each real pole's magnitude, up and down."""
+def pair_damping(o: ConvexOptions) -> tuple[float, float]:
+    """The damping range of the moving pole pairs: :data:`PAIR_DAMPING`, or from 1 (two real poles)
+    with ``real_poles`` (a structure with ``complex_pairs=False``).
+
+    Examples
+    --------
+    >>> pair_damping(ConvexOptions()), pair_damping(ConvexOptions(real_poles=True))
+    ((0.1, 10000.0), (1.0, 10000.0))
+    """
+    return (1.0, PAIR_DAMPING[1]) if o.real_poles else PAIR_DAMPING
+
+
+def _moves(factors: list[tuple], f: float, damping: tuple = PAIR_DAMPING) -> list[tuple]:
+    """(label, moved factors) of every single move by ``f``: each pair's natural frequency and damping
+    (within ``damping``), each real pole's magnitude, up and down."""
     out = []
     for i, fac in enumerate(factors):
         if fac[0] == "int":
@@ -1140,7 +1185,7 @@ def _moves(factors: list[tuple], f: float) -> list[tuple]:
                 continue
             out.append((f"w = {fac[1]:.4g} x {mult:.3g}", factors[:i] + [("pair", fac[1] * mult, fac[2])] + factors[i + 1:]))
             z = fac[2] * mult
-            if PAIR_DAMPING[0] <= z <= PAIR_DAMPING[1]:
+            if damping[0] <= z <= damping[1]:
                 out.append((f"zeta = {fac[2]:.3g} x {mult:.3g}", factors[:i] + [("pair", fac[1], z)] + factors[i + 1:]))
     return out
 
@@ -1160,7 +1205,7 @@ def pole_search(ctx: RunContext, prob: DesignProblem, best: ScpOutcome, o: Conve
         improved = True
         while improved:
             improved = False
-            for label, moved in _moves(_pole_factors(best.basis.poles), f):
+            for label, moved in _moves(_pole_factors(best.basis.poles), f, pair_damping(o)):
                 trial = _poles_of(moved)
                 mags = np.abs(trial[np.abs(trial) > 0])
                 if mags.size and not (pmin <= mags.min() and mags.max() <= pmax):
@@ -1190,6 +1235,7 @@ def convex_resolve(ctx: RunContext, trial: Any) -> bool:
     s = ctx.settings
     o = ConvexOptions.from_mapping(s.convex)
     prob = trial.problem
+    o = replace(o, real_poles=o.real_poles or not prob.structure.complex_pairs)
     num, den = prob.structure.polynomials(trial.x)
     ctx.doing(f"refinement {ctx.refinements}: convex SCP")
     with ctx.timed("solve_s"):
@@ -1198,7 +1244,7 @@ def convex_resolve(ctx: RunContext, trial: Any) -> bool:
                   zero_range=zero_range(s, prob), pole_range=pole_range(s, prob, o))
     ctx.n_solves += out.n_programs
     c = _candidate(ctx, prob.templates, prob.specs, prob.pool, prob.stability, out, prob.structure.integrators,
-                   "refinement")
+                   "refinement", complex_pairs=prob.structure.complex_pairs)
     if c is None or not out.feasible:      # an infeasible re-solve is a failed refinement, never the new trial
         ctx.refine_failures.append(f"with the counterexamples added, the convex SCP found no feasible point "
                                    f"with the candidate's poles ({out.message})")

@@ -135,7 +135,9 @@ def hf_gain_limit(templates: TemplateSet, specs: Sequence[Spec], start: Any, n_p
     probe = DesignProblem(templates, list(specs), ControllerStructure(0, 1), "hf_gain")
     num, den = start_in_basis(start, probe.omega_band, n)
     rel = (den.size - 1) - (num.size - 1)      # k_hf is defined per relative degree: keep the start's
-    st = ControllerStructure(n - rel, n, complex_pairs=False)
+    # every coefficient free: the zeros (and the start's poles) may be complex; explore_pairs=False keeps
+    # this one structure (the convex backend keeps a structure with complex_pairs=False real)
+    st = ControllerStructure(n - rel, n, complex_pairs=True)
     opts = dict(options or {})
     conv = {"move_poles": False, "placements": 0, "presolved": 0, "pole_search": False, "max_iter": 150,
             **dict(opts.pop("convex", {}) or {})}

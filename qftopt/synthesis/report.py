@@ -66,7 +66,7 @@ def unstabilizable_result(ctx: RunContext, structure: ControllerStructure, obstr
     """A plant (of the templates, or ``plants``) that no controller of the structure can put in a
     stable loop; ``describe(i)`` names plant ``i`` by its parameters."""
     o = obstructions[0]
-    more = f"{len(obstructions) - 1} more {plants} cannot be stabilized either" if len(obstructions) > 1 else ""
+    more = f"also unstabilizable: {len(obstructions) - 1} more {plants}" if len(obstructions) > 1 else ""
     msg = _lines(f"no controller can meet the specs: {o.headline(describe)}", f"why: {o.reason}", more)
     return make_result(success=False, status=Status.INFEASIBLE, message=msg,
                        structure=structure, x=None, verification=None, objective_value=math.nan,

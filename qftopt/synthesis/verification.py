@@ -53,8 +53,8 @@ class InfeasibilityProof:
     ``obstructions`` (:class:`~qftopt.stabilizability.StabilizabilityObstruction`, parity
     interlacing or integrator cancellation) or ``limits``
     (:class:`~qftopt.limits.LimitViolation`) index ``parameters``, the plants' uncertain
-    parameters; ``where`` says which plants they are ("the verification set", "the worst-case
-    search").
+    parameters; ``where`` says which plants they are ("the verification set", "the
+    verification's counterexamples").
 
     Examples
     --------
@@ -82,7 +82,7 @@ class InfeasibilityProof:
 
         if self.obstructions:
             return unstabilizable_result(ctx, structure, list(self.obstructions), self.describe,
-                                         plants=f"plants of {self.where}")
+                                         plants=f"of {self.where}")
         return infeasible_limits_result(ctx, structure, list(self.limits), describe=self.describe)
 
 
@@ -176,7 +176,7 @@ def _counterexample_proof(ctx: RunContext, family: VerificationFamily, v: Any, s
     if samples.models is None:
         return None
     params = [{k: float(x) for k, x in zip(samples.names, row) if k in names} for row in samples.values]
-    return plants_proof(ctx, samples.models, params, specs, structure, "the plants the verification found",
+    return plants_proof(ctx, samples.models, params, specs, structure, "the verification's counterexamples",
                         tol_db=tol_db)
 
 
