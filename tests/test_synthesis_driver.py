@@ -56,7 +56,7 @@ def test_public_api_and_option_defaults_are_unchanged():
     assert qft.Status is Status and qft.SynthesisResult is SynthesisResult
     assert BACKENDS == ("ipopt", "convex")
     defaults = {k: v for k, (v, _) in OPTIONS.items()}
-    assert defaults == {"n_starts": 3, "presolve": True, "polish": 1, "rescue": 1, "fallback": True, "max_rounds": 8,
+    assert defaults == {"n_starts": 3, "presolve": True, "global_phase": True, "polish": 1, "rescue": 1, "fallback": True, "max_rounds": 8,
                         "max_refinements": 3,
                         "per_decade": 20.0, "backoff_db": 1e-2, "explore_pairs": True, "stability": True,
                         "verify_candidates": 3, "ipopt": None, "convex": None, "verify": None, "pool_tol_db": 1e-6,
@@ -270,38 +270,49 @@ def test_crossover_objective_on_a_small_problem_is_quick():
     assert res.success and res.refinements <= 3 and res.objective == "crossover"
 
 
-def test_rescue_reaches_the_complex_pole_variant_the_presolve_misses():
-    """Example 2, 1/2: the SLSQP pre-solve finds no feasible start of the complex-pole variant and a
-    feasible real-pole one (130.20 dB). The IPOPT rescue from the complex variant's least-violating
-    point reaches the IPOPT-only optimum (128.85 dB, the same as presolve=False), verified."""
+def test_example2_1_2_reaches_the_best_known_design_with_the_complex_pole_variant():
+    """Example 2, 1/2: the best verified design known is 128.85 dB, in the complex-pole variant (the
+    SLSQP pre-solve from the three local starts misses that variant; the global phase's placements and
+    the IPOPT rescue reach it). Asserted on the final design only, so it holds on every machine."""
     pr = qft.load_problem(Path(__file__).resolve().parent.parent / "examples" / "benchmark_ex2.toml")
-    st = qft.ControllerStructure(1, 2)
-    off = qft.synthesize(pr.templates, pr.specs, st, options={"rescue": 0})
-    on = qft.synthesize(pr.templates, pr.specs, st)
-    ref = qft.synthesize(pr.templates, pr.specs, st, options={"presolve": False})
-    assert on.success and on.verification.success and on.verification.stable
-    assert on.hf_gain_db <= off.hf_gain_db - 1.0
-    assert abs(on.hf_gain_db - ref.hf_gain_db) <= 0.05
-    assert on.structure.pole_pairs == 1 and off.structure.pole_pairs == 0
+    res = qft.synthesize(pr.templates, pr.specs, qft.ControllerStructure(1, 2))
+    assert res.success and res.verification.success and res.verification.stable
+    assert res.hf_gain_db <= 128.85 + 0.01
+    assert res.structure.pole_pairs == 1
 
 
-def test_rescue_budget_stops_the_run_without_counting_as_the_time_limit():
-    """run_ipopt(budget_s=0) returns at once (the IPOPT deadline is already past), and the call's
-    time limit is not marked as reached; a normal rescue budget leaves the result unchanged."""
-    import importlib
+def test_without_a_time_limit_no_result_depends_on_the_clock(monkeypatch):
+    """No wall-clock budget without ``time_limit``: with a clock that jumps 1000 s at every reading
+    (as on a machine a million times slower), the design is the same, to the last bit."""
+    ts = _small_servo()
+    specs = [qft.RobustStability(1.2), qft.Sensitivity(0.5, omega=[0.1])]
+    st = qft.ControllerStructure(1, 1)
+    ref = qft.synthesize(ts, specs, st)
+    real = time.perf_counter
+    ticks = iter(range(1, 10**9))
+
+    def slow_clock() -> float:
+        return real() + 1000.0 * next(ticks)
+
+    monkeypatch.setattr(time, "perf_counter", slow_clock)
+    slow = qft.synthesize(ts, specs, st)
+    monkeypatch.setattr(time, "perf_counter", real)
+    assert ref.success and slow.success and slow.status == ref.status
+    assert slow.structure == ref.structure and np.array_equal(slow.params, ref.params)
+    assert slow.timings["total_s"] > 1000.0     # the clock did jump
+
+
+def test_ipopt_gets_a_deadline_only_from_an_explicit_time_limit():
+    import inspect
 
     from qftopt.synthesis.context import RunContext
-    from qftopt.synthesis.settings import Settings
+    from qftopt.synthesis.cutting_planes import make_model, run_ipopt
 
-    cp = importlib.import_module("qftopt.synthesis.cutting_planes")
-    ms = importlib.import_module("qftopt.synthesis.multistart")
+    assert "budget_s" not in inspect.signature(run_ipopt).parameters
     ts = _small_servo()
     prob = DesignProblem(ts, [qft.RobustStability(1.2)], qft.ControllerStructure(1, 1))
     x0 = prob.structure.spread_start(0.05, 30.0, gain=1.0)
-    ctx = RunContext(Settings.from_options(None, objective="hf_gain", backend="ipopt"))
-    t0 = time.perf_counter()
-    out = cp.run_ipopt(ctx, prob, [x0], near=False, what="IPOPT rescue", budget_s=0.0)
-    assert time.perf_counter() - t0 < 1.0
-    assert ctx.time_limit_hit is None
-    assert all(not o.status.startswith("optimal") for o in out)
-    assert ms.RESCUE_MIN_S == 2.0
+    for limit, has in ((None, False), (600.0, True)):
+        ctx = RunContext(Settings.from_options({"time_limit": limit}, objective="hf_gain", backend="ipopt"))
+        model = make_model(ctx, prob, prob.initial_active(x0), x0, prob.initial_stability_plants(), mapped=True)
+        assert (model._callback is not None) is has

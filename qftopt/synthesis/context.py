@@ -63,6 +63,10 @@ class RunContext:
     time_limit_at: float = math.nan
     #: why refinements could not restore feasibility (one line each, for the failure message)
     refine_failures: list = field(default_factory=list)
+    #: what the global phase covered (:class:`~qftopt.synthesis.global_phase.GlobalCoverage`; None: not run)
+    global_coverage: Any = None
+    #: IPOPT polishes run (for the coverage)
+    n_polished: int = 0
     _last_message: float = field(default=math.nan, repr=False)
 
     def __post_init__(self) -> None:

@@ -10,7 +10,6 @@ refinement after a failed verification.
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 
@@ -21,27 +20,23 @@ from .ipopt import IpoptModel, SolveOutcome
 __all__ = ["make_model", "solve_from", "initial_sets", "cutting_planes", "run_ipopt"]
 
 
-def _earliest(a: float | None, b: float | None) -> float | None:
-    return b if a is None else a if b is None else min(a, b)
-
-
 def make_model(ctx: RunContext, prob: DesignProblem, active: ActiveSet, x_ref: np.ndarray, stab: np.ndarray, *,
-               mapped: bool, until: float | None = None) -> IpoptModel:
+               mapped: bool) -> IpoptModel:
     """The IPOPT model of ``prob`` on ``active`` (``mapped``: the MX graph of mapped functions, faster to
-    build, for short runs from pre-solved or verified-failing points; else the SX graph), with the run's
-    deadline (or the earlier ``until``, a ``time.perf_counter()`` value) and, when progress is reported, a
-    heartbeat at every IPOPT iteration."""
+    build, for short runs from pre-solved or verified-failing points; else the SX graph), with the call's
+    deadline only when the user set ``time_limit`` (budgets are otherwise IPOPT iterations and
+    cutting-plane rounds: the same inputs give the same result on every machine) and, when progress is
+    reported, a heartbeat at every IPOPT iteration."""
     s = ctx.settings
     return IpoptModel(prob, active, x_ref, backoff_db=s.backoff_db, options=s.ipopt, stability_plants=stab,
-                      root_range=s.root_range, mapped=mapped, deadline=_earliest(ctx.deadline, until),
+                      root_range=s.root_range, mapped=mapped, deadline=ctx.deadline,
                       on_iteration=ctx.ipopt_iteration if ctx.progress is not None else None)
 
 
-def solve_from(ctx: RunContext, model: IpoptModel, x0: np.ndarray, until: float | None = None) -> SolveOutcome:
+def solve_from(ctx: RunContext, model: IpoptModel, x0: np.ndarray) -> SolveOutcome:
     """Hard-constrained IPOPT run; if it does not converge (and time is left), the elastic two-phase run."""
     o = model.solve(x0, elastic=False)
-    if o.status.startswith("optimal") or ctx.out_of_time("the elastic IPOPT run") or \
-            (until is not None and time.perf_counter() >= until):
+    if o.status.startswith("optimal") or ctx.out_of_time("the elastic IPOPT run"):
         return o
     o2 = model.solve(x0, elastic=True)
     return dataclasses.replace(o2, iterations=o.iterations + o2.iterations, time_s=o.time_s + o2.time_s)
@@ -65,32 +60,31 @@ def initial_sets(prob: DesignProblem, starts: list, *, near: bool) -> tuple[Acti
 
 
 def cutting_planes(ctx: RunContext, prob: DesignProblem, starts: list, active: ActiveSet, stab: np.ndarray, *,
-                   mapped: bool, what: str = "IPOPT", until: float | None = None) -> list[SolveOutcome]:
+                   mapped: bool, what: str = "IPOPT") -> list[SolveOutcome]:
     """Solve from every start on the active set; add the violated pool points and the plants whose
     closed loop is unstable; repeat from the solutions until nothing is added.
 
     Starts that fail are not retried on the larger set. Returns every final
     outcome (failed ones from earlier rounds first). Stops early (keeping the
-    last round's solutions) when the time limit is reached, or at ``until`` (a
-    ``time.perf_counter()`` budget of this run alone, which is not the call's
-    time limit); ``what`` names the run in progress messages.
+    last round's solutions) when the time limit is reached (only with an explicit
+    ``time_limit``); ``what`` names the run in progress messages.
     """
     s = ctx.settings
     label = f"{what}, {variant_label(prob.structure)}"
     current, final, pending, rnd = list(starts), [], [], 0
     while current and rnd < s.max_rounds:
-        if ctx.out_of_time(f"round {rnd + 1} of {label}") or (until is not None and time.perf_counter() >= until):
+        if ctx.out_of_time(f"round {rnd + 1} of {label}"):
             break
         rnd += 1
         with ctx.timed("build_s"):
-            model = make_model(ctx, prob, active, current[0], stab, mapped=mapped, until=until)
+            model = make_model(ctx, prob, active, current[0], stab, mapped=mapped)
         outs = []
         with ctx.timed("solve_s"):
             for i, x0 in enumerate(current):
                 if i and ctx.out_of_time(f"point {i + 1} of round {rnd} of {label}"):
                     break
                 ctx.doing(f"{label}: round {rnd}, point {i + 1}/{len(current)} ({model.n_constraints} rows)")
-                outs.append(solve_from(ctx, model, x0, until))
+                outs.append(solve_from(ctx, model, x0))
         ctx.n_solves += len(outs)
         pending = []
         with ctx.timed("build_s"):
@@ -118,15 +112,12 @@ def cutting_planes(ctx: RunContext, prob: DesignProblem, starts: list, active: A
     return final
 
 
-def run_ipopt(ctx: RunContext, prob: DesignProblem, starts: list, *, near: bool, what: str,
-              budget_s: float | None = None) -> list[SolveOutcome]:
-    """Cutting-plane IPOPT runs from ``starts`` (see :func:`initial_sets` for ``near``), within ``budget_s``
-    seconds if given; says the result."""
-    until = None if budget_s is None else time.perf_counter() + budget_s
+def run_ipopt(ctx: RunContext, prob: DesignProblem, starts: list, *, near: bool, what: str) -> list[SolveOutcome]:
+    """Cutting-plane IPOPT runs from ``starts`` (see :func:`initial_sets` for ``near``); says the result."""
     with ctx.timed("build_s"):
         active, stab = initial_sets(prob, starts, near=near)
     rounds0 = ctx.rounds
-    final = cutting_planes(ctx, prob, starts, active, stab, mapped=near, what=what, until=until)
+    final = cutting_planes(ctx, prob, starts, active, stab, mapped=near, what=what)
     best = min((o.objective for o in final if o.status.startswith("optimal")), default=float("nan"))
     ctx.say(f"{variant_label(prob.structure)}: IPOPT from {len(starts)} point(s), {ctx.rounds - rounds0} rounds, "
             f"best objective {best:.5g}")

@@ -23,10 +23,7 @@ from .ipopt import SolveOutcome
 from .presolve import presolve
 from .starts import VariantStarts
 
-__all__ = ["multistart", "presolve_starts", "polish", "rescue", "ipopt_multistart", "RESCUE_MIN_S"]
-
-#: The least time budget of one IPOPT rescue (s); otherwise the time the call has taken so far.
-RESCUE_MIN_S = 2.0
+__all__ = ["multistart", "presolve_starts", "polish", "rescue", "ipopt_multistart"]
 
 
 def multistart(ctx: RunContext, variants: list[VariantStarts]) -> list[Candidate]:
@@ -113,20 +110,21 @@ def polish(ctx: RunContext, found: list[Candidate], outcomes: list[Candidate]) -
         if ctx.out_of_time(f"the IPOPT polish of {variant_label(c.problem.structure)}"):
             return
         final = run_ipopt(ctx, c.problem, [c.outcome.x], near=True, what="IPOPT polish")
+        ctx.n_polished += 1
         outcomes.extend(Candidate.of(c.problem, o) for o in final)
 
 
 def rescue(ctx: RunContext, least: list[Candidate], outcomes: list[Candidate]) -> None:
     """Cutting-plane IPOPT from the least-violating pre-solved point of the ``rescue`` variants nearest
     to feasible among those whose pre-solve found nothing: the SLSQP pre-solve can miss a variant's
-    feasible region that IPOPT reaches (Example 2 1/2: the complex-pole variant, 1.35 dB lower). Each
-    rescue may take as long as the call so far (at least :data:`RESCUE_MIN_S`): it can at most double
-    the call's time."""
+    feasible region that IPOPT reaches (Example 2 1/2: the complex-pole variant, 1.35 dB lower, before
+    the global phase existed). Its budget is deterministic: ``max_rounds`` cutting-plane rounds of at
+    most the IPOPT ``max_iter`` iterations each (no wall-clock budget: the same inputs give the same
+    design on every machine; only an explicit ``time_limit`` stops it earlier)."""
     for c in sorted(least, key=lambda c: c.pool_margin)[:ctx.settings.rescue]:
         if ctx.out_of_time(f"the IPOPT rescue of {variant_label(c.problem.structure)}"):
             return
-        final = run_ipopt(ctx, c.problem, [c.outcome.x], near=False, what="IPOPT rescue",
-                          budget_s=max(RESCUE_MIN_S, ctx.elapsed()))
+        final = run_ipopt(ctx, c.problem, [c.outcome.x], near=False, what="IPOPT rescue")
         outcomes.extend(Candidate.of(c.problem, o) for o in final)
 
 

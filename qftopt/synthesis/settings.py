@@ -18,6 +18,8 @@ __all__ = ["OPTIONS", "Settings"]
 OPTIONS: Mapping[str, tuple[Any, str]] = MappingProxyType({
     "n_starts": (3, "best deterministic starts per structure variant (the warm start comes on top)"),
     "presolve": (True, "pre-solve every start by dense SQP on the worst-plant rows (qftopt.synthesis.presolve)"),
+    "global_phase": (True, "scan root placements coarse to fine before the local phase, for structures with at "
+                           "most 3 poles and objective hf_gain (qftopt.synthesis.global_phase)"),
     "polish": (1, "IPOPT polishes the best `polish` pre-solved points (over all variants)"),
     "rescue": (1, "IPOPT from the least-violating pre-solved point of up to `rescue` variants whose pre-solve "
                   "found no feasible start while another's did (nearest to feasible first)"),
@@ -59,6 +61,7 @@ class Settings:
     backend: str
     n_starts: int
     presolve: bool
+    global_phase: bool
     polish: int
     rescue: int
     fallback: bool
@@ -99,7 +102,8 @@ class Settings:
         if not interval > 0:
             raise InputError(f"progress_interval must be > 0 s, got {opts['progress_interval']!r}")
         ipopt = get("ipopt")
-        return cls(objective=objective, backend=backend, presolve=bool(get("presolve")), fallback=bool(get("fallback")),
+        return cls(objective=objective, backend=backend, presolve=bool(get("presolve")),
+                   global_phase=bool(get("global_phase")), fallback=bool(get("fallback")),
                    per_decade=float(get("per_decade")), backoff_db=float(get("backoff_db")),
                    explore_pairs=bool(get("explore_pairs")), stability=bool(get("stability")),
                    ipopt=None if ipopt is None else MappingProxyType(dict(ipopt)),

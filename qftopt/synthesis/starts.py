@@ -16,7 +16,7 @@ from ..exceptions import InputError
 from ..problem import DesignProblem
 from .context import RunContext
 
-__all__ = ["VariantStarts", "scored_starts", "default_starts", "variant_starts"]
+__all__ = ["VariantStarts", "scored_starts", "default_starts", "variant_starts", "with_global_starts"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,4 +72,20 @@ def variant_starts(ctx: RunContext, problems: list[DesignProblem], warm_start: A
                 except InputError:
                     pass
             out.append(VariantStarts(prob, points, warm))
+    return out
+
+
+def with_global_starts(ctx: RunContext, variants: list[VariantStarts]) -> list[VariantStarts]:
+    """``variants`` with the starts of the global phase (:mod:`qftopt.synthesis.global_phase`) first
+    among each scanned variant's points (after a warm start); the coverage goes to ``ctx``. Starts
+    closer than 1e-3 to one already there are dropped."""
+    from .global_phase import global_phase
+
+    found, coverage = global_phase(ctx, [vs.problem for vs in variants])
+    ctx.global_coverage = coverage
+    out = []
+    for i, vs in enumerate(variants):
+        extra = [x for x in found.get(i, []) if all(np.max(np.abs(x - y)) > 1e-3 for y in vs.points)]
+        head = vs.points[:1] if vs.warm is not None else []
+        out.append(VariantStarts(vs.problem, head + extra + vs.points[len(head):], vs.warm))
     return out
