@@ -52,7 +52,7 @@ from .report import (failure_result, infeasible_limits_result, infeasible_specs_
                      unstabilizable_result)
 from .result import Status, SynthesisResult
 from .settings import OPTIONS, Settings
-from .starts import variant_starts
+from .starts import variant_starts, with_global_starts
 from .verification import family_proof, verify_candidates
 
 __all__ = ["Status", "SynthesisResult", "synthesize", "BACKENDS", "OPTIONS"]
@@ -179,8 +179,8 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
         outcomes = convex_multistart(ctx, problems, warm_start)
         resolver = convex_resolve
     else:
-        # 2. starts
-        starts = variant_starts(ctx, problems, warm_start)
+        # 2. starts: the deterministic ones, and the global phase's scan of root placements
+        starts = with_global_starts(ctx, variant_starts(ctx, problems, warm_start))
         # 3. pre-solve + IPOPT polish, or the IPOPT multistart
         outcomes = multistart(ctx, starts)
     # 4. candidates
@@ -191,14 +191,24 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
         return _refused(family.proof.result(ctx, structure), raise_on_failure)
     # 6. result
     if verified is not None:
-        res = success_result(ctx, verified, outcomes, on_design_set=family.is_design_set)
+        res = _with_coverage(success_result(ctx, verified, outcomes, on_design_set=family.is_design_set), ctx)
         from .reduce import reduce_structure   # a root parked on the range's bound: the lower structure it is
 
         return reduce_structure(_with_warnings(res, templates, ctx.settings), templates, specs, ctx.settings, verification)
-    res = failure_result(ctx, structure, outcomes, best_fail)
+    res = _with_coverage(failure_result(ctx, structure, outcomes, best_fail), ctx)
     if raise_on_failure:
         raise SynthesisError(res.message, res)
     return res
+
+
+def _with_coverage(res: SynthesisResult, ctx: RunContext) -> SynthesisResult:
+    """The result with what the global phase covered (:class:`~qftopt.synthesis.global_phase.GlobalCoverage`)."""
+    import dataclasses
+
+    if ctx.global_coverage is None:
+        return res
+    return dataclasses.replace(res, global_coverage=dataclasses.replace(ctx.global_coverage,
+                                                                        polished=ctx.n_polished))
 
 
 def _refused(res: SynthesisResult, raise_on_failure: bool) -> SynthesisResult:

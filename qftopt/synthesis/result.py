@@ -72,6 +72,9 @@ class SynthesisResult:
         Roots parked on the upper bound of the search range that the loop did not need, removed after
         verification (:func:`qftopt.synthesis.reduce.reduce_structure`; ``structure``, ``hf_gain`` and
         ``relative_degree`` are then the reduced ones, verified again).
+    global_coverage : GlobalCoverage or None
+        What the global phase scanned: placements per structure variant, grid levels, root range, best
+        objective per variant, points polished (:mod:`qftopt.synthesis.global_phase`).
     warnings : list of str
         For a verified design: slow or lightly damped closed-loop poles, near cancellations, roots on
         the search range's bound, a crossover outside the design band, the stable gain interval
@@ -107,6 +110,8 @@ class SynthesisResult:
     #: frequency), ``"limits"`` (a spec violated as omega -> 0 or inf) or ``"stabilizability"`` (parity
     #: interlacing, the root locus of a gain); ``""``: no proof (a search that found nothing proves nothing)
     proof: str = ""
+    #: what the global phase scanned (:class:`qftopt.synthesis.global_phase.GlobalCoverage`); None: not run
+    global_coverage: Any = None
 
     def __bool__(self) -> bool:
         return self.success
@@ -137,6 +142,7 @@ class SynthesisResult:
             "timings": dict(self.timings), "n_starts": self.n_starts, "n_solves": self.n_solves,
             "rounds": self.rounds, "refinements": self.refinements, "binding": list(self.binding),
             "reduction": None if self.reduction is None else self.reduction.to_dict(), "proof": self.proof,
+            "global_coverage": None if self.global_coverage is None else self.global_coverage.to_dict(),
         }
 
     def plot(self, ax: Any = None, **kwargs: Any) -> Any:
