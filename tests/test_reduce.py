@@ -102,6 +102,15 @@ def test_other_objectives_and_failures_are_not_reduced():
     s = Settings.from_options({"root_range": (0.01, 100.0)}, objective="crossover", backend="ipopt")
     res = qft.synthesize(ts, specs, ControllerStructure(2, 2), options={"root_range": (0.01, 100.0)})
     assert red.reduce_structure(res, ts, specs, s) is res
+    import dataclasses
+
+    failed = dataclasses.replace(res, success=False, status=qft.Status.VERIFICATION_FAILED)
+    s_hf = Settings.from_options({"root_range": (0.01, 100.0)}, objective="hf_gain", backend="ipopt")
+    assert red.reduce_structure(failed, ts, specs, s_hf) is failed
+    # the options handed to the lower structure's re-solve are the synthesis' own (valid, complete)
+    opts = red._options(s_hf, n_starts=0)
+    assert opts["root_range"] == (0.01, 100.0) and opts["n_starts"] == 0
+    assert Settings.from_options(opts, objective="hf_gain", backend="ipopt").root_range == (0.01, 100.0)
 
 
 @pytest.mark.slow

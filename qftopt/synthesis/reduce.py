@@ -249,6 +249,8 @@ def _options(settings: Any, **override: Any) -> dict:
 
     out = {}
     for key in OPTIONS:
+        if not hasattr(settings, key):
+            continue                        # an option Settings keeps under another name: its default
         v = getattr(settings, key)
         out[key] = dict(v) if hasattr(v, "keys") else v
     return {**out, **override}
