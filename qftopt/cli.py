@@ -313,7 +313,10 @@ def _design_prefilter(problem: Any, res: Any) -> Any:
     pres = synthesize_prefilter(problem.templates, res.controller, tracking[0],
                                 PrefilterStructure(table.zeros, table.poles), objective=table.objective,
                                 bandwidth=table.bandwidth, raise_on_failure=False)
-    print(f"prefilter status: {pres.status.value} ({pres.message})")
+    first, details = _split_message(pres.message)
+    print(f"prefilter status: {pres.status.value} ({first})")
+    for d in details:
+        print(f"  {d}")
     if pres.prefilter is not None:
         F = pres.prefilter
         print(f"prefilter {pres.structure.label}: num {np.asarray(F.num[0][0]).tolist()}")

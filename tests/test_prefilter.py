@@ -122,3 +122,40 @@ def test_fixed_poles_and_bad_input():
         qft.synthesize_prefilter(ts, G, qft.RobustStability(1.2))
     with pytest.raises(qft.InputError, match="objective"):
         qft.synthesize_prefilter(ts, G, spec, objective="fastest")
+
+
+def _loop_slope(G, w):
+    """Independent: the log-log slope of |T| for one servo plant (k = a = 1) far above the band."""
+    def T(x):
+        s = 1j * x
+        L = complex(G(s)) / (s * (s + 1.0))
+        return abs(L / (1 + L))
+    return np.log10(T(10 * w) / T(w))
+
+
+def test_a_band_less_tracking_spec_is_checked_as_omega_goes_to_inf():
+    """A tracking spec without a band holds on the whole axis: with |T| ~ omega^-2 and |Tl|, |Tu| ~
+    omega^-2, a prefilter of relative degree 2 puts |F T| below |Tl| far above the band, whatever its
+    coefficients: refused before any fit, naming the limit and the relative degree needed."""
+    p, ts = _servo()
+    G = control.tf([20.0, 20.0], [0.01, 1.0])
+    assert round(_loop_slope(G, 1e6)) == -2
+    assert round(np.log10(abs(LO(1e7j)) / abs(LO(1e6j)))) == -2 == round(np.log10(abs(UP(1e7j)) / abs(UP(1e6j))))
+    res = qft.synthesize_prefilter(ts, G, qft.Tracking(LO, UP), qft.PrefilterStructure(1, 3), raise_on_failure=False)
+    assert res.status.value == "infeasible" and res.prefilter is None
+    first, *details = res.message.splitlines()
+    assert first == "no 1/3 prefilter can meet the tracking spec as omega -> inf"
+    assert "omega^-4" in details[0] and "a prefilter of relative degree 0 can" in details[0]
+    # the same spec on a band is not refused for its limit (the tolerances bind only on the band)
+    banded = qft.synthesize_prefilter(ts, G, qft.Tracking(LO, UP, omega=[0.1, 1.0, 5.0]), qft.PrefilterStructure(1, 3))
+    assert banded.success
+
+
+def test_a_band_less_spec_failure_says_which_band_the_fit_used_and_why():
+    p, ts = _servo()
+    G = control.tf([20.0, 20.0], [0.01, 1.0])
+    res = qft.synthesize_prefilter(ts, G, qft.Tracking(LO, UP), qft.PrefilterStructure(0, 0), raise_on_failure=False)
+    assert not res.success and res.band == (0.1, 5.0)
+    first, detail = res.message.splitlines()[:2]
+    assert "band [0.1, 5] rad/s" in first and len(first) < 200
+    assert "of the design frequencies" in detail and "the spec has no band: it holds on the whole axis" in detail

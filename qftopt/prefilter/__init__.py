@@ -29,6 +29,14 @@ parameter box, the prefilter's stability); a counterexample's frequency
 and plant join the LP and it is solved again.  A tracking spec that no ``F``
 can meet (the spread of ``|T_k|`` exceeds the tolerance ratio somewhere) is
 reported as infeasible, naming the frequency.
+
+A tracking spec without a band holds on the whole axis, as the verification
+checks it: the fit covers the design frequencies, the verification's
+counterexamples join it wherever they lie (not only inside the design
+frequencies' range), and the limit omega -> inf is checked first from the
+asymptotic slopes (:func:`high_frequency_obstruction`: ``|F T_k|`` must fall
+between ``|Tu|`` and ``|Tl|``, a condition on the prefilter's relative
+degree); a failure says which band the fit used and why.
 """
 from __future__ import annotations
 
@@ -248,7 +256,74 @@ def _band(spec: Tracking, design_omega: Any, bandwidth: float | None) -> tuple[f
     return lo, hi
 
 
-def _grid(band: tuple, per_decade: float, design_omega: Any, extra: Any = None) -> np.ndarray:
+def _band_text(spec: Tracking, band: tuple, bandwidth: float | None) -> str:
+    """``"the band [0.01, 1000] rad/s (...)"``: the band the fit used, and why."""
+    text = f"the band [{band[0]:g}, {band[1]:g}] rad/s"
+    if bandwidth is not None:
+        return text + f" (the tolerances up to bandwidth = {bandwidth:g} rad/s)"
+    if spec.omega is None:
+        return text + (" of the design frequencies (the spec has no band: it holds on the whole axis; the fit "
+                       "covers the design frequencies and the verification's counterexamples wherever they are, "
+                       "the verification the whole axis, the limit omega -> inf is checked from the slopes)")
+    return text + " (the spec's frequencies)"
+
+
+def _slope(f: Any, w: float) -> float:
+    """The log-log slope of ``|f|`` at ``w`` (from ``w`` to ``10 w``); NaN where it vanishes."""
+    a, b = np.abs(f(np.array([w]))).ravel()[0], np.abs(f(np.array([10.0 * w]))).ravel()[0]
+    with np.errstate(all="ignore"):
+        return float(np.log10(b / a)) if a > 0 and b > 0 and np.isfinite(a * b) else math.nan
+
+
+def high_frequency_obstruction(fam: Any, ctrl: tuple, spec: Tracking, structure: PrefilterStructure,
+                               band: tuple) -> str:
+    """Why no prefilter of ``structure`` can meet a band-less tracking spec as omega -> inf (``""``:
+    no obstruction proven): ``|F T_k|`` falls as ``omega^-(r_F + r_T)`` (``r_F`` the prefilter's
+    relative degree, ``r_T`` the closed loop's, read from the slopes far above the band), and it must
+    stay between ``|Tl| ~ omega^-r_l`` and ``|Tu| ~ omega^-r_u``: ``r_u <= r_F + r_T <= r_l``.
+
+    Examples
+    --------
+    >>> import control, qftopt as qft
+    >>> from qftopt.verify.family import family_of
+    >>> fam = family_of(qft.UncertainPlant.from_expression("1/(s*(s+1))", {}), None, [1.0])
+    >>> spec = qft.Tracking(control.tf([1.0], [1.0, 2.0, 1.0]), control.tf([2.0], [1.0, 1.0]))
+    >>> high_frequency_obstruction(fam, ([1.0], [1.0]), spec, PrefilterStructure(0, 2), (0.1, 10.0))[:60]
+    'as omega -> inf |F T| falls as omega^-4 (prefilter relative '
+    >>> high_frequency_obstruction(fam, ([1.0], [1.0]), spec, PrefilterStructure(0, 0), (0.1, 10.0))
+    ''
+    """
+    if spec.omega is not None or fam.response is None:
+        return ""
+    w = band[1] * 1e6
+    try:
+        t_slope = [_slope(lambda om, k=k: closed_loop_family(fam, ctrl, om)[:, k], w) for k in range(fam.n_plants)]
+        l_slope = _slope(lambda om: spec.tolerances(om)[0], w)
+        u_slope = _slope(lambda om: spec.tolerances(om)[1], w)
+    except Exception:       # noqa: BLE001  (tolerances or responses that cannot be evaluated there)
+        return ""
+    q = np.array(t_slope + [l_slope, u_slope])
+    if not np.all(np.isfinite(q)) or np.any(np.abs(q - np.round(q)) > 0.05):
+        return ""           # not yet asymptotic (or a delay's ripple): no claim
+    r_f = structure.poles - structure.zeros
+    r_t = -np.round(q[:-2]).astype(int)
+    r_l, r_u = -int(round(l_slope)), -int(round(u_slope))
+    lo, hi = int(r_t.min()) + r_f, int(r_t.max()) + r_f
+    if hi <= r_l and lo >= r_u:
+        return ""
+    a, b = max(0, r_u - int(r_t.min())), r_l - int(r_t.max())
+    need = ("no proper prefilter can" if b < a else
+            f"a prefilter of relative degree {a} can" if a == b else f"a prefilter of relative degree {a} to {b} can")
+    side = "below |Tl|" if hi > r_l else "above |Tu|"
+    return (f"as omega -> inf |F T| falls as omega^-{hi if hi > r_l else lo} (prefilter relative degree {r_f} + "
+            f"closed loop {int(r_t.max()) if hi > r_l else int(r_t.min())}), {side} (|Tl| ~ omega^-{r_l}, "
+            f"|Tu| ~ omega^-{r_u}): {need} stay between them (the spec has no band: it holds on the whole axis)")
+
+
+def _grid(band: tuple, per_decade: float, design_omega: Any, extra: Any = None, whole_axis: bool = False
+          ) -> np.ndarray:
+    """The LP's frequencies: log-spaced on ``band``, a DC proxy, the design frequencies in the band and
+    ``extra`` (the verification's counterexamples: inside the band, or anywhere for a ``whole_axis`` spec)."""
     lo, hi = band
     n = int(math.ceil(per_decade * math.log10(hi / lo))) + 1
     parts = [np.geomspace(lo, hi, max(n, 2)), [lo * 1e-4]]          # and a DC proxy
@@ -257,7 +332,7 @@ def _grid(band: tuple, per_decade: float, design_omega: Any, extra: Any = None) 
         parts.append(d[(d >= lo) & (d <= hi)])
     if extra is not None:
         e = np.asarray(extra, float)
-        parts.append(e[(e >= lo * (1 - 1e-9)) & (e <= hi * (1 + 1e-9))])
+        parts.append(e[(e > 0) & np.isfinite(e)] if whole_axis else e[(e >= lo * (1 - 1e-9)) & (e <= hi * (1 + 1e-9))])
     return np.unique(np.concatenate([np.asarray(p, float) for p in parts]))
 
 
@@ -466,12 +541,18 @@ def synthesize_prefilter(templates: Any, controller: Any, tracking: Tracking,
     band = _band(tracking, dom, bandwidth)
     spec = _banded_spec(tracking, band) if bandwidth is not None else tracking
     fam = _lp_family(templates, dom)
+    whole = tracking.omega is None and bandwidth is None
+    why_hf = high_frequency_obstruction(fam, ctrl, tracking, structure, band) if whole else ""
+    if why_hf:
+        return _failure(_lines(f"no {structure.label} prefilter can meet the tracking spec as omega -> inf", why_hf),
+                        "infeasible", structure, band, objective, {"lp_s": 0.0, "verify_s": 0.0}, t0,
+                        raise_on_failure)
     vobj = templates if verification is None else verification
     timings = {"lp_s": 0.0, "verify_s": 0.0}
     extra_w, extra_T, refinements, v, F, t_star, value, log = None, [], 0, None, None, math.nan, math.nan, []
     for rnd in range(int(opts["max_refinements"]) + 1):
         ta = time.perf_counter()
-        rows = _rows(fam, ctrl, spec, _grid(band, float(opts["per_decade"]), dom, extra_w), extra_T)
+        rows = _rows(fam, ctrl, spec, _grid(band, float(opts["per_decade"]), dom, extra_w, whole), extra_T)
         bad = np.flatnonzero((rows.room_db < -1e-6) & (rows.omega >= band[0] * (1 - 1e-9)))
         if bad.size:
             j = bad[np.argmin(rows.room_db[bad])]
@@ -488,8 +569,9 @@ def synthesize_prefilter(templates: Any, controller: Any, tracking: Tracking,
         timings["lp_s"] += time.perf_counter() - ta
         if F is None or not t_star >= 0:
             worst = "" if F is None else f" (the best keeps {t_star:.3g} of the room: negative = violated)"
-            return _failure(f"no {structure.label} prefilter meets the tolerances at every frequency of the band "
-                            f"[{band[0]:g}, {band[1]:g}] rad/s{worst}: try more zeros and poles", "infeasible",
+            return _failure(_lines(f"no {structure.label} prefilter meets the tolerances at every frequency of the "
+                                   f"band [{band[0]:g}, {band[1]:g}] rad/s{worst}: try more zeros and poles",
+                                   f"the fit used {_band_text(tracking, band, bandwidth)}"), "infeasible",
                             structure, band, objective, timings, t0, raise_on_failure)
         tv = time.perf_counter()
         v = _verify_prefilter(vobj, spec, G, F, dom, opts["verify"])
@@ -502,6 +584,11 @@ def synthesize_prefilter(templates: Any, controller: Any, tracking: Tracking,
         extra_T += _extra_plants(fam, v, ctrl)
     return _finish(v, F, t_star, value, structure, band, objective, timings, t0, refinements, log,
                    raise_on_failure)
+
+
+def _lines(first: str, *details: str) -> str:
+    """A failure message: one line saying what failed, then the details, one a line."""
+    return "\n".join([first, *(d for d in details if d)])
 
 
 def _result_structure(structure: PrefilterStructure, D: np.ndarray) -> PrefilterStructure:
