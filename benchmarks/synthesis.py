@@ -12,6 +12,13 @@ the same run and records the ratio. Writes ``benchmarks/results/synthesis.json``
 and ``.md`` (and ``fjr_structures.json`` / ``.md`` with ``--structures``).
 
     python benchmarks/synthesis.py [--repeat 5] [--fjr] [--compare] [--structures]
+
+``--cold LABEL`` runs the five single cold calls of the global-phase benchmark (Example 2 1/2 and 2/3,
+FJR 2/2 and 3/3 without a warm start, the Example-1-class disturbance problem 1/2), each the first
+synthesis of its process's TemplateSet, and writes ``results/synthesis_cold_LABEL.json`` (``--out-dir``
+elsewhere): run it with ``PYTHONPATH`` at a worktree of the code before a change and at the code after,
+back to back on the same machine; ``--cold-table BEFORE.json AFTER.json`` writes the before/after table
+into ``synthesis.json`` (rows ``cold``) and ``synthesis.md``.
 """
 from __future__ import annotations
 
@@ -55,6 +62,76 @@ def run_case(name, templates, specs, structure, repeat, **kw):
             "wall_all_s": [t for t, _ in rows],
             "build_median_s": med("build_s"), "solve_median_s": med("solve_s"), "verify_median_s": med("verify_s"),
             "repeat": repeat, "message": res.message, "options": kw.get("options") or {}}
+
+
+def example1_class_problem():
+    """A three-parameter disturbance-rejection problem of the QFT Toolbox's Example 1 class: the servo
+    ``k / (s (s/a + 1) (s/b + 1))``, k in [1, 10], a in [1, 10], b in [20, 40] (4 x 4 x 4 grid), robust
+    stability |L/(1+L)| <= 1.2 at every design frequency and plant-input disturbance rejection
+    |P/(1+L)| <= 0.2 at 0.1, 0.5 and 1 rad/s."""
+    p = qft.UncertainPlant.from_expression("k/(s*(s/a+1)*(s/b+1))", {"k": (1, 10), "a": (1, 10), "b": (20, 40)},
+                                           nominal={"k": 1, "a": 1, "b": 20})
+    ts = qft.TemplateSet.from_plant(p, [0.1, 0.5, 1, 2, 5, 10, 50, 100], points=4)
+    return ts, [qft.RobustStability(1.2), qft.InputDisturbance(0.2, omega=[0.1, 0.5, 1])]
+
+
+def cold_cases(only: str | None = None) -> list[dict]:
+    """The single cold calls of the global-phase benchmark (see the module docstring)."""
+    rows = []
+
+    def one(name, ts, specs, z, p, **kw):
+        if only and only not in name:
+            return
+        t0 = time.perf_counter()
+        res = qft.synthesize(ts, specs, qft.ControllerStructure(z, p), raise_on_failure=False, **kw)
+        wall = time.perf_counter() - t0
+        red = getattr(res, "reduction", None)
+        cov = getattr(res, "global_coverage", None)
+        rows.append({"case": name, "structure": f"{z}/{p}", "status": res.status.value, "success": res.success,
+                     "hf_gain_db": res.hf_gain_db if res.success else None,
+                     "found_structure": res.structure.label,
+                     "variant": [res.structure.zero_pairs, res.structure.pole_pairs],
+                     # before a structure reduction (a root parked on the range's bound removed), the k_hf of
+                     # the structure asked for
+                     "hf_gain_db_asked": (20 * math.log10(red.original_hf_gain) if red is not None
+                                          else res.hf_gain_db) if res.success else None,
+                     "wall_s": wall, "timings": dict(res.timings),
+                     "global_coverage": None if cov is None else cov.to_dict()})
+        print(json.dumps({k: rows[-1][k] for k in ("case", "structure", "status", "hf_gain_db",
+                                                   "hf_gain_db_asked", "wall_s")}), flush=True)
+
+    for z, p in ((1, 2), (2, 3)):
+        pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")   # a fresh TemplateSet
+        one("example2", pr.templates, pr.specs, z, p)
+    if not only or "fjr" in only:
+        from qftopt.fjr import paper_problem
+        from qftopt.fjr.report import VERIFICATION_FAMILY
+
+        for z, p in ((2, 2), (3, 3)):
+            ts, specs = paper_problem()     # a fresh TemplateSet: each call is cold
+            dense_ts, _ = paper_problem(**VERIFICATION_FAMILY)
+            one("fjr (cold)", ts, specs, z, p, verification=dense_ts)
+    ts, specs = example1_class_problem()
+    one("example1-class disturbance", ts, specs, 1, 2)
+    return rows
+
+
+def _cold_md(before: list[dict], after: list[dict]) -> list[str]:
+    lines = ["## Single cold calls, before and after the global phase", "",
+             "Each a single cold call (a fresh TemplateSet), no warm start; before = the code before the change "
+             "(a git worktree, same machine, same session, run back to back). k_hf of the structure asked for "
+             "(before any structure reduction).", "",
+             "| case | structure | before k_hf (dB) | after k_hf (dB) | before wall (s) | after wall (s) | ratio |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    fmt = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
+    for a in after:
+        b = next((r for r in before if r["case"] == a["case"] and r["structure"] == a["structure"]), None)
+        if b is None:
+            continue
+        lines.append(f"| {a['case']} | {a['structure']} | {fmt(b['hf_gain_db_asked'])} ({b['status']}) | "
+                     f"{fmt(a['hf_gain_db_asked'])} ({a['status']}) | {b['wall_s']:.1f} | {a['wall_s']:.1f} | "
+                     f"{a['wall_s'] / b['wall_s']:.2f}x |")
+    return lines
 
 
 def _table(rows: list[dict]) -> list[str]:
@@ -103,7 +180,23 @@ def main() -> None:
     ap.add_argument("--compare", action="store_true", help="also the IPOPT-only path (presolve=False)")
     ap.add_argument("--structures", action="store_true", help="the FJR structure table (slow)")
     ap.add_argument("--tables", action="store_true", help="only rewrite the markdown tables from the JSON results")
+    ap.add_argument("--cold", metavar="LABEL", help="the single cold calls; writes synthesis_cold_LABEL.json")
+    ap.add_argument("--only", help="with --cold: only the cases whose name contains this")
+    ap.add_argument("--out-dir", type=Path, default=RESULTS)
+    ap.add_argument("--cold-table", nargs=2, metavar=("BEFORE", "AFTER"), type=Path)
     args = ap.parse_args()
+    if args.cold:
+        args.out_dir.mkdir(parents=True, exist_ok=True)
+        (args.out_dir / f"synthesis_cold_{args.cold}.json").write_text(
+            json.dumps(cold_cases(args.only), indent=2, default=str))
+        return
+    if args.cold_table:
+        before, after = (json.loads(p.read_text()) for p in args.cold_table)
+        rows = [r for r in json.loads((RESULTS / "synthesis.json").read_text()) if r.get("case") != "cold"]
+        rows.append({"case": "cold", "before": before, "after": after})
+        (RESULTS / "synthesis.json").write_text(json.dumps(rows, indent=2, default=str))
+        _synthesis_md(rows)
+        return
     if args.tables:
         _structures_md(json.loads((RESULTS / "fjr_structures.json").read_text()))
         _synthesis_md(json.loads((RESULTS / "synthesis.json").read_text()))
@@ -158,6 +251,8 @@ def main() -> None:
 
 def _synthesis_md(out: list[dict]) -> None:
     """``synthesis.md`` from the rows of ``synthesis.json``."""
+    cold = [r for r in out if r.get("case") == "cold"]
+    out = [r for r in out if r.get("case") != "cold"]
     if out:
         lines = ["# Synthesis benchmark", "",
                  "Same process, same TemplateSet for the repeats; the first run also computes (and caches) "
@@ -172,6 +267,8 @@ def _synthesis_md(out: list[dict]) -> None:
                               f"(k_hf {rb['hf_gain_db']:.2f} vs {ra['hf_gain_db']:.2f} dB)")
         if ratios:
             lines += ["", "Ratios measured in this run:", ""] + ratios
+        if cold:
+            lines += [""] + _cold_md(cold[-1]["before"], cold[-1]["after"])
         (RESULTS / "synthesis.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
 

@@ -129,13 +129,16 @@ def rescue(ctx: RunContext, least: list[Candidate], outcomes: list[Candidate]) -
 
 
 def ipopt_multistart(ctx: RunContext, variants: list[VariantStarts], outcomes: list[Candidate]) -> None:
-    """Cutting-plane IPOPT from the raw starts of every variant (slower, more robust)."""
+    """Cutting-plane IPOPT from the raw starts of every variant (slower, more robust): as many as the
+    local multistart has (``n_starts``, and the warm start), the global phase's first (they are
+    first among the points)."""
     for vs in variants:
+        points = vs.points[:ctx.settings.n_starts + (vs.warm is not None)]
         if not ctx.settings.presolve:
-            ctx.n_starts += len(vs.points)
-        if not vs.points:
+            ctx.n_starts += len(points)
+        if not points:
             continue
         if ctx.out_of_time(f"the IPOPT multistart of {variant_label(vs.problem.structure)}"):
             return
-        final = run_ipopt(ctx, vs.problem, vs.points, near=False, what="IPOPT multistart")
+        final = run_ipopt(ctx, vs.problem, points, near=False, what="IPOPT multistart")
         outcomes.extend(Candidate.of(vs.problem, o) for o in final)
