@@ -120,6 +120,7 @@ True
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -158,6 +159,7 @@ _GL_WU = _GL_W / 2.0
 
 #: Elements of one (frequency x panel) block, to bound memory.
 _BLOCK = 2_000_000
+_POWERS_LOCK = threading.Lock()     # AcceptableOutput._powers grows lazily
 
 
 # --------------------------------------------------------------------------- helpers
@@ -449,9 +451,11 @@ class AcceptableOutput:
         jmax = int(jj.max()) if jj.size else 0
         nbits = max(jmax.bit_length(), 1)
         powers = self._powers
-        while len(powers) < nbits:
-            i = len(powers)
-            powers.append(scipy.linalg.expm(self._A * (self._delta * 2.0 ** i)))
+        if len(powers) < nbits:
+            with _POWERS_LOCK:                  # an output may be shared by threads (cached by callers)
+                while len(powers) < nbits:
+                    i = len(powers)
+                    powers.append(scipy.linalg.expm(self._A * (self._delta * 2.0 ** i)))
         X = np.repeat(self._b[:, None], jj.size, axis=1).astype(complex)
         for i in range(nbits):
             sel = ((jj >> i) & 1).astype(bool)
@@ -656,7 +660,9 @@ def laplace_transform(f: Callable[[np.ndarray], ArrayLike], omega: ArrayLike, *,
         for i in range(0, w.size, chunk):
             wc = w[i:i + chunk]
             e2 = np.exp(-1j * wc[:, None] * (h * _GL_U)[None, :]) * _GL_WU[None, :]
-            inner = e2 @ wg                                       # (nc, K)
+            # (nc, K); a single row goes through the same matrix-matrix product as two (the
+            # matrix-vector one rounds differently), so X(jw) does not depend on the batch
+            inner = e2 @ wg if wc.size > 1 else (np.repeat(e2, 2, axis=0) @ wg)[:1]
             out[i:i + chunk] = h * np.sum(_expmj(wc, a) * inner, axis=1)
         return out, l1
 

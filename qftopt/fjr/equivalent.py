@@ -48,6 +48,7 @@ feedthrough) into the torque — see ``docs/fjr.md``.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,6 +143,35 @@ def _multiplier_values(params: tuple[FJRParameters, ...], nominal: FJRParameters
 #: share their outputs (a 9-point log grid of ``a`` is every other point of a 17-point one)
 _SIN_TRANSFORMS: dict = {}
 
+#: ``(Y_a, t_final)`` by output ``a``, built once per process: the :class:`AcceptableOutput` keeps
+#: its matrix exponentials (:meth:`AcceptableOutput.derivatives`), and the quadrature horizon
+#: ``decay_time(1e-16)`` scans 20000 points; both are functions of ``a`` alone, and rebuilding them
+#: for every new frequency cost a verification of the paper's G two thirds of its time.
+_OUTPUTS: dict = {}
+_OUTPUTS_LOCK = threading.Lock()
+
+
+def _acceptable_output(a: float) -> tuple[Any, float]:
+    """``(AcceptableOutput of Y_a, its quadrature horizon)``, cached per process (:data:`_OUTPUTS`).
+
+    Examples
+    --------
+    >>> out, t_final = _acceptable_output(10.0)
+    >>> _acceptable_output(10.0)[0] is out, bool(1.0 < t_final < 5.0)
+    (True, True)
+    """
+    from ..ltie import AcceptableOutput
+
+    key = float(a)
+    hit = _OUTPUTS.get(key)
+    if hit is None:
+        with _OUTPUTS_LOCK:
+            hit = _OUTPUTS.get(key)
+            if hit is None:
+                out = AcceptableOutput.step(acceptable_output_tf(key))
+                hit = _OUTPUTS[key] = (out, out.decay_time(1e-16))
+    return hit
+
 
 @dataclass(frozen=True, eq=False)
 class LTIEFamily:
@@ -186,6 +216,15 @@ class LTIEFamily:
     def __post_init__(self) -> None:
         _check_sensing(self.sensing)
 
+    def __reduce__(self) -> tuple:
+        # to another process: the transforms known here travel along and join that process's shared
+        # cache (:data:`_SIN_TRANSFORMS`), where the family then keeps adding to them (so the
+        # structures a worker runs one after the other share them); a transform depends on its
+        # output and frequency only (:func:`qftopt.ltie.laplace_transform` does not depend on the
+        # batch), so where it was computed changes nothing
+        known = {float(a): dict(self._cache.get(float(a), {})) for a in self.a_values}
+        return (_shared_family, (self.a_values, self.params, self.nominal, self.kp, self.kd, self.sensing, known))
+
     @property
     def n_plants(self) -> int:
         """Number of plants (outputs x parameter sets)."""
@@ -199,13 +238,12 @@ class LTIEFamily:
         """``L[sin y_a](j omega)``, cached per output and per frequency (only new
         frequencies are integrated: verification grids differ from call to call
         by a few refinement points)."""
-        from ..ltie import AcceptableOutput, laplace_transform
+        from ..ltie import laplace_transform
 
         known = self._cache.setdefault(float(a), {})
         missing = np.array(sorted({float(w) for w in omega} - known.keys()))
         if missing.size:
-            out = AcceptableOutput.step(acceptable_output_tf(a))
-            t_final = out.decay_time(1e-16)
+            out, t_final = _acceptable_output(a)
             S = laplace_transform(lambda t: np.sin(out.derivatives(t, 0)[0]), missing, t_final=t_final,
                                   final_value=float(np.sin(out.final_value)))
             known.update(zip(missing.tolist(), S))
@@ -221,8 +259,6 @@ class LTIEFamily:
         >>> bool(abs(P[0, 0] * (-2 * 100.0 ** 2) - 1) < 0.01)   # ~ 1/(2 s^2) well above 2.2 rad/s
         True
         """
-        from ..ltie import AcceptableOutput
-
         om = np.atleast_1d(np.asarray(omega, dtype=float))
         if np.any(om <= 0):
             raise InputError("LTIE responses need positive frequencies")
@@ -230,10 +266,20 @@ class LTIEFamily:
         MY, MS, D = _multiplier_values(tuple(self.params), self.nominal, s, self.kp, self.kd, self.sensing)
         cols = []
         for a in self.a_values:
-            Y = AcceptableOutput.step(acceptable_output_tf(a)).laplace(s)
+            Y = _acceptable_output(a)[0].laplace(s)
             S = self._sin_transform(a, om)
             cols.append((Y[None, :] * D / (MY * Y[None, :] + MS * S[None, :])).T)  # (n_omega, n_params)
         return np.concatenate(cols, axis=1)
+
+
+def _shared_family(a_values: np.ndarray, params: tuple, nominal: FJRParameters, kp: float, kd: float,
+                   sensing: str, known: dict) -> "LTIEFamily":
+    """Unpickle an :class:`LTIEFamily`: its transforms join this process's shared cache."""
+    for a, values in known.items():
+        cache = _SIN_TRANSFORMS.setdefault(float(a), {})
+        for w, v in values.items():
+            cache.setdefault(w, v)
+    return LTIEFamily(a_values, params, nominal, kp, kd, sensing)
 
 
 def paper_family(*, a_points: int = 9, rel: float = 0.1, extra_samples: int = 0, seed: int = 0,

@@ -50,6 +50,7 @@ __all__ = [
     "PeakInputResult",
     "FloorResult",
     "FloorCurve",
+    "curve_of",
     "discretize",
     "min_peak_input",
     "floor_grid",
@@ -1185,7 +1186,22 @@ def torque_floor_curve(e_values: Sequence[float], **kwargs: Any) -> FloorCurve:
         raise InputError("e_values must not be empty")
     for e in values:
         _positive("e_values entry", e)
-    points = tuple(torque_floor(e, **kwargs) for e in values)
+    return curve_of(tuple(torque_floor(e, **kwargs) for e in values), time.perf_counter() - wall0)
+
+
+def curve_of(points: Sequence["FloorResult"], wall_s: float) -> "FloorCurve":
+    """The :class:`FloorCurve` of floor points computed elsewhere (e.g. one per worker process):
+    the same curve as :func:`torque_floor_curve` of their accuracies, in the same order.
+
+    Examples
+    --------
+    >>> pts = [torque_floor(e, t_final=0.3, n_intervals=15, growth=1.2, n_check=4) for e in (0.3, 0.5)]
+    >>> c = curve_of(pts, 0.0)
+    >>> ref = torque_floor_curve([0.3, 0.5], t_final=0.3, n_intervals=15, growth=1.2, n_check=4)
+    >>> bool(np.array_equal(c.u_values, ref.u_values)), c.exponent == ref.exponent
+    (True, True)
+    """
+    points = tuple(points)
     ok = [r for r in points if r.success and math.isfinite(r.u_peak) and r.u_peak > 0]
     expo = coef = rms = math.nan
     if len({r.e_max for r in ok}) >= 2:
@@ -1194,5 +1210,4 @@ def torque_floor_curve(e_values: Sequence[float], **kwargs: Any) -> FloorCurve:
         slope, icpt = np.polyfit(x, y, 1)
         expo, coef = float(slope), float(10**icpt)
         rms = float(np.sqrt(np.mean((y - (slope * x + icpt)) ** 2)))
-    return FloorCurve(points=points, exponent=expo, coefficient=coef, fit_rms=rms,
-                      wall_s=time.perf_counter() - wall0)
+    return FloorCurve(points=points, exponent=expo, coefficient=coef, fit_rms=rms, wall_s=float(wall_s))

@@ -390,14 +390,77 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     cs = CaseStudy(out=outp)
+    _check_sensing(sensing)
+    with _Background(sweep, floor and design_hook is not None) as bg:
+        _run(cs, bg, t0, designs=designs, n_random=n_random, seed=seed, progress=progress,
+             design_hook=design_hook, sensing=sensing, floor=floor, sweep=sweep)
+    return cs
+
+
+class _Background:
+    """The process pool of a case study and the work that needs none of its other results: the
+    order sweep (:class:`~qftopt.fjr.sweep_study.BackgroundSweep`) and the points of the physical
+    floor, started early so that they fill the cores while the calling process designs, verifies
+    and simulates (every result is the same as computed in place: the tasks are deterministic and
+    their inputs fixed when they are submitted)."""
+
+    def __init__(self, sweep: bool, floor: bool) -> None:
+        self.sweep_wanted, self.floor_wanted = sweep, floor
+        self.pool = None
+        self.sweep = None
+        self.floor: list = []
+        self._floor_t0 = math.nan
+
+    def __enter__(self) -> "_Background":
+        import concurrent.futures as cf
+        import os
+
+        if self.sweep_wanted or self.floor_wanted:
+            self.pool = cf.ProcessPoolExecutor(max_workers=max(1, os.cpu_count() or 1))
+            self.pool.submit(int).result()      # the workers are forked now, by this thread
+        if self.floor_wanted:
+            from .floor import torque_floor
+            from .front_study import FLOOR_E_VALUES
+
+            self._floor_t0 = time.perf_counter()
+            self.floor = [self.pool.submit(torque_floor, e) for e in FLOOR_E_VALUES]
+        return self
+
+    def start_sweep(self, templates: Any, specs: Any) -> None:
+        """Start the order sweep (after the templates; its structures queue behind the floor's points)."""
+        if self.sweep_wanted:
+            from .sweep_study import BackgroundSweep
+
+            self.sweep = BackgroundSweep(templates, specs, self.pool)
+
+    def floor_curve(self) -> Any:
+        """The floor curve from the submitted points (waits), or ``None`` when none was started."""
+        if not self.floor:
+            return None
+        from .floor import curve_of
+
+        points = [f.result() for f in self.floor]
+        return curve_of(points, time.perf_counter() - self._floor_t0)
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.pool is not None:
+            for f in self.floor:
+                f.cancel()
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run(cs: CaseStudy, bg: _Background, t0: float, *, designs, n_random, seed, progress, design_hook, sensing,
+         floor, sweep) -> None:
+    """The steps of :func:`run_case_study` (``bg`` holds the pool and what runs in the background)."""
+    outp = cs.out
 
     def step(msg: str) -> None:
         progress(f"[{time.perf_counter() - t0:6.1f} s] {msg}")
 
     step("LTIE templates of the robot (acceptable outputs x ±10 % parameter box) ...")
     t = time.perf_counter()
-    _check_sensing(sensing)
     templates, specs = paper_problem(sensing=sensing)
+    bg.start_sweep(templates, specs)
     fq = fit_quality(templates)
     cs.timings["templates"] = time.perf_counter() - t
     cs.problem = {
@@ -445,16 +508,16 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
         from ..plotting import plot_order_sweep, save_figure
         from .sweep_study import sweep_study
 
-        step("order sweep 0/1 ... 4/5 (process pool) ...")
+        step("order sweep 0/1 ... 4/5 (process pool, started after the templates) ...")
         t = time.perf_counter()
-        cs.sweep = sweep_study(templates, specs, step, sensing=sensing)
+        cs.sweep = sweep_study(templates, specs, step, sensing=sensing, executor=bg.pool, background=bg.sweep)
         cs.figures["sweep"] = save_figure(plot_order_sweep(cs.sweep["sweep"]["points"]), outp / "sweep.png")
         cs.timings["sweep"] = time.perf_counter() - t
     fronts = [d for d in all_designs if "_front" in d.info]
     if fronts:
         step("effort-accuracy front and the physical floor ...")
         t = time.perf_counter()
-        _front_section(cs, fronts[0], floor, step)
+        _front_section(cs, fronts[0], floor, step, bg.floor_curve)
         cs.timings["front_floor"] = time.perf_counter() - t
     step("figures and report ...")
     t = time.perf_counter()
@@ -464,17 +527,18 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
     _write_report(cs, templates, specs)
     write_json(outp / "report.json", _strip_private(cs.to_dict()))
     step(f"done: {outp / 'report.md'}, {outp / 'report.json'}")
-    return cs
 
 
-def _front_section(cs: CaseStudy, design: Design, with_floor: bool, step: Callable[[str], None]) -> None:
-    """``cs.front`` (the report.json entries) and ``cs.front_summary`` (floor, paper comparison)."""
+def _front_section(cs: CaseStudy, design: Design, with_floor: bool, step: Callable[[str], None],
+                   computed: Callable[[], Any] = lambda: None) -> None:
+    """``cs.front`` (the report.json entries) and ``cs.front_summary`` (floor, paper comparison);
+    ``computed()`` gives the floor curve when it was computed in the background."""
     from .floor import torque_floor_curve
     from .front_study import FLOOR_E_VALUES, front_rows, paper_comparison
 
     curve = None
     if with_floor:
-        curve = torque_floor_curve(FLOOR_E_VALUES)
+        curve = computed() or torque_floor_curve(FLOOR_E_VALUES)
         step(f"  floor at {len(curve.points)} accuracies in {curve.wall_s:.1f} s: u_peak ~ e_max^"
              f"{curve.exponent:.2f}")
     rows = front_rows(design.info["_front"], curve, design.info["_step"])

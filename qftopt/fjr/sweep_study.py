@@ -7,27 +7,125 @@ changes between rows.
 """
 from __future__ import annotations
 
+import concurrent.futures as cf
+import dataclasses
 import math
+import threading
 import time
 from typing import Any, Callable
 
 from ..exceptions import SimulationError
 
-__all__ = ["SWEEP_ORDERS", "sweep_study", "sweep_markdown"]
+__all__ = ["SWEEP_ORDERS", "SWEEP_OPTIONS", "BackgroundSweep", "sweep_study", "sweep_markdown"]
 
 #: The structures of the case study's sweep: every z/p with z <= p, z <= 4, 1 <= p <= 5 (19).
 SWEEP_ORDERS = "0/1..4/5"
 
+#: Synthesis options of the case study's sweep (on top of :func:`qftopt.order_sweep`'s). No IPOPT
+#: rescue: on the FJR's 19 structures it changed no design (``docs/fjr.md``, §9.1) and cost the
+#: sweep about a quarter of its time; and its budget is the wall time of the call so far, which
+#: the case study's results must not depend on.
+SWEEP_OPTIONS = {"rescue": 0}
+
+
+def _private_templates(templates: Any) -> Any:
+    """``templates`` with a private copy of its LTIE family's transform cache.
+
+    The sweep's templates are pickled (with that cache) in a background thread while the calling
+    thread keeps filling the shared cache: a private copy, taken now, is what every worker gets,
+    whatever the timing.
+    """
+    from .equivalent import LTIEFamily
+
+    fam = getattr(templates.response_fn, "__self__", None)
+    if not isinstance(fam, LTIEFamily):
+        return templates
+    own = dataclasses.replace(fam, _cache={a: dict(v) for a, v in fam._cache.items()})
+    return dataclasses.replace(templates, response_fn=own.response)
+
+
+def _point_line(p: Any, done: int, total: int) -> str:
+    return (f"  [{done}/{total}] {p.label}: {p.status}" +
+            (f", k_hf {p.hf_gain_db:.1f} dB" if p.success else f": {p.message[:120]}") + f" ({p.time_s:.1f} s)")
+
+
+class BackgroundSweep:
+    """The order sweep of :func:`sweep_study`, started now on ``executor`` and collected later.
+
+    A thread of the calling process submits the structures (:func:`qftopt.order_sweep`) and
+    waits for them; the caller meanwhile does other work. Progress lines are kept and handed over
+    by :meth:`result`, so the caller prints them in its own order.
+
+    Examples
+    --------
+    >>> import concurrent.futures as cf
+    >>> from qftopt.fjr import paper_problem
+    >>> ts, specs = paper_problem()                                             # doctest: +SKIP
+    >>> with cf.ProcessPoolExecutor(2) as ex:                                   # doctest: +SKIP
+    ...     bg = BackgroundSweep(ts, specs, ex, orders="1/1,2/2")
+    ...     res, lines, wall = bg.result()
+    """
+
+    def __init__(self, templates: Any, specs: Any, executor: Any, *, orders: str = SWEEP_ORDERS,
+                 options: dict | None = None) -> None:
+        from .. import order_sweep
+
+        self.orders = orders
+        self._lines: list[str] = []
+        self._lock = threading.Lock()
+        self._t0 = time.perf_counter()
+        self._thread = cf.ThreadPoolExecutor(1, thread_name_prefix="fjr-sweep")
+        self._future = self._thread.submit(
+            order_sweep, _private_templates(templates), list(specs), orders, executor=executor, limit_poles=0,
+            options=dict(SWEEP_OPTIONS if options is None else options), progress=self._record)
+        self._wall = math.nan
+
+    def _record(self, p: Any, done: int, total: int) -> None:
+        with self._lock:
+            self._lines.append(_point_line(p, done, total))
+            self._wall = time.perf_counter() - self._t0
+
+    def result(self) -> tuple[Any, list[str], float]:
+        """``(SweepResult, progress lines, wall time from the start to the last structure)``; waits."""
+        try:
+            res = self._future.result()
+        finally:
+            self._thread.shutdown(wait=True)
+        with self._lock:
+            return res, list(self._lines), self._wall
+
+
+def _sine_row(label: str, num: list, den: list, sensing: str, t_final: float) -> dict:
+    """The sin(8t) metrics of one sweep point's controller with the paper's F3 (runs in a worker)."""
+    import control
+
+    from .paper import paper_design
+    from .simulate import simulate
+
+    try:
+        m = simulate(control.tf(num, den), paper_design()["F3"], "sin8", t_final=t_final, initial="rest",
+                     sensing=sensing).metrics()
+        return {"structure": label, **{k: float(m[k]) for k in ("e2", "e_inf", "u_inf")}}
+    except SimulationError as exc:
+        return {"structure": label, "diverged": str(exc)[:200]}
+
 
 def sweep_study(templates: Any, specs: Any, progress: Callable[[str], None], *, sensing: str = "torque",
-                executor: Any = None, orders: str = SWEEP_ORDERS, t_final: float = 5.0) -> dict:
+                executor: Any = None, orders: str = SWEEP_ORDERS, t_final: float = 5.0,
+                background: BackgroundSweep | None = None) -> dict:
     """Run the sweep and the sin(8t) test of every verified point.
+
+    The sweep uses the synthesis options :data:`SWEEP_OPTIONS`. With ``background`` (a
+    :class:`BackgroundSweep` started earlier on ``executor``) its result is collected instead of
+    a new sweep being run. The sine tests run on ``executor`` when one is given (one task per
+    verified structure; the results are the same as in the calling process).
 
     Returns
     -------
     dict
         ``{"orders", "sweep": SweepResult.to_dict(), "sine": [{"structure", "e2", "e_inf", "u_inf"} or
-        {"structure", "diverged": message}], "prefilter": "F3", "time_s"}``.
+        {"structure", "diverged": message}], "prefilter": "F3", "time_s"}``; ``time_s`` is the wall
+        time from the sweep's start to its last sine test.
 
     Examples
     --------
@@ -35,30 +133,30 @@ def sweep_study(templates: Any, specs: Any, progress: Callable[[str], None], *, 
     >>> ts, specs = paper_problem()                                     # doctest: +SKIP
     >>> d = sweep_study(ts, specs, print, orders="2/2")                 # doctest: +SKIP
     """
-    from .. import order_sweep
-    from .paper import paper_design
-    from .simulate import simulate
-
     t0 = time.perf_counter()
-    res = order_sweep(templates, specs, orders, executor=executor, limit_poles=0,
-                      progress=lambda p, d, n: progress(
-                          f"  [{d}/{n}] {p.label}: {p.status}" +
-                          (f", k_hf {p.hf_gain_db:.1f} dB" if p.success else f": {p.message[:120]}") +
-                          f" ({p.time_s:.1f} s)"))
-    F3 = paper_design()["F3"]
-    sine = []
-    for p in res.points:
-        if not p.success:
-            continue
-        try:
-            m = simulate(p.tf(), F3, "sin8", t_final=t_final, initial="rest", sensing=sensing).metrics()
-            sine.append({"structure": p.label, **{k: float(m[k]) for k in ("e2", "e_inf", "u_inf")}})
-        except SimulationError as exc:
-            sine.append({"structure": p.label, "diverged": str(exc)[:200]})
-    progress(f"  sweep: {sum(p.success for p in res.points)}/{len(res.points)} structures verified, "
-             f"sin(8t) simulated for each ({time.perf_counter() - t0:.1f} s)")
-    return {"orders": orders, "sweep": res.to_dict(), "sine": sine, "prefilter": "F3",
-            "time_s": time.perf_counter() - t0}
+    if background is None:
+        from .. import order_sweep
+
+        res = order_sweep(templates, specs, orders, executor=executor, limit_poles=0, options=dict(SWEEP_OPTIONS),
+                          progress=lambda p, d, n: progress(_point_line(p, d, n)))
+        started = t0
+    else:
+        res, lines, _ = background.result()
+        orders = background.orders
+        for line in lines:
+            progress(line)
+        started = background._t0
+    ok = [p for p in res.points if p.success]
+    args = [(p.label, p.controller["num"], p.controller["den"], sensing, t_final) for p in ok]
+    if executor is not None:
+        futures = [executor.submit(_sine_row, *a) for a in args]
+        sine = [f.result() for f in futures]
+    else:
+        sine = [_sine_row(*a) for a in args]
+    wall = time.perf_counter() - started
+    progress(f"  sweep: {len(ok)}/{len(res.points)} structures verified, "
+             f"sin(8t) simulated for each ({wall:.1f} s)")
+    return {"orders": orders, "sweep": res.to_dict(), "sine": sine, "prefilter": "F3", "time_s": wall}
 
 
 def sweep_markdown(study: dict) -> list[str]:
