@@ -12,7 +12,12 @@ inside the solve. Its steps, one module each:
    (:mod:`~qftopt.synthesis.problems`);
 2. deterministic starts: poles and zeros log-spaced across the design band,
    the gain set by a line search, plus the warm start
-   (:mod:`~qftopt.synthesis.starts`);
+   (:mod:`~qftopt.synthesis.starts`); for structures with at most 3 poles
+   (objective ``hf_gain``) the global phase first scans root placements
+   coarse to fine over the root range, the least feasible gain of each found
+   by a vectorized scan, and hands its best distinct placements to step 3
+   (:mod:`~qftopt.synthesis.global_phase`; ``SynthesisResult.global_coverage``
+   says what it covered);
 3. the solves: every start pre-solved by dense SQP and the best points
    polished by IPOPT, or, when no start pre-solves to a feasible point, an
    IPOPT multistart from the raw starts (:mod:`~qftopt.synthesis.multistart`,
@@ -86,12 +91,20 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         Kept for API symmetry: the multistart is deterministic.
     options : dict, optional
         ``n_starts`` (best deterministic starts per structure variant,
-        default 3; the warm start comes on top), ``presolve`` (True: every
+        default 3; the warm start comes on top), ``global_phase`` (True: for
+        structures with at most 3 poles and objective ``hf_gain``, a
+        deterministic coarse-to-fine scan of root placements over the root
+        range runs first and its 3 best distinct placements per variant are
+        pre-solved too, see :mod:`qftopt.synthesis.global_phase`; what it
+        covered is ``result.global_coverage``), ``presolve`` (True: every
         start is first pre-solved by dense SQP on the worst-plant rows, see
         :mod:`qftopt.synthesis.presolve`, and IPOPT polishes the best
         ``polish`` (1) feasible points of all variants; when no start
         pre-solves to a feasible point, or with False, IPOPT runs from the
-        raw starts), ``max_rounds`` (cutting-plane rounds, 8),
+        raw starts), ``rescue`` (1: IPOPT from the least-violating pre-solved
+        point of a variant whose pre-solve found nothing; its budget is
+        ``max_rounds`` rounds of IPOPT's ``max_iter`` iterations, never
+        seconds), ``max_rounds`` (cutting-plane rounds, 8),
         ``max_refinements`` (3: re-solves after a failed verification *in
         total* over all candidates of this call; once used up, the
         remaining candidates are still verified, as they are),
@@ -101,7 +114,8 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         [0.01 min(omega), 10 max(omega)]), ``ipopt`` (dict of IPOPT options),
         ``verify`` (dict of :func:`qftopt.verify` keywords), ``time_limit``
         (seconds of wall-clock time for the whole call, default None: no
-        limit; once reached no new work starts (no start, IPOPT round,
+        limit, and then no budget anywhere is in seconds: the same inputs give
+        the same design on every machine; once reached no new work starts (no start, IPOPT round,
         verification or refinement), IPOPT gets the time left as
         ``max_wall_time`` and stops at the limit, and the result is the
         verified controller if one was found, else a failure with status
