@@ -164,6 +164,21 @@ def test_verify_rejects_trap(t):
 
 
 @pytest.mark.parametrize("t", TRAPS, ids=IDS)
+def test_box_stability_agrees_with_the_brute_force(t):
+    """The zero-exclusion check never calls a box unstable that the brute force finds stable, and never
+    proves a box stable that holds an unstable plant; a counterexample it names is unstable."""
+    v = _verification(t.name)
+    box = v.box_stability
+    assert box is not None and box.status in ("proved", "violated", "sampled")
+    if t.stable:
+        assert box.status != "violated", box.describe()
+    else:
+        assert box.status != "proved", box.describe()
+    if box.status == "violated":
+        assert box.counterexample in v.unstable_parameters and v.stable is False
+
+
+@pytest.mark.parametrize("t", TRAPS, ids=IDS)
 def test_verify_names_spec_margin_and_frequency(t):
     v = _verification(t.name)
     for viol in t.violations:
