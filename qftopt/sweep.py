@@ -356,17 +356,21 @@ def _append_store(path: Path, key: str, point: SweepPoint) -> None:
 def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, poles: int, backend: str,
                  options: dict | None, warm: dict | None, warm_from: str | None, prefilter: Any) -> SweepPoint:
     """Synthesize one structure (in a worker process): the structure's own cold synthesis (what
-    :func:`qftopt.synthesize` gives with the same options), the synthesis from the warm start when
-    there is one, and the padded predecessor itself; the best verified of these (:meth:`SweepPoint.rank`)
-    is the point. No verified design: ``infeasible`` with the synthesis' proof, else ``not_found`` with
-    the search's evidence."""
+    :func:`qftopt.synthesize` gives with the same options); when it does not beat the padded
+    predecessor (or fails), the synthesis from the warm start; and the padded predecessor itself. The
+    best verified of these (:meth:`SweepPoint.rank`) is the point. No verified design: ``infeasible``
+    with the synthesis' proof, else ``not_found`` with the search's evidence."""
     from .synthesis import synthesize
 
     t0 = time.perf_counter()
     st = ControllerStructure(zeros, poles)
     cold = synthesize(templates, specs, st, backend=backend, options=options, raise_on_failure=False)
     results = [cold]
-    if warm is not None and not cold.proof:
+    inherit = None if warm is None or warm.get("hf_gain") is None else _inherited(zeros, poles, warm, warm_from, [])
+    cold_pt = _point_of(zeros, poles, cold, warm_from)
+    # the warm-started synthesis only where it can pay: the cold design does not beat the padded predecessor
+    if warm is not None and not cold.proof and (inherit is None or not cold_pt.success
+                                                or not cold_pt.rank() < inherit.rank()):
         import control
 
         G0 = control.tf(warm["warm_num"], warm["warm_den"])
@@ -377,7 +381,7 @@ def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, pole
     # the best verified one (the cold run first among equals: it is what qftopt design gives)
     verified = [(q, r) for q, r in zip(own, results) if q.success]
     best, res = min(verified, key=lambda qr: qr[0].rank()) if verified else (None, None)
-    if warm is not None and warm.get("hf_gain") is not None:
+    if inherit is not None:
         inh = _inherited(zeros, poles, warm, warm_from, results)
         if best is None or inh.rank() < best.rank():
             best, res = inh, None

@@ -129,16 +129,19 @@ def test_inherited_point_is_the_padded_predecessor():
     from qftopt.sweep import design_point
 
     ts, specs = _small()
+    # the selection, unit-tested: the predecessor is a verified 1/1 controller (no pair to add) with a
+    # k_hf no synthesis can beat (on this problem 2/2 and 2/3 are reduced to 1/2 and 1/3, which outrank
+    # any relative-degree-0 predecessor, so the chain is 1/1 -> 1/1 here)
     small = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1))
     c = {"num": list(small.controller.num[0][0]), "den": list(small.controller.den[0][0])}
-    padded = pad(c, 1, 10.0)
+    padded = pad(c, 0, 10.0)
     warm = {**padded, "warm_num": padded["num"], "warm_den": padded["den"], "hf_gain": small.hf_gain * 1e-6,
-            "crossover": small.crossover, "worst_margin_db": -0.01, "prefilter": None,
-            "effective": (2, 2)}                               # a predecessor no synthesis can beat
-    pt = design_point(ts, specs, 2, 2, "ipopt", None, warm, "1/1", None)
-    assert isinstance(pt, SweepPoint) and pt.status == "inherited" and pt.success
+            "crossover": small.crossover, "worst_margin_db": -0.01, "prefilter": None, "effective": (1, 1)}
+    pt = design_point(ts, specs, 1, 1, "ipopt", None, warm, "1/1", None)
+    assert isinstance(pt, SweepPoint) and pt.status == "inherited" and pt.success and pt.source == "inherited"
     assert pt.hf_gain == warm["hf_gain"] and pt.controller["num"] == warm["num"]
-    assert pt.effective_structure == (2, 2) and "the synthesis found" in pt.message
+    # the cold and the warm-started syntheses both ran (the cold one did not beat the predecessor)
+    assert pt.effective_structure == (1, 1) and pt.message.count("k_hf") == 2, pt.message
 
 
 def test_a_structure_that_synthesize_verifies_is_verified_by_the_sweep():
