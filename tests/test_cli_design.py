@@ -137,3 +137,39 @@ def test_reference_table_errors_name_the_key(tmp_path, capsys):
     assert main(["design", str(prob)]) == 2
     err = capsys.readouterr().err
     assert "from_time" in err and "reference" in err
+
+
+_NO_GAIN_FITS = ('[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\n'
+                 'sampling = { method = "grid", points = 4 }\n[design]\nfrequencies = [0.5, 2, 10]\n'
+                 '[[specs]]\nkind = "robust_stability"\nbound = 1.05\n[[specs]]\nkind = "sensitivity"\n'
+                 'bound = 0.01\nfrequencies = [0.5]\n[controller]\nzeros = 0\npoles = 0\n')
+
+
+def test_a_failed_design_prints_no_design_and_the_best_infeasible_candidate(tmp_path, capsys):
+    """|S(0.5j)| <= 0.01 needs a gain that breaks |T| <= 1.05 at high frequency: no 0/0 design. The
+    output says "no design", then the least-violating candidate, labelled as such, with its worst
+    violation; never a "controller" with "crossover nan". The JSON has controller null."""
+    f = tmp_path / "p.toml"
+    f.write_text(_NO_GAIN_FITS)
+    out = tmp_path / "d.json"
+    assert main(["design", str(f), "--json", str(out)]) == 1
+    cap = capsys.readouterr()
+    lines = [ln for ln in cap.out.splitlines() if not ln.startswith("  ") or "worst violation" in ln]
+    assert "status: infeasible: no design" in lines                  # (progress lines are indented)
+    assert "crossover nan" not in cap.out and not any(ln.startswith("controller") for ln in lines)
+    assert any(ln.startswith("best infeasible candidate (not a design) 0/0: num") for ln in lines)
+    worst = [ln for ln in lines if "its worst violation:" in ln]
+    assert len(worst) == 1 and "robust_stability by" in worst[0]
+    first = cap.err.splitlines()[0]
+    assert first.startswith("qftopt: design failed: no feasible 0/0 controller found") and len(first) < 200
+    d = json.loads(out.read_text())
+    assert d["success"] is False and d["controller"] is None and d["time_limit_reached"] is False
+    cand = d["best_infeasible_candidate"]
+    assert cand["num"] and cand["worst_violation"]["spec"] == "robust_stability"
+    assert cand["worst_violation"]["margin_db"] > 0
+    # the candidate really violates the spec there: |T| of the worst plant against the bound, from numpy
+    w = cand["worst_violation"]["omega"]
+    k = np.linspace(1, 4, 301)
+    L = cand["num"][0] / cand["den"][0] * k / (1j * w * (1j * w + 2))
+    # (the reported margin is the worst over the template plants: the box holds worse ones)
+    assert 20 * np.log10(np.max(np.abs(L / (1 + L))) / 1.05) >= cand["worst_violation"]["margin_db"] - 0.05
