@@ -663,7 +663,7 @@ def prove_box(plant: Any, ctrl: tuple, omega_lo: float, omega_hi: float, *, node
     while cells.n:
         if nodes + cells.n > node_budget:
             return ProofOutcome(False, f"the node budget of {node_budget} boxes was spent with {cells.n} boxes "
-                                f"unsettled", nodes, (w_lo_min, w_hi_max), best)
+                                f"unsettled ({_where(cells, names)})", nodes, (w_lo_min, w_hi_max), best)
         nodes += cells.n
         tail = np.isinf(cells.whi)
         low = cells.wlo == 0
@@ -706,6 +706,15 @@ def prove_box(plant: Any, ctrl: tuple, omega_lo: float, omega_hi: float, *, node
                                 f"|L(j inf)| >= 1)", nodes, (w_lo_min, w_hi_max), best)
         cells = _Cells.cat(parts)
     return ProofOutcome(True, "", nodes, (w_lo_min, w_hi_max), best)
+
+
+def _where(c: _Cells, names: Sequence[str]) -> str:
+    """Where the unsettled boxes are: their frequency range and the parameters' thinnest widths."""
+    txt = f"omega in [{float(c.wlo.min()):.3g}, {float(c.whi.max()):.3g}] rad/s"
+    if names:
+        w = (c.zhi - c.zlo).min(axis=0)
+        txt += ", thinnest relative widths " + ", ".join(f"{k} {x:.2g}" for k, x in zip(names, w))
+    return txt
 
 
 def _worst_centre(pr: _Prover, c: _Cells, best: tuple | None) -> tuple | None:
