@@ -277,9 +277,9 @@ def stabilizability_obstructions(rows: Sequence[tuple], structure: Any) -> list[
 
     Parameters
     ----------
-    rows : sequence of (num, den, delay)
-        Rational models of the template plants (e.g.
-        :func:`qftopt.verify.stability.plant_rows`).
+    rows : sequence of (num, den, delay), or RationalModels
+        Rational models of the plants (e.g. the templates' ``models``, or
+        :func:`qftopt.verify.stability.plant_rows` of them).
     structure : ControllerStructure
 
     Returns
@@ -300,13 +300,24 @@ def stabilizability_obstructions(rows: Sequence[tuple], structure: Any) -> list[
     integ = int(structure.integrators)
     out: list[StabilizabilityObstruction] = []
     for i in parity_violations(rows, integ):          # vectorized screen; the reason worded per flagged plant
-        num, den, delay = rows[i]
-        hit = _parity(np.asarray(num, float), np.asarray(den, float), float(delay), integ)
+        num, den, delay = _row(rows, int(i))
+        hit = _parity(num, den, delay, integ)
         if hit is not None:
             out.append(StabilizabilityObstruction(int(i), *hit))
-    if out or structure.zeros or structure.poles or any(float(r[2]) > 0 for r in rows):
+    delays = np.asarray(rows.delay, float) if hasattr(rows, "num") else np.array([float(r[2]) for r in rows])
+    if out or structure.zeros or structure.poles or np.any(delays > 0):
         return out
-    return _pure_gain(rows, integ)
+    return _pure_gain([_row(rows, i) for i in range(delays.size)], integ)
+
+
+def _row(rows: Any, i: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Plant ``i`` as ``(num, den, delay)`` with leading zeros stripped (rows or rational models)."""
+    if hasattr(rows, "num"):
+        num, den = np.asarray(rows.num[i], float), np.asarray(rows.den[i], float)
+        num = np.trim_zeros(num, "f") if np.any(num) else num[-1:]
+        return num, np.trim_zeros(den, "f"), float(np.asarray(rows.delay, float)[i])
+    num, den, delay = rows[i]
+    return np.asarray(num, float), np.asarray(den, float), float(delay)
 
 
 def _pure_gain(rows: Sequence[tuple], integ: int) -> list[StabilizabilityObstruction]:

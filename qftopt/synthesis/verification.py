@@ -108,11 +108,7 @@ def plants_proof(ctx: RunContext, rows: Any, parameters: Sequence, specs: Sequen
 
     if rows is None or len(rows) == 0:
         return None
-    from ..verify.stability import plant_rows
-
-    with ctx.timed("build_s"):
-        if hasattr(rows, "num"):
-            rows = plant_rows(rows)
+    with ctx.timed("build_s"):             # rational models stay arrays: both tests are vectorized over plants
         found = tuple(o for o in stabilizability_obstructions(rows, structure) if o.plant >= 0)
         limits = () if found else tuple(structural_violations(specs, rows, structure, tol_db=tol_db))
     if not found and not limits:
