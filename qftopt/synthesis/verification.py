@@ -109,7 +109,7 @@ def plants_proof(ctx: RunContext, rows: Any, parameters: Sequence, specs: Sequen
     if rows is None or len(rows) == 0:
         return None
     with ctx.timed("build_s"):             # rational models stay arrays: both tests are vectorized over plants
-        found = tuple(o for o in stabilizability_obstructions(rows, structure) if o.plant >= 0)
+        found = tuple(stabilizability_obstructions(rows, structure))
         limits = () if found else tuple(structural_violations(specs, rows, structure, tol_db=tol_db))
     if not found and not limits:
         return None
@@ -144,7 +144,7 @@ def family_proof(ctx: RunContext, templates: TemplateSet, specs: Sequence[Spec],
     with ctx.timed("build_s"):
         try:
             fam = family_of(target, kw.get("plants"), templates.omega)
-        except Exception:           # the verification will report a family it cannot build
+        except ValueError:          # an InputError: the verification reports the family it cannot build
             return None
     if fam.models is None:
         return None
