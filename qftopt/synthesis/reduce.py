@@ -18,7 +18,8 @@ verification stays, and the result's warning says why it is needed.
 
 Only the ``hf_gain`` objective is reduced (for ``crossover`` and ``noise`` a far root does not
 distort the objective); roots on the *lower* bound are left as they are (a pole there is an
-integrator in disguise, a different structure, and the warning says so).
+integrator in disguise, a different structure, and the warning says so). With a ``time_limit``
+the reduction runs only in the time the call has left (none left: the design as found).
 """
 from __future__ import annotations
 
@@ -203,6 +204,8 @@ def reduce_structure(res: SynthesisResult, templates: TemplateSet, specs: Sequen
     """
     if not res.success or settings.objective != "hf_gain" or res.params is None:
         return res
+    if settings.time_limit is not None and res.timings.get("total_s", 0.0) >= settings.time_limit:
+        return res                          # the call's time limit is spent: the design as found
     t0 = time.perf_counter()
     out = _reduce(res, templates, specs, settings, verification)
     if out is res:
@@ -215,6 +218,7 @@ def reduce_structure(res: SynthesisResult, templates: TemplateSet, specs: Sequen
 def _reduce(res: SynthesisResult, templates: TemplateSet, specs: Sequence[Spec], settings: Any,
             verification: Any) -> SynthesisResult:
     w = np.asarray(templates.omega, float)
+    t0 = time.perf_counter()
     upper = float(w.max()) * settings.root_range[1]
     st, x = res.structure, np.asarray(res.params, float)
     removed: list[RemovedRoot] = []
@@ -230,7 +234,7 @@ def _reduce(res: SynthesisResult, templates: TemplateSet, specs: Sequence[Spec],
         if not v.success:
             # the loop moved by a hair (the removed root's phase at the crossover): re-solve the lower
             # structure from the reduced controller (one start), verified by its own synthesis
-            polished = _polish(templates, specs, low, x_low, settings, verification)
+            polished = _polish(templates, specs, low, x_low, settings, verification, _time_left(res, settings, t0))
             if polished is not None and polished.success:
                 removed.append(rem)
                 return _from_polish(res, polished, removed, upper)
@@ -256,13 +260,23 @@ def _options(settings: Any, **override: Any) -> dict:
     return {**out, **override}
 
 
+def _time_left(res: SynthesisResult, settings: Any, t0: float) -> float | None:
+    """Seconds of the call's ``time_limit`` left (None: no limit)."""
+    if settings.time_limit is None:
+        return None
+    return max(0.0, settings.time_limit - res.timings.get("total_s", 0.0) - (time.perf_counter() - t0))
+
+
 def _polish(templates: TemplateSet, specs: Sequence[Spec], low: ControllerStructure, x_low: np.ndarray,
-            settings: Any, verification: Any) -> SynthesisResult | None:
+            settings: Any, verification: Any, time_left: float | None = None) -> SynthesisResult | None:
     """The synthesis of the lower structure from the reduced controller alone (``n_starts = 0``, its
-    real/complex split kept)."""
+    real/complex split kept), within the time left of the call's ``time_limit``."""
     from . import synthesize
 
-    opts = _options(settings, n_starts=0, explore_pairs=False)
+    if time_left is not None and time_left <= 0:
+        return None
+    opts = _options(settings, n_starts=0, explore_pairs=False,
+                    **({} if time_left is None else {"time_limit": time_left}))
     return synthesize(templates, specs, low, backend=settings.backend, objective=settings.objective, options=opts,
                       warm_start=low.to_tf(x_low), verification=verification, raise_on_failure=False)
 
