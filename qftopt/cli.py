@@ -387,7 +387,7 @@ def _sweep_progress(total_hint: int) -> tuple[Callable, Callable]:
         return cb, bar.close
 
     def line(pt, done, total):
-        k = f"k_hf {pt.hf_gain_db:8.2f} dB" if pt.success else pt.message[:100]
+        k = f"k_hf {pt.hf_gain_db:8.2f} dB" if pt.success else _split_message(pt.message)[0][:160]
         print(f"[{done}/{total}] {pt.label}: {pt.status} {k} ({pt.time_s:.1f} s)", flush=True)
     return line, lambda: None
 

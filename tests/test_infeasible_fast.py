@@ -174,3 +174,38 @@ def test_a_tiny_time_limit_gives_a_clear_cut_result(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert d["success"] is False and d["status"] == "max_iter" and d["time_limit_reached"] is True
     assert d["controller"] is None and "not started:" in d["message"]
+
+
+_SERVO = ('[plant]\nexpression = "k/(s*(s+2))"\nparameters = { k = [1, 4] }\n'
+          'sampling = { method = "grid", points = 4 }\n[design]\nfrequencies = [0.5, 2, 10]\n'
+          '[[specs]]\nkind = "robust_stability"\nbound = 1.3\n')
+
+
+def test_sweep_passes_its_default_time_limit_to_every_structure(tmp_path, monkeypatch):
+    import qftopt.sweep
+    from qftopt.cli import DEFAULT_SWEEP_TIME_LIMIT_S
+    from qftopt.exceptions import QFTError
+
+    f = tmp_path / "servo.toml"
+    f.write_text(_SERVO)
+    seen = []
+
+    def fake(*args, options=None, **kw):
+        seen.append(options)
+        raise QFTError("stop here")
+
+    monkeypatch.setattr(qftopt.sweep, "order_sweep", fake)
+    assert main(["sweep", str(f), "--orders", "1/1"]) == 2
+    assert main(["sweep", str(f), "--orders", "1/1", "--time-limit", "none"]) == 2
+    assert seen[0]["time_limit"] == DEFAULT_SWEEP_TIME_LIMIT_S and "time_limit" not in (seen[1] or {})
+
+
+def test_a_sweep_structure_cut_by_its_time_limit_says_so(tmp_path, capsys):
+    f = tmp_path / "servo.toml"
+    f.write_text(_SERVO)
+    out = tmp_path / "sw.json"
+    main(["sweep", str(f), "--orders", "1/1", "--limit", "0", "--time-limit", "0.01", "--jobs", "1",
+          "--json", str(out)])
+    pt = json.loads(out.read_text())["points"][0]
+    assert not pt["success"] and pt["message"].startswith("time limit of 0.01 s reached")
+    assert "[1/1] 1/1:" in capsys.readouterr().out
