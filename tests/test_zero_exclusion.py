@@ -15,7 +15,7 @@ a very fine parameter grid.
 """
 from __future__ import annotations
 
-import itertools
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -154,13 +154,18 @@ def unstable_band(t: BandTrap) -> tuple[float, float, np.ndarray]:
     return (float(w[bad].min()), float(w[bad].max()), mr) if bad.any() else (math.nan, math.nan, mr)
 
 
-@pytest.fixture(scope="module", params=list(TRAPS))
-def checked(request):
-    t = TRAPS[request.param]
+@functools.lru_cache(maxsize=None)
+def _checked(name: str):
+    t = TRAPS[name]
     plant, G = t.plant(), t.controller()
     old = qft.verify(plant, SPECS, G, design_omega=DESIGN_OMEGA, prove_stability=False)
     new = qft.verify(plant, SPECS, G, design_omega=DESIGN_OMEGA)
     return t, old, new
+
+
+@pytest.fixture(params=list(TRAPS))
+def checked(request):
+    return _checked(request.param)
 
 
 # ------------------------------------------------------------------ traps
@@ -194,10 +199,9 @@ def test_the_box_check_finds_an_unstable_plant(checked):
             assert a <= box.counterexample[k] <= b
 
 
-def test_delay_traps_by_a_pade_free_nyquist_count(checked):
-    t, _, new = checked
-    if t.delay is None:
-        pytest.skip("no delay")
+@pytest.mark.parametrize("name", [k for k, t in TRAPS.items() if t.delay is not None])
+def test_delay_traps_by_a_pade_free_nyquist_count(name):
+    t, _, new = _checked(name)
     box = new.box_stability
     assert nyquist_rhp(t, box.counterexample) >= 1
     nominal = dict(t.nominal)
