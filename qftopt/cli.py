@@ -1,8 +1,10 @@
 """The ``qftopt`` command line: a thin shell over the library.
 
 Every command accepts ``--json PATH`` for a machine-readable result and exits
-non-zero with a one-line error (``qftopt: error: ...``) on bad input or when a
-computation fails.
+non-zero with an error whose first line (``qftopt: error: ...``, under 200
+characters) says what is wrong on bad input or when a computation fails; the
+details, if any, follow on their own lines, indented. ``design`` and ``sweep``
+run under a default time limit (``--time-limit``).
 """
 
 from __future__ import annotations
@@ -144,11 +146,11 @@ def worst_violation(res: Any) -> dict | None:
     """
     v = res.verification
     if v is not None and v.specs:
-        c = max(v.specs, key=lambda c: c.worst_margin_db if np.isfinite(c.worst_margin_db) else -np.inf)
-        if np.isfinite(c.worst_margin_db) and c.worst_margin_db > v.tol_db:
+        c = max(v.specs, key=lambda c: -np.inf if np.isnan(c.worst_margin_db) else c.worst_margin_db)
+        if not np.isnan(c.worst_margin_db) and c.worst_margin_db > v.tol_db:
             return {"spec": c.kind, "omega": float(c.at_omega),
                     "margin_db": float(c.worst_margin_db)}
-    rows = [b for b in (res.binding or []) if np.isfinite(b.get("margin_db", np.nan))]
+    rows = [b for b in (res.binding or []) if not np.isnan(b.get("margin_db", np.nan))]
     if rows:
         b = max(rows, key=lambda b: b["margin_db"])
         return {"spec": b.get("kind", b.get("spec")), "omega": float(b.get("omega", np.nan)),

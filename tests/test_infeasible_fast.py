@@ -209,3 +209,20 @@ def test_a_sweep_structure_cut_by_its_time_limit_says_so(tmp_path, capsys):
     pt = json.loads(out.read_text())["points"][0]
     assert not pt["success"] and pt["message"].startswith("time limit of 0.01 s reached")
     assert "[1/1] 1/1:" in capsys.readouterr().out
+
+
+def test_a_failed_verification_message_starts_with_one_short_line():
+    """The failure message of a candidate that fails verification: one line naming the worst violated
+    spec with its margin and frequency and the unstable closed loops, the verification's account after."""
+    import control
+
+    from qftopt.synthesis.report import _verification_headline
+
+    plant = qft.UncertainPlant.from_expression("k/((s - a)*(s + 1))", {"k": (1, 4), "a": (0.1, 3)})
+    v = qft.verify(plant, [qft.RobustStability(1.3), qft.Sensitivity(2.0)], control.tf([0.5], [1.0]),
+                   design_omega=[0.1, 1.0, 10.0])
+    head = _verification_headline(v)
+    assert len(v.message) > 200 and len(head) < 150 and "\n" not in head
+    worst = max(v.specs, key=lambda c: c.worst_margin_db)
+    assert head.startswith(f"{worst.kind} violated by {worst.worst_margin_db:.3g} dB")
+    assert f"{len(v.unstable_plants) + len(v.unstable_parameters)} unstable closed loops" in head

@@ -101,11 +101,12 @@ def _verification_headline(v: Any) -> str:
     """What a failed verification found, shortly: the worst violated spec and where, and the
     unstable plants (counts)."""
     parts = []
-    bad = [c for c in v.specs if math.isfinite(c.worst_margin_db) and c.worst_margin_db > v.tol_db]
+    bad = [c for c in v.specs if not math.isnan(c.worst_margin_db) and c.worst_margin_db > v.tol_db]
     if bad:
         c = max(bad, key=lambda c: c.worst_margin_db)
         w = "omega -> inf" if math.isinf(c.at_omega) else f"omega = {c.at_omega:.4g} rad/s"
-        parts.append(f"{c.kind} violated by {c.worst_margin_db:.3g} dB at {w}")
+        m = "without bound" if math.isinf(c.worst_margin_db) else f"by {c.worst_margin_db:.3g} dB"
+        parts.append(f"{c.kind} violated {m} at {w}")
     n_unstable = len(v.unstable_plants) + len(v.unstable_parameters)
     if n_unstable:
         parts.append(f"{n_unstable} unstable closed loop{'s' if n_unstable != 1 else ''}")
