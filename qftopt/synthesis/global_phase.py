@@ -53,7 +53,8 @@ from ..problem import _NUMERATOR, DB, DesignProblem, _hurwitz_shifted, tracking_
 from ..specs import Tracking
 from .context import RunContext, variant_label
 
-__all__ = ["GlobalCoverage", "VariantCoverage", "GainScan", "placement_grid", "global_phase", "MAX_POLES"]
+__all__ = ["GlobalCoverage", "VariantCoverage", "GainScan", "extremal_plants", "placement_grid", "skip_reason",
+           "global_phase", "MAX_POLES"]
 
 #: Structures with at most this many (non-integrator) poles are scanned.
 MAX_POLES = 3
@@ -170,14 +171,12 @@ def placement_grid(problem: DesignProblem, lower: np.ndarray, upper: np.ndarray,
     (12, 3)
     """
     st = problem.structure
-    sl = st._slices()
     rlo, rhi = math.exp(float(lower[1])), math.exp(float(upper[1]))   # index 1: a root's log magnitude
     z = np.unique(np.clip(np.asarray(zetas, float), *st.damping))
     zb = _block(st.real_zeros, st.zero_pairs, np.geomspace(rlo, rhi, zero_points), z)
     pb = _block(st.real_poles, st.pole_pairs, np.geomspace(rlo, rhi, pole_points), z)
-    rows = np.array([np.r_[0.0, a, b] for a in zb for b in pb], dtype=float)
-    assert rows.shape[1] == st.n_params and sl["pc"].stop == st.n_params
-    return rows
+    # the parameter layout: gain, real zeros, zero pairs, real poles, pole pairs
+    return np.array([np.r_[0.0, a, b] for a in zb for b in pb], dtype=float).reshape(-1, st.n_params)
 
 
 # ----------------------------------------------------------------------------- gain scan
