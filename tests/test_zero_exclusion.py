@@ -327,3 +327,47 @@ def test_unsupported_expressions_fall_back_to_the_samples():
     v = qft.verify(plant, [qft.Sensitivity(3.0)], 0.5, design_omega=[0.1, 1.0])
     assert v.box_stability.status == "sampled" and "no proof for this plant model" in v.box_stability.reason
     assert "stability between them is not proven" in v.message
+
+
+# ------------------------------------------------------------------ qftopt verify
+TRAP_TOML = """
+[plant]
+expression = "w**2/(s**2 + 2*0.002*w*s + w**2)"
+parameters = { w = [0.5, 2.0] }
+nominal = { w = 1.5 }
+
+[design]
+frequencies = [0.01, 0.1]
+
+[[specs]]
+kind = "sensitivity"
+bound = 2.0
+frequencies = [0.01, 0.1]
+
+[controller]
+zeros = 0
+poles = 2
+"""
+
+
+@pytest.mark.parametrize("kc,rc,line,status", [
+    ("3e-5", 1, "Stability over the box: VIOLATED: the closed loop of the plant w = ", "violated"),
+    ("1e-5", 0, "Stability over the box: proved (zero exclusion", "proved"),
+])
+def test_cli_verify_prints_the_box_verdict(tmp_path, capsys, kc, rc, line, status):
+    import json
+
+    from qftopt.cli import main
+
+    path = tmp_path / "trap.toml"
+    path.write_text(TRAP_TOML)
+    out_json = tmp_path / "v.json"
+    assert main(["verify", str(path), "--num", kc, "--den", "1 0.004 1", "--json", str(out_json)]) == rc
+    out = capsys.readouterr().out
+    assert line in out
+    d = json.loads(out_json.read_text())
+    assert d["stability_coverage"] == status and d["box_stability"]["status"] == status
+    if status == "violated":
+        w = d["box_stability"]["counterexample"]["w"]
+        assert float(max_real_root(TRAPS["one"], w=np.array(w))) > 0   # the same loop (a = 1e6, k = 1)
+        assert "every closed loop is stable" not in out

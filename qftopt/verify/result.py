@@ -330,8 +330,10 @@ class Verification:
         plant checked.
     stable : bool or None
         ``True``: every closed loop checked is proven (internally,
-        asymptotically) stable.  ``False``: at least one plant's closed loop
-        is unstable (or ill-posed, or the prefilter is unstable).  ``None``:
+        asymptotically) stable (whether that reaches the whole box:
+        ``box_stability``).  ``False``: at least one plant's closed loop is
+        unstable (a checked plant, a plant visited by the search, or the box
+        check's counterexample), or ill-posed, or the prefilter is unstable.  ``None``:
         nothing is known to be unstable but stability of some plants could
         not be decided (no rational model, Padé/Nyquist disagreement, ...).
     success : bool
