@@ -22,9 +22,8 @@ __all__ = ["SWEEP_ORDERS", "SWEEP_OPTIONS", "BackgroundSweep", "sweep_study", "s
 SWEEP_ORDERS = "0/1..4/5"
 
 #: Synthesis options of the case study's sweep (on top of :func:`qftopt.order_sweep`'s). No IPOPT
-#: rescue: on the FJR's 19 structures it changed no design (``docs/fjr.md``, §9.1) and cost the
-#: sweep about a quarter of its time; and its budget is the wall time of the call so far, which
-#: the case study's results must not depend on.
+#: rescue: on the FJR's 19 structures it changed no design (measured with and without, ``docs/fjr.md``
+#: §9.1) and cost the sweep about a quarter of its time.
 SWEEP_OPTIONS = {"rescue": 0}
 
 
