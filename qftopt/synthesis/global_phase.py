@@ -71,12 +71,12 @@ MOVES = 2
 #: Distinct coarse placements refined per variant.
 REFINE = 3
 #: Distinct refined placements handed to the local phase per variant.
-HANDOFF = 3
+HANDOFF = 2
 #: Every THIN-th pool frequency within a decade of the design band joins the refinement's rows (the
 #: design frequencies always do; the coarse level has the design frequencies only).
 THIN = 8
 #: Points of the ``ln k`` scan of one placement, and bisection steps after it.
-GAIN_POINTS = 15
+GAIN_POINTS = 13
 BISECT = 10
 #: Placements evaluated per batch times gains times rows (memory of one batch, in float64 values).
 BATCH_VALUES = 4_000_000
