@@ -278,49 +278,30 @@ def _tf_coefficients(G) -> tuple[list[float], list[float]]:
     return (np.asarray(G.num[0][0], float).tolist(), np.asarray(G.den[0][0], float).tolist())
 
 
-_CHILD = """
-import json, sys, time
-sys.path.insert(0, {tests!r})
-import qftopt as qft
-from traps import trap
-t = trap({name!r})
-t0 = time.perf_counter()
-res = qft.synthesize(t.templates(), t.qft_specs(), t.controller_structure(), raise_on_failure=False)
-print(json.dumps({{"elapsed": time.perf_counter() - t0, "success": bool(res.success),
-                  "status": getattr(res.status, "value", str(res.status)), "message": str(res.message)}}))
-"""
-
-
-def _synthesize_with_timeout(name: str, timeout_s: float) -> dict:
-    """Run synthesize in a child process so that a slow failure cannot stall the fast suite."""
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    code = _CHILD.format(tests=str(Path(__file__).resolve().parent), name=name)
-    try:
-        proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc = None
-    if proc is None:
-        pytest.fail(f"synthesize did not return within {timeout_s:.0f} s (it must fail in < 5 s)")
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+def _synthesize_in_process(name: str) -> dict:
+    """The outcome of synthesize on trap ``name``, with the work it did (starts, solves, rounds)."""
+    t = trap(name)
+    res = qft.synthesize(t.templates(), t.qft_specs(), t.controller_structure(), raise_on_failure=False)
+    return {"success": bool(res.success), "status": getattr(res.status, "value", str(res.status)),
+            "message": str(res.message), "n_starts": res.n_starts, "n_solves": res.n_solves,
+            "rounds": res.rounds, "proof": res.proof}
 
 
 @pytest.mark.parametrize("t", IMPOSSIBLE, ids=[t.name for t in IMPOSSIBLE])
 def test_synthesize_fails_fast_on_an_impossible_limit(t):
     """(f)(i): |S| <= 0.5 cannot hold as omega -> inf; (f)(ii): |T| <= 0.9 cannot hold as omega -> 0.
 
-    Reported as infeasible before any solve, naming the spec and the limit, in < 5 s.
+    Reported as infeasible before any solve (no start, no solve, no round: the answer costs the
+    limit check only, on any machine), naming the spec and the limit.
     """
-    res = _synthesize_with_timeout(t.name, timeout_s=12.0)
+    res = _synthesize_in_process(t.name)
     assert res["success"] is False, res
     assert res["status"] == "infeasible", res
     kind = "sensitivity" if t.infeasible_limit == "inf" else "robust_stability"
     assert kind in res["message"], res["message"]
     assert t.infeasible_limit in res["message"], res["message"]
-    assert res["elapsed"] < 5.0, res
+    assert (res["n_starts"], res["n_solves"], res["rounds"]) == (0, 0, 0), res
+    assert res["proof"], res
 
 
 @pytest.mark.slow

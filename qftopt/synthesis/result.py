@@ -159,7 +159,8 @@ def _verification_block(v: Any) -> dict:
     margin with where (frequency, plant, its parameters), the worst cases and the coverage."""
     d = v.to_dict()
     keep = ("success", "feasible", "stable", "worst_margin_db", "worst_cases", "coverage", "n_plants", "n_omega",
-            "omega_range", "unstable_plants", "unstable_parameters", "max_real_pole", "message", "notes")
+            "omega_range", "unstable_plants", "unstable_parameters", "max_real_pole", "stability_coverage",
+            "box_stability", "message", "notes")
     out = {k: d[k] for k in keep}
     out["specs"] = [{k: c[k] for k in ("kind", "description", "ok", "worst_margin_db", "at_omega", "at_plant",
                                        "at_parameters", "band", "limits_db")} for c in d["specs"]]
