@@ -109,7 +109,7 @@ def test_synthesis_reports_a_limit_infeasibility_before_any_solve():
                          raise_on_failure=False)
     assert res.status == qft.synthesis.Status.INFEASIBLE and res.n_solves == 0
     assert "sensitivity" in res.message and "omega -> inf" in res.message
-    assert res.binding[0]["omega"] == math.inf and res.timings["total_s"] < 5.0
+    assert res.binding[0]["omega"] == math.inf and (res.n_starts, res.rounds) == (0, 0) and res.proof
 
 
 # ---------------------------------------------------------------------------------------
