@@ -94,7 +94,7 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
         default 3; the warm start comes on top), ``global_phase`` (True: for
         structures with at most 3 poles and objective ``hf_gain``, a
         deterministic coarse-to-fine scan of root placements over the root
-        range runs first and its 3 best distinct placements per variant are
+        range runs first and its 2 best distinct placements per variant are
         pre-solved too, see :mod:`qftopt.synthesis.global_phase`; what it
         covered is ``result.global_coverage``), ``presolve`` (True: every
         start is first pre-solved by dense SQP on the worst-plant rows, see
