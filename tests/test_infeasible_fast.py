@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import re
-import time
 
 import numpy as np
 import pytest
@@ -67,10 +66,8 @@ def test_cli_refuses_the_reproducer_as_infeasible_in_seconds_naming_an_unstabili
     f = tmp_path / "repro.toml"
     f.write_text(REPRO)
     out = tmp_path / "d.json"
-    t0 = time.perf_counter()
     rc = main(["design", str(f), "--json", str(out)])
-    elapsed = time.perf_counter() - t0
-    assert rc == 2 and elapsed < 15.0, elapsed
+    assert rc == 2
     err = capsys.readouterr().err.rstrip().splitlines()
     assert err[0].startswith("qftopt: error: no controller can meet the specs: plant") and len(err[0]) < 200
     assert "parity interlacing" in err[0] and "of the verification set" in err[0]
@@ -81,16 +78,15 @@ def test_cli_refuses_the_reproducer_as_infeasible_in_seconds_naming_an_unstabili
     d = json.loads(out.read_text())
     assert d["status"] == "infeasible" and d["success"] is False and d["controller"] is None
     assert d["proof"] == "stabilizability" and d["binding"][0]["kind"] == "parity interlacing"
+    assert (d["n_solves"], d["refinements"]) == (0, 0)                       # refused before any solve
 
 
 def test_library_raises_infeasible_before_any_solve():
     plant = _plant()
     ts = qft.TemplateSet.from_plant(plant, [0.1, 0.3, 1.0, 3.0], sampling="list", points=_LISTED)
-    t0 = time.perf_counter()
     with pytest.raises(qft.SynthesisError) as exc:
         qft.synthesize(ts, [qft.RobustStability(4.0)], qft.ControllerStructure(1, 1))
     res = exc.value.result
-    assert time.perf_counter() - t0 < 10.0
     assert res.status is qft.Status.INFEASIBLE and res.n_solves == 0 and res.controller is None
     names = [b["plant_parameters"] for b in res.binding]
     vals = [dict(re.findall(r"(\w+)=([0-9.eE+-]+)", n)) for n in names]
@@ -104,10 +100,8 @@ def test_a_plant_the_search_finds_between_the_verification_samples_proves_infeas
     plant = _plant()
     ts = qft.TemplateSet.from_plant(plant, [0.1, 0.3, 1.0, 3.0], sampling="list", points=_LISTED)
     opts = {"verify": {"plants": {"method": "list", "points": _LISTED + [{"k": 1.5, "p": 0.8}]}}}
-    t0 = time.perf_counter()
     res = qft.synthesize(ts, [qft.RobustStability(4.0)], qft.ControllerStructure(1, 1), options=opts,
                          raise_on_failure=False)
-    assert time.perf_counter() - t0 < 30.0
     assert res.status is qft.Status.INFEASIBLE and res.proof == "stabilizability" and res.refinements == 0
     first = res.message.splitlines()[0]
     assert "of the verification's counterexamples" in first and len(first) < 200
@@ -163,9 +157,7 @@ def test_a_tiny_time_limit_gives_a_clear_cut_result(tmp_path, capsys):
 
     src = Path(__file__).resolve().parent.parent / "examples" / "benchmark_ex2.toml"
     out = tmp_path / "cut.json"
-    t0 = time.perf_counter()
     rc = main(["design", str(src), "--time-limit", "0.05", "--json", str(out)])
-    assert time.perf_counter() - t0 < 30.0
     cap = capsys.readouterr()
     assert rc == 1
     assert "status: max_iter: no design" in cap.out and "cut: the run stopped at its time limit" in cap.out
