@@ -218,3 +218,24 @@ def test_a_failed_verification_message_starts_with_one_short_line():
     worst = max(v.specs, key=lambda c: c.worst_margin_db)
     assert head.startswith(f"{worst.kind} violated by {worst.worst_margin_db:.3g} dB")
     assert f"{len(v.unstable_plants) + len(v.unstable_parameters)} unstable closed loops" in head
+
+
+def test_a_run_cut_after_its_solves_still_verifies_and_reports_its_best_candidate(monkeypatch):
+    """The time limit is reached right after the solves (simulated by moving the run's start back):
+    the best candidate is still verified, and the verified design is the result, saying it was cut."""
+    import qftopt.synthesis as syn
+
+    real = syn.multistart
+
+    def solves_then_out_of_time(ctx, starts):
+        out = real(ctx, starts)
+        ctx.t_start -= 1e6          # the clock now reads far past the limit
+        return out
+
+    monkeypatch.setattr(syn, "multistart", solves_then_out_of_time)
+    p = qft.UncertainPlant.from_expression("k/(s*(s+2))", {"k": (1, 4)}, nominal={"k": 1})
+    ts = qft.TemplateSet.from_plant(p, [0.5, 2.0, 10.0], points=4)
+    res = qft.synthesize(ts, [qft.RobustStability(1.3), qft.Sensitivity(0.5, omega=[0.5])],
+                         qft.ControllerStructure(1, 1), options={"time_limit": 1e5})
+    assert res.success and res.verification.success and res.controller is not None
+    assert "cut by the time limit" in res.message and res.refinements == 0

@@ -198,6 +198,10 @@ def verify_candidates(ctx: RunContext, ranked: list[Candidate], templates: Templ
     ``resolver(ctx, trial)`` re-solves a refined trial (default: the pre-solve / IPOPT one of
     :func:`~qftopt.synthesis.refine.resolve`; the convex backend passes its own).
 
+    Once the time limit is reached, the best candidate is still verified as it is (one
+    verification, bounded work, no refinement), so that a cut run reports its best verified
+    design when it has one; nothing else starts.
+
     Returns the first verified point (or None), the least-violating failed
     one (or None) and the verification family (which says whether only the
     design plants were available).
@@ -216,8 +220,11 @@ def verify_candidates(ctx: RunContext, ranked: list[Candidate], templates: Templ
         while True:
             label = variant_label(trial.problem.structure)
             what = f"candidate {i + 1} of {len(todo)}: {label}, objective {trial.objective:.5g}"
-            if ctx.out_of_time(f"the verification of {what}"):
+            cut = ctx.out_of_time(f"the verification of {what}")
+            if cut and (i > 0 or trial.refinements):
                 return None, best_fail, family
+            if cut:   # a cut run still verifies its best candidate as it is (bounded work, no refinement)
+                ctx.say(f"the time limit is reached: {what} is still verified, as it is")
             ctx.say(f"verifying {what}" + (f" after {trial.refinements} refinement(s)" if trial.refinements else ""))
             ctx.activity = f"verification of {what}"
             with ctx.timed("verify_s"):
@@ -227,6 +234,8 @@ def verify_candidates(ctx: RunContext, ranked: list[Candidate], templates: Templ
                 return checked, best_fail, family
             if best_fail is None or v.worst_margin_db < best_fail.verification.worst_margin_db:
                 best_fail = checked
+            if cut:
+                return None, best_fail, family
             proof = _counterexample_proof(ctx, family, v, specs, trial.problem.structure, tol_db)
             if proof is not None:          # a plant no controller of the structure stabilizes: stop
                 family.proof = proof
