@@ -129,11 +129,11 @@ def rescue(ctx: RunContext, least: list[Candidate], outcomes: list[Candidate]) -
 
 
 def ipopt_multistart(ctx: RunContext, variants: list[VariantStarts], outcomes: list[Candidate]) -> None:
-    """Cutting-plane IPOPT from the raw starts of every variant (slower, more robust): as many as the
-    local multistart has (``n_starts``, and the warm start), the global phase's first (they are
-    first among the points)."""
+    """Cutting-plane IPOPT from the raw starts of every variant (slower, more robust): the warm start,
+    the deterministic starts and the global phase's best one (not all of its starts: each raw-start
+    IPOPT run costs seconds where a pre-solve costs tenths)."""
     for vs in variants:
-        points = vs.points[:ctx.settings.n_starts + (vs.warm is not None)]
+        points = vs.local_then_global(1)
         if not ctx.settings.presolve:
             ctx.n_starts += len(points)
         if not points:

@@ -26,6 +26,14 @@ class VariantStarts:
     problem: DesignProblem
     points: list
     warm: np.ndarray | None = None
+    #: how many of ``points`` (after the warm start) come from the global phase
+    n_global: int = 0
+
+    def local_then_global(self, n_global: int) -> list:
+        """The warm start, the deterministic starts, then the first ``n_global`` global-phase starts."""
+        head = self.points[:1] if self.warm is not None else []
+        glob = self.points[len(head):len(head) + self.n_global]
+        return head + self.points[len(head) + self.n_global:] + glob[:n_global]
 
 
 def scored_starts(problem: DesignProblem) -> list[tuple]:
@@ -87,5 +95,5 @@ def with_global_starts(ctx: RunContext, variants: list[VariantStarts]) -> list[V
     for i, vs in enumerate(variants):
         extra = [x for x in found.get(i, []) if all(np.max(np.abs(x - y)) > 1e-3 for y in vs.points)]
         head = vs.points[:1] if vs.warm is not None else []
-        out.append(VariantStarts(vs.problem, head + extra + vs.points[len(head):], vs.warm))
+        out.append(VariantStarts(vs.problem, head + extra + vs.points[len(head):], vs.warm, len(extra)))
     return out
