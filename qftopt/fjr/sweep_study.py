@@ -16,16 +16,10 @@ from typing import Any, Callable
 
 from ..exceptions import SimulationError
 
-__all__ = ["SWEEP_ORDERS", "SWEEP_OPTIONS", "BackgroundSweep", "sweep_study", "sweep_markdown"]
+__all__ = ["SWEEP_ORDERS", "BackgroundSweep", "sweep_study", "sweep_markdown"]
 
 #: The structures of the case study's sweep: every z/p with z <= p, z <= 4, 1 <= p <= 5 (19).
 SWEEP_ORDERS = "0/1..4/5"
-
-#: Synthesis options of the case study's sweep (on top of :func:`qftopt.order_sweep`'s). No IPOPT
-#: rescue: on the FJR's 19 structures it changed no design (measured with and without, ``docs/fjr.md``
-#: §9.1) and cost the sweep about a quarter of its time.
-SWEEP_OPTIONS = {"rescue": 0}
-
 
 def _private_templates(templates: Any) -> Any:
     """``templates`` with a private copy of its LTIE family's transform cache.
@@ -53,7 +47,8 @@ class BackgroundSweep:
 
     A thread of the calling process submits the structures (:func:`qftopt.order_sweep`) and
     waits for them; the caller meanwhile does other work. Progress lines are kept and handed over
-    by :meth:`result`, so the caller prints them in its own order.
+    by :meth:`result`, so the caller prints them in its own order. ``options`` are the synthesis
+    options of every structure (:func:`qftopt.order_sweep`'s; default: its defaults).
 
     Examples
     --------
@@ -76,7 +71,7 @@ class BackgroundSweep:
         self._thread = cf.ThreadPoolExecutor(1, thread_name_prefix="fjr-sweep")
         self._future = self._thread.submit(
             order_sweep, _private_templates(templates), list(specs), orders, executor=executor, limit_poles=0,
-            options=dict(SWEEP_OPTIONS if options is None else options), progress=self._record)
+            options=options, progress=self._record)
         self._wall = math.nan
 
     def _record(self, p: Any, done: int, total: int) -> None:
@@ -114,7 +109,7 @@ def sweep_study(templates: Any, specs: Any, progress: Callable[[str], None], *, 
                 background: BackgroundSweep | None = None) -> dict:
     """Run the sweep and the sin(8t) test of every verified point.
 
-    The sweep uses the synthesis options :data:`SWEEP_OPTIONS`. With ``background`` (a
+    With ``background`` (a
     :class:`BackgroundSweep` started earlier on ``executor``) its result is collected instead of
     a new sweep being run. The sine tests run on ``executor`` when one is given (one task per
     verified structure; the results are the same as in the calling process).
@@ -136,7 +131,7 @@ def sweep_study(templates: Any, specs: Any, progress: Callable[[str], None], *, 
     if background is None:
         from .. import order_sweep
 
-        res = order_sweep(templates, specs, orders, executor=executor, limit_poles=0, options=dict(SWEEP_OPTIONS),
+        res = order_sweep(templates, specs, orders, executor=executor, limit_poles=0,
                           progress=lambda p, d, n: progress(_point_line(p, d, n)))
         started = t0
     else:
