@@ -609,7 +609,8 @@ def test_broken_file(mutate, key, table, fragments):
     assert err.key == key, message
     assert err.table == table, message
     assert isinstance(err, ValueError)
-    assert "\n" not in message  # one line, for the CLI
+    first = message.splitlines()[0]   # one line first (the CLI's error line), details after
+    assert len(first) < 200 and first.strip(), message
 
 
 def test_missing_nominal_key_is_accepted_with_midpoint():

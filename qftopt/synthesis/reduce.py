@@ -269,13 +269,14 @@ def _time_left(res: SynthesisResult, settings: Any, t0: float) -> float | None:
 
 def _polish(templates: TemplateSet, specs: Sequence[Spec], low: ControllerStructure, x_low: np.ndarray,
             settings: Any, verification: Any, time_left: float | None = None) -> SynthesisResult | None:
-    """The synthesis of the lower structure from the reduced controller alone (``n_starts = 0``, its
-    real/complex split kept), within the time left of the call's ``time_limit``."""
+    """The synthesis of the lower structure from the reduced controller alone (``n_starts = 0``, no global
+    phase, no rescue, its real/complex split kept), within the time left of the call's ``time_limit``."""
     from . import synthesize
 
     if time_left is not None and time_left <= 0:
         return None
-    opts = _options(settings, n_starts=0, explore_pairs=False,
+    # a local polish of the reduced controller: no global scan and no rescue (the warm start is the point)
+    opts = _options(settings, n_starts=0, explore_pairs=False, global_phase=False, rescue=0,
                     **({} if time_left is None else {"time_limit": time_left}))
     return synthesize(templates, specs, low, backend=settings.backend, objective=settings.objective, options=opts,
                       warm_start=low.to_tf(x_low), verification=verification, raise_on_failure=False)
