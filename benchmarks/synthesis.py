@@ -13,8 +13,9 @@ and ``.md`` (and ``fjr_structures.json`` / ``.md`` with ``--structures``).
 
     python benchmarks/synthesis.py [--repeat 5] [--fjr] [--compare] [--structures]
 
-``--cold LABEL`` runs the five single cold calls of the global-phase benchmark (Example 2 1/2 and 2/3,
-FJR 2/2 and 3/3 without a warm start, the Example-1-class disturbance problem 1/2), each the first
+``--cold LABEL`` runs the six single cold calls of the global-phase benchmark (:data:`COLD_CASES`:
+Example 2 1/2 and 2/3, FJR 2/2 and 3/3 without a warm start, the Example-1-class disturbance problem
+1/2, the QFT Toolbox's Example 1 (qftex1) 1/2), each the first
 synthesis of its process's TemplateSet, and writes ``results/synthesis_cold_LABEL.json`` (``--out-dir``
 elsewhere): run it with ``PYTHONPATH`` at a worktree of the code before a change and at the code after,
 back to back on the same machine; ``--cold-table BEFORE.json AFTER.json`` writes the before/after table
@@ -76,20 +77,64 @@ def example1_class_problem():
     return ts, [qft.RobustStability(1.3), qft.InputDisturbance(0.7, omega=[0.1, 0.5, 1])]
 
 
-def cold_cases(only: str | None = None) -> list[dict]:
-    """The single cold calls of the global-phase benchmark (see the module docstring)."""
-    rows = []
+def _example2_problem():
+    pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")   # a fresh TemplateSet
+    return pr.templates, list(pr.specs), {}
 
-    def one(name, ts, specs, z, p, **kw):
+
+def _fjr_problem():
+    from qftopt.fjr import paper_problem
+    from qftopt.fjr.report import VERIFICATION_FAMILY
+
+    ts, specs = paper_problem()     # a fresh TemplateSet: each call is cold
+    dense_ts, _ = paper_problem(**VERIFICATION_FAMILY)
+    return ts, list(specs), {"verification": dense_ts}
+
+
+def _example1_class():
+    ts, specs = example1_class_problem()
+    return ts, list(specs), {}
+
+
+def _toolbox_example1():
+    pr = qft.load_problem(HERE.parent / "examples" / "qft_toolbox_ex1.toml")   # qftex1, three parameters
+    return pr.templates, list(pr.specs), {}
+
+
+#: The single cold calls: (case, zeros, poles, builder of (templates, specs, synthesize keywords)).
+#: ``tests/test_benchmark_reproduction.py`` rebuilds every recorded design from these.
+COLD_CASES = (("example2", 1, 2, _example2_problem), ("example2", 2, 3, _example2_problem),
+              ("fjr (cold)", 2, 2, _fjr_problem), ("fjr (cold)", 3, 3, _fjr_problem),
+              ("example1-class disturbance", 1, 2, _example1_class),
+              ("toolbox example 1 (qftex1)", 1, 2, _toolbox_example1))
+
+
+def cold_call(z: int, p: int, builder) -> qft.SynthesisResult:
+    """One cold call of :data:`COLD_CASES` (the benchmark's and the reproduction test's)."""
+    ts, specs, kw = builder()
+    return qft.synthesize(ts, specs, qft.ControllerStructure(z, p), raise_on_failure=False, **kw)
+
+
+def _coefficients(G) -> tuple[list, list]:
+    return ([float(v) for v in G.num[0][0]], [float(v) for v in G.den[0][0]])
+
+
+def cold_cases(only: str | None = None) -> list[dict]:
+    """The single cold calls of the global-phase benchmark (see the module docstring), with each
+    design's coefficients (``num``, ``den``) for the reproduction test."""
+    rows = []
+    for name, z, p, builder in COLD_CASES:
         if only and only not in name:
-            return
+            continue
         t0 = time.perf_counter()
-        res = qft.synthesize(ts, specs, qft.ControllerStructure(z, p), raise_on_failure=False, **kw)
+        res = cold_call(z, p, builder)
         wall = time.perf_counter() - t0
         red = getattr(res, "reduction", None)
         cov = getattr(res, "global_coverage", None)
+        num, den = _coefficients(res.controller) if res.success else (None, None)
         rows.append({"case": name, "structure": f"{z}/{p}", "status": res.status.value, "success": res.success,
                      "hf_gain_db": res.hf_gain_db if res.success else None,
+                     "hf_gain": res.hf_gain if res.success else None, "num": num, "den": den,
                      "found_structure": res.structure.label,
                      "variant": [res.structure.zero_pairs, res.structure.pole_pairs],
                      # before a structure reduction (a root parked on the range's bound removed), the k_hf of
@@ -100,20 +145,6 @@ def cold_cases(only: str | None = None) -> list[dict]:
                      "global_coverage": None if cov is None else cov.to_dict()})
         print(json.dumps({k: rows[-1][k] for k in ("case", "structure", "status", "hf_gain_db",
                                                    "hf_gain_db_asked", "wall_s")}), flush=True)
-
-    for z, p in ((1, 2), (2, 3)):
-        pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")   # a fresh TemplateSet
-        one("example2", pr.templates, pr.specs, z, p)
-    if not only or "fjr" in only:
-        from qftopt.fjr import paper_problem
-        from qftopt.fjr.report import VERIFICATION_FAMILY
-
-        for z, p in ((2, 2), (3, 3)):
-            ts, specs = paper_problem()     # a fresh TemplateSet: each call is cold
-            dense_ts, _ = paper_problem(**VERIFICATION_FAMILY)
-            one("fjr (cold)", ts, specs, z, p, verification=dense_ts)
-    ts, specs = example1_class_problem()
-    one("example1-class disturbance", ts, specs, 1, 2)
     return rows
 
 

@@ -104,3 +104,32 @@ def test_the_coverage_says_why_the_scan_did_not_run(kw, reason):
     prob = DesignProblem(ts, specs, kw.get("structure", qft.ControllerStructure(1, 1)))
     starts, cov = gp.global_phase(ctx, [prob])
     assert starts == {} and cov.variants == () and cov.skipped.startswith(reason)
+
+
+def test_toolbox_example1_design_beats_the_hand_design_checked_by_brute_force():
+    """QFT Toolbox Example 1 (qftex1, three parameters, output- and input-disturbance specs): the
+    local multistart alone ended 7.3 dB above the best verified 1/2 design (its complex-pole
+    variant's pre-solve found no feasible start). With the global phase the cold 1/2 design is
+    below the toolbox's own hand design (114.82 dB) by more than 3 dB; both are checked here by
+    brute force: closed-loop roots and |L/(1+L)| <= 1.2 on a 9 x 9 x 9 parameter grid and a dense
+    frequency grid."""
+    import control
+    from pathlib import Path
+
+    pr = qft.load_problem(Path(__file__).resolve().parent.parent / "examples" / "qft_toolbox_ex1.toml")
+    hand = control.tf(379 * np.array([1 / 42, 1]), [1 / 247 ** 2, 1 / 247, 1])
+    res = qft.synthesize(pr.templates, list(pr.specs), qft.ControllerStructure(1, 2))
+    assert res.success and res.verification.success
+    assert 20 * np.log10(379 / 42 * 247 ** 2) == pytest.approx(114.8157, abs=1e-3)
+    assert res.hf_gain_db <= 114.82 - 3.0
+    k, a, b = np.meshgrid(np.linspace(1, 10, 9), np.linspace(1, 5, 9), np.linspace(20, 30, 9), indexing="ij")
+    k, a, b = k.ravel(), a.ravel(), b.ravel()
+    w = np.logspace(-3, 5, 4000)
+    s = 1j * w[:, None]
+    for G in (hand, res.controller):
+        ng, dg = np.asarray(G.num[0][0], float), np.asarray(G.den[0][0], float)
+        L = np.polyval(ng, s) / np.polyval(dg, s) * k / ((s + a) * (s + b))
+        assert np.max(np.abs(L / (1 + L))) <= 1.2 * (1 + 1e-3)
+        for ki, ai, bi in zip(k, a, b):   # characteristic polynomial dg (s+a)(s+b) + k ng
+            char = np.polyadd(np.polymul(dg, np.polymul([1, ai], [1, bi])), ki * ng)
+            assert np.max(np.roots(char).real) < 0
