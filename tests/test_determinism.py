@@ -107,6 +107,45 @@ def test_reference_prefilter_identical_under_cpu_load():
     assert idle.u_inf == pytest.approx(busy.u_inf, rel=1e-9)
 
 
+def test_synthesis_in_a_worker_thread_equals_the_main_thread():
+    """The servo 1/2 (a knife-edge: with a threaded BLAS its design fails verification) run in the
+    main thread and then in a worker thread: the one-BLAS-thread limit holds in both."""
+    import concurrent.futures as cf
+
+    p = qft.UncertainPlant.from_expression("k/(s*(s+2))", {"k": (1, 4)}, nominal={"k": 1})
+    ts = qft.TemplateSet.from_plant(p, [0.5, 2.0, 10.0], points=4)
+    specs = [qft.RobustStability(1.3), qft.Sensitivity(0.5, omega=[0.5])]
+    run = lambda: qft.synthesize(ts, specs, qft.ControllerStructure(1, 2), raise_on_failure=False)  # noqa: E731
+    main = run()
+    with cf.ThreadPoolExecutor(1) as ex:
+        worker = ex.submit(run).result()
+    assert main.status == worker.status and main.success
+    assert_same_tf(main.controller, worker.controller)
+
+
+def test_concurrent_syntheses_in_threads_keep_one_blas_thread_each():
+    """Two syntheses on a thread pool: the BLAS limit is process-wide and counted, so the first call
+    to finish does not give the second a threaded BLAS in mid-solve (its iterates would then depend
+    on timing); both equal the serial design."""
+    import concurrent.futures as cf
+
+    from threadpoolctl import threadpool_info
+
+    blas = lambda: [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]  # noqa: E731
+    ts, specs, _ = _example2(1, 1)
+    structures = [qft.ControllerStructure(1, 1), qft.ControllerStructure(0, 1)]
+    serial = [qft.synthesize(ts, specs, st, raise_on_failure=False) for st in structures]
+    with cpu_burners(), cf.ThreadPoolExecutor(2) as ex:
+        threaded = list(ex.map(lambda st: qft.synthesize(ts, specs, st, raise_on_failure=False), structures))
+    for a, b in zip(serial, threaded):
+        assert a.status == b.status
+        if a.success:
+            assert_same_tf(a.controller, b.controller)
+    # (the BLAS thread count is restored by the last call to leave; OpenBLAS ignores a raise of its
+    # thread count made from a worker thread, so it is not asserted here)
+    assert all(n >= 1 for n in blas())
+
+
 def test_order_sweep_identical_under_cpu_load():
     """A small sweep (serial, so the burners compete with the solves) gives the same points."""
     import concurrent.futures as cf

@@ -47,6 +47,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .._blas import single_blas_threaded
 from ..exceptions import InputError, SpecError, SynthesisError
 from ..specs import Tracking
 from .spectral import (closed_loop_family, nonnegative_on_axis, pole_pairs, real_poles, spectral_basis,
@@ -479,6 +480,7 @@ def _extra_plants(fam: Any, v: Any, ctrl: tuple) -> list:
     return [T]
 
 
+@single_blas_threaded
 def synthesize_prefilter(templates: Any, controller: Any, tracking: Tracking,
                          structure: PrefilterStructure = PrefilterStructure(0, 4), *, objective: str = "margin",
                          bandwidth: float | None = None, design_omega: Any = None, verification: Any = None,

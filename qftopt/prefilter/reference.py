@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from qftopt._results import compact_repr
+from .._blas import single_blas_threaded
 from ..exceptions import InputError
 
 if TYPE_CHECKING:                     # python-control imports matplotlib.pyplot: import it lazily
@@ -173,6 +174,7 @@ def _default_poles(G: Any, plants: list[Any], n_poles: int) -> np.ndarray:
     return np.geomspace(lo, max(hi, 4 * lo), n_poles)[::-1]
 
 
+@single_blas_threaded
 def reference_prefilter(plants: Any, controller: control.TransferFunction, e_max: float, *,
                         reference: ReferenceSignal = ReferenceSignal(1.0, 1.0), t_final: float = 10.0,
                         n_t: int = 2000, poles: Sequence[float] | None = None, n_poles: int = 10,

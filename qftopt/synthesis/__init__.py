@@ -151,12 +151,13 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     >>> res.success, res.verification.stable, bool(res.verification.worst_margin_db <= 0)
     (True, True, True)
     """
-    from threadpoolctl import threadpool_limits
+    from .._blas import single_blas_thread
 
     # one BLAS thread: the problems are small (threads only add overhead), and the pre-solve's SLSQP
     # iterates must not depend on the summation order of a threaded BLAS (measured: with two OpenBLAS
     # threads no Example 2 start pre-solved and the run fell back to the 4x slower IPOPT multistart)
-    with threadpool_limits(limits=1, user_api="blas"):
+    # (process-wide, counted: concurrent calls from a thread pool share one limit, see qftopt._blas)
+    with single_blas_thread():
         return _synthesize(templates, specs, structure, backend=backend, objective=objective, options=options,
                            warm_start=warm_start, verification=verification, raise_on_failure=raise_on_failure,
                            progress=progress)

@@ -48,6 +48,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .._blas import single_blas_threaded
 from ..exceptions import InputError
 from ._common import _index_list, _system_coefficients
 from .family import Family, dense_samples, family_of, sampling_options
@@ -348,6 +349,7 @@ def _box_stability(fam: Family, stab: FamilyStability | None, grid: np.ndarray, 
                          node_budget=node_budget)
 
 
+@single_blas_threaded
 def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, prefilter: Any = None,
            omega: Any = None, plants: Mapping[str, Any] | str | None = None, tol_db: float = 1e-6,
            design_omega: Any = None, pade_order: int | None = None, assume_stable: bool = False,
