@@ -195,14 +195,16 @@ def test_qftopt_fjr_end_to_end(tmp_path):
     assert any(r["design"] == a["name"] for r in rep["table1"])
     assert (out / f"step_{a['name'].replace(' ', '_').replace('/', '_')}.png").exists() or \
         any(p.name.startswith("step_qftopt") for p in out.iterdir())
-    # the order sweep 0/1 ... 4/5 (issue 11): 19 structures, monotone along each relative degree, the
-    # sin(8t) metrics of every verified one, the chart
+    # the order sweep 0/1 ... 3/3 (issues 11, 17): 9 structures, monotone along each effective relative
+    # degree, the sin(8t) metrics of every verified one, the chart
     pts = rep["sweep"]["sweep"]["points"]
-    assert len(pts) == 19 and (out / "sweep.png").stat().st_size > 10_000
+    assert len(pts) == 9 and (out / "sweep.png").stat().st_size > 10_000
     ok = [p for p in pts if p["success"]]
     assert any((p["zeros"], p["poles"]) == (2, 2) for p in ok)
-    for r in range(6):
-        chain = sorted((p for p in ok if p["poles"] - p["zeros"] == r), key=lambda p: p["poles"])
+    assert all(p["status"] in ("not_found", "infeasible") for p in pts if not p["success"])
+    for r in range(4):
+        chain = sorted((p for p in ok if p["effective_relative_degree"] == r and
+                        p["poles"] - p["zeros"] == p["effective_relative_degree"]), key=lambda p: p["poles"])
         assert all(b["hf_gain"] <= a["hf_gain"] * (1 + 1e-9) for a, b in zip(chain, chain[1:]))
     sine = {s_["structure"] for s_ in rep["sweep"]["sine"]}
     assert sine == {f"{p['zeros']}/{p['poles']}" for p in ok}

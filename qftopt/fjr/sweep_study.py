@@ -16,10 +16,17 @@ from typing import Any, Callable
 
 from ..exceptions import SimulationError
 
-__all__ = ["SWEEP_ORDERS", "BackgroundSweep", "sweep_study", "sweep_markdown"]
+__all__ = ["SWEEP_ORDERS", "SWEEP_OPTIONS", "BackgroundSweep", "sweep_study", "sweep_markdown"]
 
-#: The structures of the case study's sweep: every z/p with z <= p, z <= 4, 1 <= p <= 5 (19).
-SWEEP_ORDERS = "0/1..4/5"
+#: The structures of the case study's sweep: every z/p with z <= p <= 3 (9), the low orders the
+#: synthesis's global phase scans. (Until issue 17 it was 0/1..4/5; with the structure reduction
+#: 4/4, 3/5 and 4/5 came out as the lower structures 3/4 and 2/5 they are, at 37-240 s each.)
+SWEEP_ORDERS = "0/1..3/3"
+#: The case study's sweep options: the pre-solve's verdict answers a structure no start reaches
+#: (``fallback=False``: status ``not_found`` with the least violation as evidence, never
+#: ``infeasible``); the zero-less FJR structures 0/1..0/3 are such (docs/synthesis.md), and the
+#: IPOPT multistart from their raw starts costs minutes for the same verdict.
+SWEEP_OPTIONS = {"fallback": False}
 
 def _private_templates(templates: Any) -> Any:
     """``templates`` with a private copy of its LTIE family's transform cache.
@@ -61,7 +68,7 @@ class BackgroundSweep:
     """
 
     def __init__(self, templates: Any, specs: Any, executor: Any, *, orders: str = SWEEP_ORDERS,
-                 options: dict | None = None) -> None:
+                 options: dict | None = SWEEP_OPTIONS) -> None:
         from .. import order_sweep
 
         self.orders = orders
@@ -71,7 +78,7 @@ class BackgroundSweep:
         self._thread = cf.ThreadPoolExecutor(1, thread_name_prefix="fjr-sweep")
         self._future = self._thread.submit(
             order_sweep, _private_templates(templates), list(specs), orders, executor=executor, limit_poles=0,
-            options=options, progress=self._record)
+            options=None if options is None else dict(options), progress=self._record)
         self._wall = math.nan
 
     def _record(self, p: Any, done: int, total: int) -> None:
@@ -131,7 +138,7 @@ def sweep_study(templates: Any, specs: Any, progress: Callable[[str], None], *, 
     if background is None:
         from .. import order_sweep
 
-        res = order_sweep(templates, specs, orders, executor=executor, limit_poles=0,
+        res = order_sweep(templates, specs, orders, executor=executor, limit_poles=0, options=dict(SWEEP_OPTIONS),
                           progress=lambda p, d, n: progress(_point_line(p, d, n)))
         started = t0
     else:
@@ -156,9 +163,12 @@ def sweep_study(templates: Any, specs: Any, progress: Callable[[str], None], *, 
 def sweep_markdown(study: dict) -> list[str]:
     """The report section: one row per structure (k_hf, crossover, sin(8t) metrics with F3)."""
     sine = {s["structure"]: s for s in study.get("sine", [])}
-    out = ["## Order sweep 0/1 ... 4/5 (`qft.order_sweep`)", "",
-           "Every structure of the paper's problem, verified like every design; structures of one relative "
-           "degree start from the previous one's design (k_hf never rises along them). sin(8t) with the "
+    orders = str(study.get("orders", SWEEP_ORDERS)).replace("..", " ... ")
+    out = [f"## Order sweep {orders} (`qft.order_sweep`)", "",
+           "Every structure of the paper's problem, verified like every design; k_hf at each design's "
+           "effective structure (a root parked on the search range's bound is removed); structures of one "
+           "relative degree also start from the previous one's design. A structure no pre-solved start "
+           "reaches is `not_found` (fallback=False), `infeasible` only with a proof. sin(8t) with the "
            "paper's F3, nominal robot, from rest, 5 s.", "",
            "| structure | status | k_hf dB | crossover rad/s | s | sin(8t) ‖e‖₂ | ‖e‖∞ | ‖u‖∞ |",
            "|---|---|---|---|---|---|---|---|"]
