@@ -379,7 +379,7 @@ def run_case_study(out: str | Path = "fjr-report", *, designs: list[Design] | No
         Compute the physical floor (:func:`qftopt.fjr.floor.torque_floor_curve`)
         when a design carries an effort-accuracy front.
     sweep : bool
-        The order sweep 0/1 ... 4/5 with the sin(8t) metrics of every verified
+        The order sweep (``SWEEP_ORDERS``, 0/1 ... 3/3) with the sin(8t) metrics of every verified
         structure (:func:`qftopt.fjr.sweep_study.sweep_study`, ``sweep.png``).
 
     Returns
@@ -506,9 +506,9 @@ def _run(cs: CaseStudy, bg: _Background, t0: float, *, designs, n_random, seed, 
             cs.table1.append(r)
     if sweep:
         from ..plotting import plot_order_sweep, save_figure
-        from .sweep_study import sweep_study
+        from .sweep_study import SWEEP_ORDERS, sweep_study
 
-        step("order sweep 0/1 ... 4/5 (process pool, started after the templates) ...")
+        step(f"order sweep {SWEEP_ORDERS.replace('..', ' ... ')} (process pool, started after the templates) ...")
         t = time.perf_counter()
         cs.sweep = sweep_study(templates, specs, step, sensing=sensing, executor=bg.pool, background=bg.sweep)
         cs.figures["sweep"] = save_figure(plot_order_sweep(cs.sweep["sweep"]["points"]), outp / "sweep.png")

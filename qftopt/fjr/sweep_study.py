@@ -46,7 +46,8 @@ def _private_templates(templates: Any) -> Any:
 
 def _point_line(p: Any, done: int, total: int) -> str:
     return (f"  [{done}/{total}] {p.label}: {p.status}" +
-            (f", k_hf {p.hf_gain_db:.1f} dB" if p.success else f": {p.message[:120]}") + f" ({p.time_s:.1f} s)")
+            (f", k_hf {p.hf_gain_db:.1f} dB" if p.success else f": {p.message.splitlines()[0][:160]}") +
+            f" ({p.time_s:.1f} s)")
 
 
 class BackgroundSweep:
