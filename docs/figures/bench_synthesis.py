@@ -8,7 +8,8 @@ from matplotlib.patches import Patch
 
 from _figdata import results
 
-syn = {(r["case"], r["structure"]): r for r in results("synthesis")}
+# (the "cold" entry holds the before/after single cold calls, docs/synthesis.md; not charted here)
+syn = {(r["case"], r["structure"]): r for r in results("synthesis") if "structure" in r}
 cases = [("example2", "1/2", "Example 2, 1/2"), ("example2", "2/3", "Example 2, 2/3"), ("fjr", "2/2", "FJR, 2/2")]
 fig, axes = plt.subplots(2, 2, figsize=(10.5, 7.6))
 
