@@ -68,6 +68,10 @@ SETTLE_TIME = 1.0
 PEAK_SLACK = 1e-2
 #: A step response is "inside" the envelope when its largest excursion is below this (rad).
 STEP_TOLERANCE = 1e-3
+#: :func:`step_prefilter` stops once the family's worst excursion is below this fraction of
+#: :data:`STEP_TOLERANCE`: a 25 % margin is kept for the parameter sets between the simulated ones,
+#: and a further round (41 nonlinear simulations, ~4 s) would only polish a margin nobody asked for.
+STEP_MARGIN = 0.75
 
 
 
@@ -485,7 +489,8 @@ def step_prefilter(controller: control.TransferFunction, parameter_sets: Sequenc
     t_final : float
         Horizon of the step responses (s).
     rounds : int
-        LP + nonlinear-simulation rounds.
+        At most this many LP + nonlinear-simulation rounds; the rounds stop early once the worst
+        excursion is below ``STEP_MARGIN * STEP_TOLERANCE`` or a round improves it by under 1 %.
     sim_tol : float
         Integrator tolerance of the family simulations.
     progress : callable, optional
@@ -529,7 +534,7 @@ def step_prefilter(controller: control.TransferFunction, parameter_sets: Sequenc
         if best is None or exc.max() < best[1].max():
             best = (F, exc, out.t, k + 1)
         dq = q1 - Y @ out.x
-        if exc.max() <= STEP_TOLERANCE * 0.1 or (k > 0 and not improved):
+        if exc.max() <= STEP_TOLERANCE * STEP_MARGIN or (k > 0 and not improved):
             break
     return _step_result(best, poles, time.perf_counter() - t0, len(sets))
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -209,63 +209,118 @@ def _verify_design(templates, specs, design: Design) -> dict:
     }
 
 
-def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callable[[str], None],
-                     sensing: str = "torque") -> dict:
-    out: dict[str, Any] = {}
-    # step family with the step prefilter
-    t_step, family, viol, failures = None, [], [], []
-    for p in sets:
+def _set_runs(design: Design, sets: list[FJRParameters], sensing: str, first: bool) -> list[dict]:
+    """The nonlinear runs of each parameter set: ``{"step": (t, q1) or None, "step_error",
+    "step_info"`` (the first set when ``first``), ``"sine"``: the sin(8t) metrics with the last sine
+    prefilter, or ``None`` if it diverged; ``"sine"`` is skipped for the nominal (``first``)}."""
+    F = list(design.sine_prefilters.values())[-1]
+    runs = []
+    for i, p in enumerate(sets):
+        r: dict[str, Any] = {"step": None, "sine": None}
         try:
             sim = simulate(design.controller, design.step_prefilter, "step", params=p, t_final=STEP_T_FINAL,
                            rtol=MC_TOL, atol=MC_TOL, sensing=sensing)
+            r["step"] = (sim.t, sim.q1)
+            if first and i == 0:
+                info = sim.step_info()
+                r["step_info"] = {"rise_time": info.rise_time, "settling_time": info.settling_time,
+                                  "overshoot_pct": info.overshoot, "final_value": float(sim.q1[-1]),
+                                  "u_inf": float(np.max(np.abs(sim.u)))}
         except SimulationError as exc:
-            failures.append({"params": p.to_dict(), "error": str(exc)})
-            continue
-        if t_step is None:
-            t_step = sim.t
-            lo, hi = _tol_steps(t_step)
-            info = sim.step_info()
-            out["step_nominal"] = {"rise_time": info.rise_time, "settling_time": info.settling_time,
-                                   "overshoot_pct": info.overshoot, "final_value": float(sim.q1[-1]),
-                                   "u_inf": float(np.max(np.abs(sim.u)))}
-        y = np.interp(t_step, sim.t, sim.q1)
-        family.append(y)
-        viol.append(_envelope_violation(y, lo, hi))
+            r["step_error"] = {"params": p.to_dict(), "error": str(exc)}
+        if not (first and i == 0):
+            try:
+                r["sine"] = simulate(design.controller, F, "sin8", params=p, t_final=SINE_T_FINAL,
+                                     rtol=MC_TOL, atol=MC_TOL, sensing=sensing).metrics()
+            except SimulationError:
+                pass
+        runs.append(r)
+    return runs
+
+
+def _step_section(runs: list[dict]) -> dict:
+    """The step-family entries of :func:`_simulate_design` from the per-set runs."""
+    out: dict[str, Any] = {}
+    ok = [r for r in runs if r["step"] is not None]
+    failures = [r["step_error"] for r in runs if r["step"] is None]
+    family, viol = [], []
+    if ok:
+        t_step = ok[0]["step"][0]
+        lo, hi = _tol_steps(t_step)
+        if "step_info" in ok[0]:
+            out["step_nominal"] = ok[0]["step_info"]
+        for r in ok:
+            y = np.interp(t_step, *r["step"])
+            family.append(y)
+            viol.append(_envelope_violation(y, lo, hi))
     out["step_family"] = {"n": len(family), "failures": failures,
                           "worst_envelope_violation_rad": float(max(viol)) if viol else math.inf,
                           "nominal_envelope_violation_rad": float(viol[0]) if viol else math.inf}
     out["_step"] = (t_step, np.array(family), lo, hi) if family else None
-    progress(f"    step family: {len(family)} parameter sets, worst excursion outside the tolerance envelope "
-             f"{out['step_family']['worst_envelope_violation_rad']:.4f} rad")
-    # sin(8t): nominal rows for every sine prefilter, Monte Carlo on the last one (the paper's F3 role)
+    return out
+
+
+def _sine_section(design: Design, runs: list[dict], sensing: str) -> dict:
+    """The sin(8t) entries: nominal rows for every sine prefilter (rest, and the manifold start for a
+    static one), the Monte Carlo of the per-set runs with the last prefilter (the paper's F3 role)."""
     rows, traces = [], {}
     for label, F in design.sine_prefilters.items():
         for initial in (("rest", "manifold") if _is_static(F) else ("rest",)):
             sim = simulate(design.controller, F, "sin8", t_final=SINE_T_FINAL, initial=initial, sensing=sensing)
-            m = sim.metrics()
-            rows.append({"design": design.name, "prefilter": label, "initial": initial, **m})
+            rows.append({"design": design.name, "prefilter": label, "initial": initial, **sim.metrics()})
             traces[f"{label} ({initial})"] = sim
-    out["sine_nominal"] = rows
-    out["_sine"] = traces
-    label, F = list(design.sine_prefilters.items())[-1]
-    mc, fails = [], 0
-    for p in sets[1:]:
-        try:
-            mc.append(simulate(design.controller, F, "sin8", params=p, t_final=SINE_T_FINAL,
-                               rtol=MC_TOL, atol=MC_TOL, sensing=sensing).metrics())
-        except SimulationError:
-            fails += 1
-    out["sine_monte_carlo"] = {
-        "prefilter": label, "n": len(sets) - 1, "diverged": fails,
-        "worst": {k: (max(m[k] for m in mc) if mc and not fails else math.inf)
-                  for k in ("e2", "e_inf", "u_inf")},
+    mc = [r["sine"] for r in runs[1:] if r["sine"] is not None]
+    fails = len(runs) - 1 - len(mc)
+    return {"sine_nominal": rows, "_sine": traces, "sine_monte_carlo": {
+        "prefilter": list(design.sine_prefilters)[-1], "n": len(runs) - 1, "diverged": fails,
+        "worst": {k: (max(m[k] for m in mc) if mc and not fails else math.inf) for k in ("e2", "e_inf", "u_inf")},
         "worst_among_converged": {k: (max(m[k] for m in mc) if mc else math.inf)
-                                  for k in ("e2", "e_inf", "u_inf")}}
-    out["model_acceleration"] = _model_acceleration_stability(design.controller, sets, sensing)
-    ma = out["model_acceleration"]
-    progress(f"    sin(8t) with {label}: Monte Carlo over {len(sets) - 1} sets, {fails} diverged; "
-             f"with a model-based acceleration in the corrective term {ma['unstable']} of {ma['n']} "
-             f"linearized loops would be unstable")
+                                  for k in ("e2", "e_inf", "u_inf")}}}
+
+
+def _simulate_design(design: Design, sets: list[FJRParameters], progress: Callable[[str], None],
+                     sensing: str = "torque", runs: list[dict] | None = None) -> dict:
+    """Step family, sin(8t) rows and Monte Carlo, and the model-acceleration check of one design
+    (``runs``: the per-set runs of :func:`_set_runs`, computed here when not given)."""
+    runs = _set_runs(design, sets, sensing, True) if runs is None else runs
+    out = _step_section(runs)
+    progress(f"    step family: {out['step_family']['n']} parameter sets, worst excursion outside the tolerance "
+             f"envelope {out['step_family']['worst_envelope_violation_rad']:.4f} rad")
+    out.update(_sine_section(design, runs, sensing))
+    out["model_acceleration"] = ma = _model_acceleration_stability(design.controller, sets, sensing)
+    progress(f"    sin(8t) with {out['sine_monte_carlo']['prefilter']}: Monte Carlo over {len(sets) - 1} sets, "
+             f"{out['sine_monte_carlo']['diverged']} diverged; with a model-based acceleration in the corrective "
+             f"term {ma['unstable']} of {ma['n']} linearized loops would be unstable")
+    return out
+
+
+#: Parameter sets per pool task of :func:`_simulate_designs`.
+_SETS_PER_TASK = 6
+
+
+def _simulate_designs(designs: list[Design], sets: list[FJRParameters], progress: Callable[[str], None],
+                      sensing: str, pool: Any = None, while_waiting: Callable[[], None] = lambda: None) -> list[dict]:
+    """:func:`_simulate_design` of every design, in order. With a process ``pool`` the per-set runs
+    go to it in chunks of :data:`_SETS_PER_TASK` sets, and this process calls ``while_waiting``
+    and then assembles each design (the simulations are deterministic, so the results are those
+    computed in place)."""
+    if pool is None:
+        while_waiting()
+        out = []
+        for d in designs:
+            progress(f"  {d.name}")
+            out.append(_simulate_design(d, sets, progress, sensing))
+        return out
+    slim = [replace(d, info={}) for d in designs]
+    n = _SETS_PER_TASK
+    futures = [[pool.submit(_set_runs, d, sets[i:i + n], sensing, i == 0) for i in range(0, len(sets), n)]
+               for d in slim]
+    while_waiting()
+    out = []
+    for d, fs in zip(designs, futures):
+        runs = [r for f in fs for r in f.result()]
+        progress(f"  {d.name}")
+        out.append(_simulate_design(d, sets, progress, sensing, runs=runs))
     return out
 
 
@@ -306,12 +361,8 @@ def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plotting import plot_nichols, plot_step_family, plot_time_series, plot_verification, save_figure
+    from ..plotting import plot_step_family, plot_time_series, save_figure
 
-    ax = plot_nichols(templates, bounds, {d.name: d.controller for d in designs},
-                      title="FJR: LTIE templates, QFT bounds and nominal loops")
-    cs.figures["nichols"] = save_figure(ax.figure, cs.out / "nichols.png")
-    plt.close(ax.figure)
     for d, s in zip(designs, sims):
         tag = d.name.replace(" ", "_").replace("/", "-")
         if s.get("_step") is not None:
@@ -341,6 +392,21 @@ def _figures(cs: CaseStudy, templates, bounds, designs, sims) -> None:
         ax.set_title("sin(8t) from rest: peak torque against peak error (nominal robot, T = 5 s)")
         cs.figures["effort_accuracy"] = save_figure(ax.figure, cs.out / "effort_accuracy.png")
         plt.close(ax.figure)
+
+
+def _loop_figures(cs: CaseStudy, templates, bounds, designs) -> None:
+    """The figures that need no simulation: the Nichols chart and every design's margins."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plotting import plot_nichols, plot_verification, save_figure
+
+    ax = plot_nichols(templates, bounds, {d.name: d.controller for d in designs},
+                      title="FJR: LTIE templates, QFT bounds and nominal loops")
+    cs.figures["nichols"] = save_figure(ax.figure, cs.out / "nichols.png")
+    plt.close(ax.figure)
     for d in cs.designs:
         ax = plot_verification(d["_v"], title=f"{d['name']}: worst margins over the whole axis")
         tag = d["name"].replace(" ", "_").replace("/", "-")
@@ -495,10 +561,8 @@ def _run(cs: CaseStudy, bg: _Background, t0: float, *, designs, n_random, seed, 
     cs.timings["verification"] = time.perf_counter() - t
     step("nonlinear simulations (step family, sin 8t, Monte Carlo) ...")
     t = time.perf_counter()
-    sims = []
-    for d in all_designs:
-        step(f"  {d.name}")
-        sims.append(_simulate_design(d, sets, step, sensing))
+    sims = _simulate_designs(all_designs, sets, step, sensing, bg.pool,
+                             while_waiting=lambda: _loop_figures(cs, templates, bounds, all_designs))
     cs.timings["simulation"] = time.perf_counter() - t
     for d, s, row in zip(all_designs, sims, cs.designs):
         row["nonlinear"] = {k: v for k, v in s.items() if not k.startswith("_")}
