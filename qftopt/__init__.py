@@ -53,7 +53,7 @@ from .prefilter.time_domain import ReferenceSignal
 
 __version__ = "0.1.0"
 
-_LAZY_SUBMODULES = ("fjr", "ltie", "plotting", "cli")
+_LAZY_SUBMODULES = ("fjr", "ltie", "plotting", "cli", "examples")
 
 
 def __getattr__(name: str):
@@ -117,5 +117,6 @@ __all__ = [
     "NominalMargins",
     "fjr",
     "ltie",
+    "examples",
     "__version__",
 ]

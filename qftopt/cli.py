@@ -18,6 +18,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .examples import names as example_names
+from .examples import resolve_problem_argument
 from .exceptions import QFTError
 
 __all__ = ["main", "build_parser"]
@@ -497,22 +499,23 @@ def _non_negative_int(text: str) -> int:
     return n
 
 
+_PROBLEM_HELP = "TOML problem file, or the name of a bundled example: " + ", ".join(example_names())
 _EXIT = "exit codes: 0 success; 1 a design or verification that fails; 2 bad input, or specs proven infeasible"
 _EXAMPLES = {
     "bounds": "Compute the QFT bounds of every spec at the design frequencies; exit 2 if some frequency\n"
               "admits no loop value.\n\nexample:\n"
-              "  qftopt bounds examples/benchmark_ex2.toml --plot bounds.png --json bounds.json\n\n" + _EXIT,
+              "  qftopt bounds benchmark_ex2 --plot bounds.png --json bounds.json\n\n" + _EXIT,
     "design": "Synthesize the fixed-order controller with the least high-frequency gain (or another objective),\n"
               "verify it on the whole frequency axis against the worst plant of the box, then the [prefilter]\n"
               "and [reference] of the file.\n\nexamples:\n"
-              "  qftopt design examples/benchmark_ex2.toml --json design.json --plot design.png\n"
-              "  qftopt design examples/benchmark_ex2.toml --zeros 2 --poles 3 --backend convex\n\n" + _EXIT,
+              "  qftopt design benchmark_ex2 --json design.json --plot design.png\n"
+              "  qftopt design benchmark_ex2 --zeros 2 --poles 3 --backend convex\n\n" + _EXIT,
     "verify": "Verify a given controller (and prefilter) against the specs of a problem file.\n\nexample:\n"
-              "  qftopt verify examples/benchmark_ex2.toml --num \"6 30\" --den \"0.00333 1\"\n\n" + _EXIT,
+              "  qftopt verify benchmark_ex2 --num \"6 30\" --den \"0.00333 1\"\n\n" + _EXIT,
     "sweep": "Synthesize every structure of a list of orders in parallel: k_hf and crossover against order,\n"
              "with the high-order limit as the asymptote.\n\nexamples:\n"
-             "  qftopt sweep examples/benchmark_ex2.toml --orders 0/1..3/4 --plot sweep.png --json sweep.json\n"
-             "  qftopt sweep examples/benchmark_ex2.toml --orders 1/2,2/3 --scheduler tcp://host:8786\n\n" + _EXIT,
+             "  qftopt sweep benchmark_ex2 --orders 0/1..3/4 --plot sweep.png --json sweep.json\n"
+             "  qftopt sweep benchmark_ex2 --orders 1/2,2/3 --scheduler tcp://host:8786\n\n" + _EXIT,
     "fjr": "The flexible-joint-robot case study of Taghirad & Rahimi (2005) end to end: LTIE templates,\n"
            "bounds, the paper's design and automatic designs (verified), nonlinear simulations, Table 1,\n"
            "the effort-accuracy front and the order sweep; writes report.md, report.json and figures.\n\n"
@@ -534,18 +537,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="qftopt", description="Automatic QFT robust-control design.",
         epilog="exit codes: 0 success; 1 a design or verification that fails; 2 bad input, or specs proven "
-               "infeasible before any solve. Example: qftopt design examples/benchmark_ex2.toml --json d.json")
+               "infeasible before any solve. Example: qftopt design benchmark_ex2 --json d.json")
     parser.add_argument("--version", action="version", version=f"qftopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     raw = argparse.RawDescriptionHelpFormatter
     b = sub.add_parser("bounds", help="compute QFT bounds of a problem file and plot them on the Nichols chart",
                        formatter_class=raw, description=_EXAMPLES["bounds"])
-    b.add_argument("problem", help="TOML problem file")
+    b.add_argument("problem", help=_PROBLEM_HELP)
     b.add_argument("--plot", metavar="FILE.png", help="write the Nichols chart (templates, bounds, M-contours)")
     b.add_argument("--json", metavar="PATH", help="write the bounds as JSON")
     d = sub.add_parser("design", help="synthesize a controller for a problem file (verified)",
                        formatter_class=raw, description=_EXAMPLES["design"])
-    d.add_argument("problem", help="TOML problem file")
+    d.add_argument("problem", help=_PROBLEM_HELP)
     d.add_argument("--backend", choices=["ipopt", "convex"], default=None,
                    help="synthesis backend (default ipopt; convex: fixed poles, cvxpy + Clarabel)")
     d.add_argument("--objective", choices=["hf_gain", "crossover", "noise"], default=None)
@@ -559,7 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "the verified design found by then, if any")
     v = sub.add_parser("verify", help="verify a controller against a problem file on a dense grid",
                        formatter_class=raw, description=_EXAMPLES["verify"])
-    v.add_argument("problem", help="TOML problem file")
+    v.add_argument("problem", help=_PROBLEM_HELP)
     v.add_argument("--num", required=True, help='numerator coefficients, highest power first ("c0 c1 ...")')
     v.add_argument("--den", required=True, help='denominator coefficients, highest power first ("d0 d1 ...")')
     v.add_argument("--fnum", default=None, help="prefilter numerator (with --fden): tracking checks |Tl| <= |F T| <= |Tu|")
@@ -567,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--json", metavar="PATH", help="write the verification as JSON")
     w = sub.add_parser("sweep", help="synthesize several controller orders (order vs cost of feedback)",
                        formatter_class=raw, description=_EXAMPLES["sweep"])
-    w.add_argument("problem", help="TOML problem file")
+    w.add_argument("problem", help=_PROBLEM_HELP)
     w.add_argument("--orders", required=True, help="Z/P pairs (0/1,1/1,1/2) or a range (0/1..4/5: z <= p)")
     w.add_argument("--json", metavar="PATH", help="write the sweep as JSON")
     w.add_argument("--markdown", metavar="PATH", help="write the sweep table as markdown")
@@ -617,6 +620,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "problem", None):  # a bundled example's name stands for its file
+        args.problem = resolve_problem_argument(args.problem)
     try:
         return _COMMANDS[args.command](args)
     except QFTError as exc:
