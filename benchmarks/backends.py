@@ -25,13 +25,13 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 
 
 def _cases():
-    from problems import CATALOGUE, EXAMPLES
+    from problems import CATALOGUE
 
     cat = {c.name: c for c in CATALOGUE}
 
     def ex2(z, p):
         def build():
-            pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+            pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
             return pr.templates, list(pr.specs), qft.ControllerStructure(z, p)
         return build
 

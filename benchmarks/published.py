@@ -3,7 +3,7 @@
 Example 2 is the QFT Toolbox's tracking example (``qftex2``, Borghesani, Chait &
 Yaniv; P = k a / (s (s + a)), k, a in [1, 10]). Its design
 ``G = (3.0787e6 s^2 + 3.5365e8 s + 3.8529e8) / (s^3 + 1528.8 s^2 + 1.0636e6 s + 4.2810e7)``
-(a 2 zero / 3 pole controller) is verified on ``examples/benchmark_ex2.toml`` (dense
+(a 2 zero / 3 pole controller) is verified on ``qftopt.examples.path("benchmark_ex2")`` (dense
 plant set, >= 1000 frequencies) and compared with the latest synthesis results in
 ``benchmarks/results/synthesis.json`` when present. Writes
 ``benchmarks/results/published.json`` and ``.md``.
@@ -27,7 +27,7 @@ QFT_TOOLBOX_EX2_G = control.tf([3.0787e6, 3.5365e8, 3.8529e8], [1.0, 1.5288e3, 1
 
 
 def main() -> None:
-    pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     v = qft.verify(pr.templates.plant, pr.specs, QFT_TOOLBOX_EX2_G, design_omega=pr.templates.omega, plants="dense")
     k = float(QFT_TOOLBOX_EX2_G.num[0][0][0] / QFT_TOOLBOX_EX2_G.den[0][0][0])
     row = {"case": "example2", "design": "QFT Toolbox qftex2 (published)", "structure": "2/3", "hf_gain": k,

@@ -54,7 +54,7 @@ def main(argv=None) -> int:
             timing.append(row)
     for r in timing:
         r["speedup_over_serial"] = timing[0]["wall_s"] / r["wall_s"]
-    pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     _, ex2 = _timed("Example 2 (process pool, with the limit)", pr.templates, list(pr.specs), EX2_ORDERS,
                     cf.ProcessPoolExecutor(args.workers), limit_poles=10)
     RESULTS.mkdir(exist_ok=True)

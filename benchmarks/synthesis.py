@@ -78,7 +78,7 @@ def example1_class_problem():
 
 
 def _example2_problem():
-    pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")   # a fresh TemplateSet
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))   # a fresh TemplateSet
     return pr.templates, list(pr.specs), {}
 
 
@@ -97,7 +97,7 @@ def _example1_class():
 
 
 def _toolbox_example1():
-    pr = qft.load_problem(HERE.parent / "examples" / "qft_toolbox_ex1.toml")   # qftex1, three parameters
+    pr = qft.load_problem(qft.examples.path("qft_toolbox_ex1"))   # qftex1, three parameters
     return pr.templates, list(pr.specs), {}
 
 
@@ -236,7 +236,7 @@ def main() -> None:
     RESULTS.mkdir(exist_ok=True)
     out = []
     if not args.structures or args.fjr:
-        pr = qft.load_problem(HERE.parent / "examples" / "benchmark_ex2.toml")
+        pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
         for z, p in ((1, 2), (2, 3)):
             out.append(run_case("example2", pr.templates, pr.specs, qft.ControllerStructure(z, p), args.repeat))
             print(out[-1], flush=True)

@@ -7,14 +7,11 @@ verification (python-control frequency responses and closed-loop poles).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Callable
 
 import control
 
 import qftopt as qft
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 @dataclass(frozen=True)
@@ -42,7 +39,7 @@ def _first_order_pi():
 
 def _example2(zeros: int, poles: int):
     def build():
-        pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+        pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
         return pr.templates, list(pr.specs), qft.ControllerStructure(zeros, poles)
     return build
 

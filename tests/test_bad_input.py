@@ -68,7 +68,7 @@ def test_design_exit_codes_distinguish_bad_input_from_a_failed_design(tmp_path, 
                       '[controller]\nzeros = 1\npoles = 1\n')
     assert main(["design", str(proven)]) == 2
     assert "omega -> 0" in capsys.readouterr().err
-    src = (Path(__file__).resolve().parent.parent / "examples" / "operating_points.toml").read_text()
+    src = qft.examples.path("operating_points").read_text()
     failing = tmp_path / "failing.toml"
     failing.write_text(src.replace("zeros = 2\npoles = 3\nintegrators = 1", "zeros = 1\npoles = 2\nintegrators = 1"))
     out = tmp_path / "f.json"

@@ -15,7 +15,7 @@ from qftopt.cli import main
 from qftopt.io import load_problem
 
 ROOT = Path(__file__).resolve().parents[1]
-EX2 = ROOT / "examples" / "benchmark_ex2.toml"
+EX2 = qft.examples.path("benchmark_ex2")
 
 
 def test_bounds_command_writes_plot_and_json(tmp_path, capsys):

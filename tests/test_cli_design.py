@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+import qftopt as qft
 from qftopt.cli import main
 
 SERVO = """
@@ -82,9 +83,7 @@ def test_verify_frequencies_are_added_to_the_coverage(tmp_path):
 
 def test_design_with_a_prefilter_table_then_verify_with_the_prefilter(tmp_path, capsys):
     # issue 9: the [prefilter] table was accepted and dropped ("prefilter": null)
-    from pathlib import Path
-
-    ex2 = Path(__file__).resolve().parent.parent / "examples" / "benchmark_ex2.toml"
+    ex2 = qft.examples.path("benchmark_ex2")
     out = tmp_path / "design.json"
     assert main(["design", str(ex2), "--json", str(out)]) == 0
     d = json.loads(out.read_text())

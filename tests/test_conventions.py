@@ -3,11 +3,9 @@ from __future__ import annotations
 
 import qftopt as qft
 
-from problems import EXAMPLES
-
 
 def test_reprs_are_compact_and_informative():
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     r = repr(pr.templates)
     assert len(r) < 300 and "100 plants x 5 frequencies" in r and "['k', 'a']" in r
     b = repr(qft.compute_bounds(pr.templates, pr.specs))

@@ -11,14 +11,11 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import qftopt as qft
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 def _burn(stop) -> None:  # pragma: no cover - runs in a child process
@@ -67,7 +64,7 @@ def test_burners_load_every_core():
 
 
 def _example2(zeros: int, poles: int):
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     return pr.templates, list(pr.specs), qft.ControllerStructure(zeros, poles)
 
 

@@ -114,9 +114,8 @@ def test_toolbox_example1_design_beats_the_hand_design_checked_by_brute_force():
     brute force: closed-loop roots and |L/(1+L)| <= 1.2 on a 9 x 9 x 9 parameter grid and a dense
     frequency grid."""
     import control
-    from pathlib import Path
 
-    pr = qft.load_problem(Path(__file__).resolve().parent.parent / "examples" / "qft_toolbox_ex1.toml")
+    pr = qft.load_problem(qft.examples.path("qft_toolbox_ex1"))
     hand = control.tf(379 * np.array([1 / 42, 1]), [1 / 247 ** 2, 1 / 247, 1])
     res = qft.synthesize(pr.templates, list(pr.specs), qft.ControllerStructure(1, 2))
     assert res.success and res.verification.success

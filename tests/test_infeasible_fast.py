@@ -153,9 +153,7 @@ def test_time_limit_defaults_and_precedence():
 
 
 def test_a_tiny_time_limit_gives_a_clear_cut_result(tmp_path, capsys):
-    from pathlib import Path
-
-    src = Path(__file__).resolve().parent.parent / "examples" / "benchmark_ex2.toml"
+    src = qft.examples.path("benchmark_ex2")
     out = tmp_path / "cut.json"
     rc = main(["design", str(src), "--time-limit", "0.05", "--json", str(out)])
     cap = capsys.readouterr()

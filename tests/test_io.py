@@ -29,9 +29,8 @@ from qftopt.io import (
     write_json,
 )
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-EXAMPLE_FILES = sorted(EXAMPLES.glob("*.toml"))
-EX2 = EXAMPLES / "benchmark_ex2.toml"
+EXAMPLE_FILES = [qft.examples.path(n) for n in qft.examples.names()]
+EX2 = qft.examples.path("benchmark_ex2")
 EX2_OMEGA = [0.1, 0.5, 1.0, 15.0, 100.0]
 TRACK_OMEGA = [0.1, 0.5, 1.0, 15.0]
 
@@ -101,7 +100,7 @@ WITNESSES = {
 def test_examples_are_designable(name):
     from qftopt.templates import loop_response
 
-    problem = load_problem(EXAMPLES / name)
+    problem = load_problem(qft.examples.path(name))
     num, den = WITNESSES[name]
     c = problem.controller
     assert len(num) - 1 == c.zeros and len(den) - 1 == c.poles + c.integrators
@@ -191,7 +190,7 @@ def test_example2_bounds_equal_bounds_built_in_python():
 
 
 def test_other_examples_exercise_features():
-    nmp = load_problem(EXAMPLES / "unstable_nmp_delay.toml")
+    nmp = load_problem(qft.examples.path("unstable_nmp_delay"))
     assert nmp.plant.delay_parameter == "delay"
     assert nmp.plant.bounds["delay"] == (0.0, 0.02)
     assert nmp.sampling["points"] == {"k": 3, "p": 3, "z": 2, "delay": 3}
@@ -202,11 +201,11 @@ def test_other_examples_exercise_features():
     assert nmp.synthesis["backend"] == "convex"
     assert nmp.synthesis["options"] == {"convex": {"max_iter": 200}}
     assert nmp.verify_omega.size == 400
-    rnd = load_problem(EXAMPLES / "random_three_param.toml")
+    rnd = load_problem(qft.examples.path("random_three_param"))
     assert rnd.sampling == {"method": "random", "samples": 300, "seed": 7}
     assert rnd.templates.n_plants == 301  # the nominal is added
     assert rnd.phases_deg.size == 181
-    ops = load_problem(EXAMPLES / "operating_points.toml")
+    ops = load_problem(qft.examples.path("operating_points"))
     assert ops.sampling["method"] == "list" and len(ops.sampling["points"]) == 5
     assert ops.plant.fixed_delay == 0.2
     assert ops.controller.integrators == 1

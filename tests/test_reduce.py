@@ -14,8 +14,6 @@ from qftopt.controllers import ControllerStructure
 from qftopt.synthesis import reduce as red
 from qftopt.synthesis.settings import Settings
 
-from problems import EXAMPLES
-
 
 def _lag_problem():
     """P = k/(s+1), k in [1, 2]; |S| <= 0.1 at 0.1 rad/s and |T| <= 1.3: the best loop rolls off (relative
@@ -117,7 +115,7 @@ def test_other_objectives_and_failures_are_not_reduced():
 def test_example2_2_2_with_a_wide_range_is_the_1_2_design():
     """Example 2, 2/2 with root_range (0.01, 100): the zero parks at 1e4 rad/s (47.84 dB at relative degree 0
     before); reported as 1/2 at the 1/2 structure's own k_hf (128.85 dB measured)."""
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     r = qft.synthesize(pr.templates, pr.specs, ControllerStructure(2, 2), options={"root_range": (0.01, 100.0)})
     assert r.structure.label == "1/2" and r.reduction is not None and r.reduction.original_structure.label == "2/2"
     direct = qft.synthesize(pr.templates, pr.specs, ControllerStructure(1, 2))

@@ -14,12 +14,10 @@ import qftopt as qft
 from qftopt.exceptions import InputError
 from qftopt.sweep import SweepPoint, chains, pad, parse_orders
 
-from problems import EXAMPLES
-
 
 @pytest.fixture(scope="module")
 def ex2():
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     return pr.templates, list(pr.specs)
 
 
@@ -58,7 +56,7 @@ def test_monotone_along_nested_structures_on_example2_and_every_row_verified(ex2
         assert all(b[0] < a[0] or (b[0] == a[0] and b[1] <= a[1] * (1 + 1e-9)) for a, b in zip(k, k[1:])), (chain, k)
     assert r.point(2, 2).warm_from == "1/1" and r.point(2, 3).warm_from == "1/2"
     assert r.point(1, 1).source == "cold" and r.point(2, 2).source in ("cold", "warm", "inherited")
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     for p in r.points:
         if p.success:
             v = qft.verify(pr.plant, specs, p.tf(), design_omega=pr.omega)
@@ -177,7 +175,7 @@ def _examples_quick():
 
 @pytest.mark.parametrize("name, orders", _examples_quick())
 def test_sweep_finds_every_structure_that_synthesize_verifies_on_the_shipped_examples(name, orders):
-    pr = qft.load_problem(EXAMPLES / name)
+    pr = qft.load_problem(qft.examples.path(name))
     syn = dict(pr.synthesis or {})
     backend, options = syn.get("backend", "ipopt"), dict(syn.get("options") or {})
     with cf.ThreadPoolExecutor(2) as ex:

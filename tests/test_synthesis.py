@@ -14,7 +14,7 @@ from qftopt.controllers import ControllerStructure, lead_lag, pid
 from qftopt.problem import DesignProblem, build_pool, routh_first_column, shift_scale_matrix
 from qftopt.synthesis import BACKENDS
 
-from problems import CATALOGUE, EXAMPLES, tolerance_tf
+from problems import CATALOGUE, tolerance_tf
 
 
 # ------------------------------------------------------------------ structures
@@ -167,7 +167,7 @@ def test_lead_lag_is_no_worse_than_a_brute_force_grid():
 @pytest.mark.slow
 def test_infeasible_specs_raise_naming_a_frequency():
     """|T| <= 1.01 with a narrow tracking band on Example 2's plant: no controller exists."""
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     lo, hi = tolerance_tf()
     specs = [qft.RobustStability(1.01), qft.Tracking(lo, lo * 1.05, omega=[0.1, 0.5, 1.0, 15.0])]
     with pytest.raises(qft.SynthesisError) as exc:
@@ -247,7 +247,7 @@ def test_log_response_jacobian_matches_finite_differences(z, extra, integ, seed)
 
 
 def test_pool_constraints_are_the_worst_margins_with_their_gradient():
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     prob = DesignProblem(pr.templates, pr.specs, ControllerStructure(2, 3, zero_pairs=1, pole_pairs=0))
     x = prob.structure.spread_start(0.03, 300.0, 0.4, gain=50.0)
     v, J, which = prob.pool_constraints(x)
@@ -267,7 +267,7 @@ def test_pool_constraints_are_the_worst_margins_with_their_gradient():
 def test_vectorized_gain_scan_matches_pointwise_evaluation():
     from qftopt.problem import _hurwitz_shifted, _max_real_root
 
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     prob = DesignProblem(pr.templates, pr.specs, ControllerStructure(2, 3, zero_pairs=0, pole_pairs=1))
     x = prob.structure.spread_start(0.03, 300.0, 0.4)
     gains = np.linspace(-5.0, 15.0, 41)
@@ -356,7 +356,7 @@ def test_example2_beats_the_published_qft_toolbox_design():
     reference); our verified 2/3 design has a k_hf at least 10 dB lower."""
     from problems import PUBLISHED_EX2_G
 
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     v = qft.verify(pr.templates.plant, pr.specs, PUBLISHED_EX2_G, design_omega=pr.templates.omega, plants="dense")
     assert v.success and v.stable
     k_pub = 3.0787e6
@@ -373,7 +373,7 @@ def test_mapped_and_expanded_nlp_graphs_agree(objective):
     from qftopt.synthesis.ipopt import IpoptModel
     from qftopt.synthesis.presolve import presolve
 
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     st_ = ControllerStructure(1, 2, zero_pairs=0, pole_pairs=1)
     prob = DesignProblem(pr.templates, pr.specs, st_, objective, pool=build_pool(pr.templates, pr.specs, per_decade=10))
     lo, hi = st_.bounds(1e-3, 1e3)
@@ -396,7 +396,7 @@ def test_mapped_and_expanded_nlp_graphs_agree(objective):
 def test_routh_stability_flags_agree_with_eigenvalues():
     """closed_loop_stable (shifted Routh test) against companion-matrix eigenvalues, on the
     servo and Example 2 families over a gain sweep that crosses the stability boundary."""
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     for ts, specs, structure in (CATALOGUE[0].build(), (pr.templates, pr.specs, ControllerStructure(1, 2))):
         prob = DesignProblem(ts, specs, structure)
         x = structure.spread_start(0.05, 500.0, 0.3)

@@ -17,11 +17,11 @@ from qftopt.synthesis import BACKENDS, OPTIONS, Status, SynthesisResult
 from qftopt.synthesis.ipopt import IpoptModel, _take
 from qftopt.synthesis.settings import Settings
 
-from problems import EXAMPLES, tolerance_tf
+from problems import tolerance_tf
 
 
 def _example2():
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     return pr.templates, pr.specs
 
 
@@ -276,7 +276,7 @@ def test_example2_1_2_reaches_the_best_known_design_with_the_complex_pole_varian
     """Example 2, 1/2: the best verified design known is 128.85 dB, in the complex-pole variant (the
     SLSQP pre-solve from the three local starts misses that variant; the global phase's placements and
     the IPOPT rescue reach it). Asserted on the final design only, so it holds on every machine."""
-    pr = qft.load_problem(Path(__file__).resolve().parent.parent / "examples" / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     res = qft.synthesize(pr.templates, pr.specs, qft.ControllerStructure(1, 2))
     assert res.success and res.verification.success and res.verification.stable
     assert res.hf_gain_db <= 128.85 + 0.01

@@ -15,7 +15,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "benchmarks" / "results"
-EXAMPLES = ROOT / "examples"
 
 
 def results(name: str):
@@ -25,10 +24,10 @@ def results(name: str):
 
 @functools.cache
 def example2():
-    """QFT Toolbox Example 2 (``examples/benchmark_ex2.toml``): the problem and its bounds."""
+    """QFT Toolbox Example 2 (``qftopt.examples.path("benchmark_ex2")``): the problem and its bounds."""
     import qftopt as qft
 
-    pr = qft.load_problem(EXAMPLES / "benchmark_ex2.toml")
+    pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     bounds = qft.compute_bounds(pr.templates, pr.specs, phases_deg=pr.phases_deg)
     return pr, bounds
 

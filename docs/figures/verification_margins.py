@@ -1,6 +1,6 @@
 """Verification of Example 2's automatic 1/2 design on the whole frequency axis (docs/formulations.md).
 
-qftopt.verify on the parameter box of examples/benchmark_ex2.toml (box edges, interior grid and
+qftopt.verify on the parameter box of qftopt.examples.load("benchmark_ex2") (box edges, interior grid and
 a worst-case search), drawn by qftopt.plotting.plot_verification: the worst margin over the
 plants of each spec at every frequency of the verification grid.
 """
