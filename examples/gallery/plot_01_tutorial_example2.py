@@ -29,8 +29,6 @@ controller :math:`G`, here found automatically by :func:`qftopt.synthesize`),
 and the **prefilter** :math:`F` (:func:`qftopt.synthesize_prefilter`).
 """
 
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")  # headless
@@ -43,28 +41,21 @@ import qftopt as qft
 from qftopt import plotting
 
 
-def find_example(name: str) -> Path:
-    """``examples/<name>``, looked up from this script's folder (or the working directory) upwards."""
-    start = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
-    for base in (start, *start.parents):
-        for candidate in (base / name, base / "examples" / name):
-            if candidate.is_file():
-                return candidate
-    raise FileNotFoundError(f"examples/{name} not found above {start}")
-
-
 # %%
 # 1. The problem file
 # -------------------
-# The whole problem lives in the TOML file ``examples/benchmark_ex2.toml``
-# (format: :doc:`/problem-files`): the plant expression and its parameter
-# box, how the box is sampled for the templates (a 10 x 10 grid), the design
-# frequencies, the specs and the structures of the controller (1 zero,
-# 2 poles) and of the prefilter (2 poles).  :func:`qftopt.load_problem`
-# reads and validates it (an unknown key or a wrong value raises a
-# :class:`qftopt.ProblemFileError` naming the table and the key).
+# The whole problem lives in a TOML file (format: :doc:`/problem-files`): the
+# plant expression and its parameter box, how the box is sampled for the
+# templates (a 10 x 10 grid), the design frequencies, the specs and the
+# structures of the controller (1 zero, 2 poles) and of the prefilter
+# (2 poles).  This one ships with qftopt as the bundled example
+# ``benchmark_ex2``: :func:`qftopt.examples.load` reads it by name
+# (:func:`qftopt.examples.path` gives the file, to copy and edit; your own
+# file goes to :func:`qftopt.load_problem`).  Both validate it: an unknown
+# key or a wrong value raises a :class:`qftopt.ProblemFileError` naming the
+# table and the key.
 
-problem = qft.load_problem(find_example("benchmark_ex2.toml"))
+problem = qft.examples.load("benchmark_ex2")
 print(problem)
 for spec in problem.specs:
     print(" -", spec.describe())

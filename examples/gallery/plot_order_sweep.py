@@ -8,7 +8,7 @@ structure in a list and returns the trade-off between controller order and
 the *cost of feedback*, the high-frequency gain
 :math:`k_{hf} = \\lim_{s\\to\\infty} s^r G(s)` (:doc:`/sweep`).
 
-The problem is QFT Toolbox Example 2 (``examples/benchmark_ex2.toml``: the
+The problem is QFT Toolbox Example 2 (``qft.examples.load("benchmark_ex2")``: the
 servo :math:`k a/(s(s+a))`, :math:`k, a \\in [1, 10]`, robust stability and
 tracking).  :math:`k_{hf}` is a gain of :math:`G \\approx k_{hf}/s^r` at high
 frequency, so values are comparable only between structures of the same
@@ -19,7 +19,6 @@ pair, so that :math:`k_{hf}` never rises along a chain.
 """
 
 import concurrent.futures as cf
-from pathlib import Path
 
 import matplotlib
 
@@ -32,17 +31,7 @@ import qftopt as qft
 from qftopt import plotting
 
 
-def find_example(name: str) -> Path:
-    """``examples/<name>``, looked up from this script's folder (or the working directory) upwards."""
-    start = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
-    for base in (start, *start.parents):
-        for candidate in (base / name, base / "examples" / name):
-            if candidate.is_file():
-                return candidate
-    raise FileNotFoundError(f"examples/{name} not found above {start}")
-
-
-problem = qft.load_problem(find_example("benchmark_ex2.toml"))
+problem = qft.examples.load("benchmark_ex2")
 templates = problem.templates
 
 # %%
