@@ -20,6 +20,7 @@ import numpy as np
 
 from .examples import names as example_names
 from .examples import resolve_problem_argument
+from .design_file import design_document, time_limit_reached, worst_violation  # noqa: F401 (re-exported)
 from .exceptions import QFTError
 
 __all__ = ["main", "build_parser"]
@@ -131,33 +132,7 @@ def _split_message(message: str) -> tuple[str, list[str]]:
     return (lines[0] if lines else ""), lines[1:]
 
 
-def _was_cut(res: Any) -> bool:
-    """Whether the run's time limit stopped the search (the result says so in its message)."""
-    return "time limit of" in res.message and " reached" in res.message
-
-
-def worst_violation(res: Any) -> dict | None:
-    """The worst violation of a failed result's best candidate: ``{"spec", "omega", "margin_db"}``
-    (from its verification, else from the constraint pool's ``binding``); None without one.
-
-    Examples
-    --------
-    >>> from types import SimpleNamespace as NS
-    >>> worst_violation(NS(verification=None, binding=[{"kind": "sensitivity", "omega": 2.0, "margin_db": 1.5}]))
-    {'spec': 'sensitivity', 'omega': 2.0, 'margin_db': 1.5}
-    """
-    v = res.verification
-    if v is not None and v.specs:
-        c = max(v.specs, key=lambda c: -np.inf if np.isnan(c.worst_margin_db) else c.worst_margin_db)
-        if not np.isnan(c.worst_margin_db) and c.worst_margin_db > v.tol_db:
-            return {"spec": c.kind, "omega": float(c.at_omega),
-                    "margin_db": float(c.worst_margin_db)}
-    rows = [b for b in (res.binding or []) if not np.isnan(b.get("margin_db", np.nan))]
-    if rows:
-        b = max(rows, key=lambda b: b["margin_db"])
-        return {"spec": b.get("kind", b.get("spec")), "omega": float(b.get("omega", np.nan)),
-                "margin_db": float(b["margin_db"])}
-    return None
+_was_cut = time_limit_reached   # whether the run's time limit stopped the search (qftopt.design_file)
 
 
 def _print_controller(res: Any, title: str) -> None:
@@ -239,18 +214,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
 
 def _design_json(res: Any) -> dict:
-    """The ``--json`` of ``design``: a failed run has ``controller: null`` and, when there is one,
-    its least-violating candidate under ``best_infeasible_candidate`` (with its worst violation);
-    ``time_limit_reached`` says whether the time limit cut the run."""
-    out = res.to_dict()
-    out["time_limit_reached"] = _was_cut(res)
-    if not res.success:
-        cand = out.get("controller")
-        out["controller"] = None
-        out["best_infeasible_candidate"] = None if cand is None else {
-            **cand, "structure": res.structure.to_dict(), "hf_gain_db": res.hf_gain_db,
-            "worst_violation": worst_violation(res)}
-    return out
+    """The ``--json`` of ``design`` (:func:`qftopt.design_file.design_document`)."""
+    return design_document(res)
 
 
 def _proven_infeasible(res: Any) -> bool:
@@ -338,21 +303,46 @@ def _parse_coefficients(text: str, what: str) -> list[float]:
     return vals
 
 
-def _cmd_verify(args: argparse.Namespace) -> int:
+def _verify_designs(problem: Any, args: argparse.Namespace) -> tuple[Any, Any, str]:
+    """(controller, prefilter, where they come from) of ``verify``: --num/--den (and --fnum/--fden), or
+    --design DESIGN.json, or the file's [controller] and [prefilter] num/den; --fnum/--fden override."""
     import control
 
-    from .io import load_problem, to_jsonable, write_json
-    from .verify import verify
+    from .design_file import read_design
 
-    problem = load_problem(args.problem)
-    G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"))
-    F = None
+    if (args.num is None) != (args.den is None):
+        raise QFTError("--num and --den go together (the controller's numerator and denominator)")
     if (args.fnum is None) != (args.fden is None):
         raise QFTError("--fnum and --fden go together (the prefilter's numerator and denominator)")
+    if args.design is not None and args.num is not None:
+        raise QFTError("--design and --num/--den both give a controller: give one of them")
+    if args.num is not None:
+        G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"))
+        F, where = None, "--num/--den"
+    elif args.design is not None:
+        saved = read_design(args.design)
+        G, F, where = saved.controller, saved.prefilter, f"the design {args.design}"
+    elif problem.controller is not None and problem.controller.tf is not None:
+        G = problem.controller.tf
+        F = problem.prefilter.tf if problem.prefilter is not None else None
+        where = f"[controller] num/den of {args.problem}"
+    else:
+        raise QFTError(f"no controller to verify: give --num and --den, --design DESIGN.json, or "
+                       f"[controller] num/den in {args.problem}")
     if args.fnum is not None:
         F = control.tf(_parse_coefficients(args.fnum, "fnum"), _parse_coefficients(args.fden, "fden"))
-    v = verify(problem.plant, problem.specs, G, prefilter=F, design_omega=problem.omega,
-               extra_omega=problem.verify_omega)
+    return G, F, where
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from .design_file import verify_design
+    from .io import load_problem, to_jsonable, write_json
+
+    problem = load_problem(args.problem)
+    G, F, where = _verify_designs(problem, args)
+    if args.num is None:
+        print(f"verifying the controller{' and prefilter' if F is not None else ''} of {where}")
+    v = verify_design(problem, G, F)
     print(v.summary())
     if args.json:
         write_json(args.json, to_jsonable(v.to_dict()))
@@ -510,8 +500,11 @@ _EXAMPLES = {
               "and [reference] of the file.\n\nexamples:\n"
               "  qftopt design benchmark_ex2 --json design.json --plot design.png\n"
               "  qftopt design benchmark_ex2 --zeros 2 --poles 3 --backend convex\n\n" + _EXIT,
-    "verify": "Verify a given controller (and prefilter) against the specs of a problem file.\n\nexample:\n"
-              "  qftopt verify benchmark_ex2 --num \"6 30\" --den \"0.00333 1\"\n\n" + _EXIT,
+    "verify": "Verify a given controller (and prefilter) against the specs of a problem file: --num/--den,\n"
+              "a design JSON (--design), or the file's own [controller] and [prefilter] num/den.\n\nexamples:\n"
+              "  qftopt verify benchmark_ex2 --num \"6 30\" --den \"0.00333 1\"\n"
+              "  qftopt verify benchmark_ex2 --design design.json\n"
+              "  qftopt verify saved_design.toml\n\n" + _EXIT,
     "sweep": "Synthesize every structure of a list of orders in parallel: k_hf and crossover against order,\n"
              "with the high-order limit as the asymptote.\n\nexamples:\n"
              "  qftopt sweep benchmark_ex2 --orders 0/1..3/4 --plot sweep.png --json sweep.json\n"
@@ -563,8 +556,11 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("verify", help="verify a controller against a problem file on a dense grid",
                        formatter_class=raw, description=_EXAMPLES["verify"])
     v.add_argument("problem", help=_PROBLEM_HELP)
-    v.add_argument("--num", required=True, help='numerator coefficients, highest power first ("c0 c1 ...")')
-    v.add_argument("--den", required=True, help='denominator coefficients, highest power first ("d0 d1 ...")')
+    v.add_argument("--num", default=None, help='numerator coefficients, highest power first ("c0 c1 ..."); '
+                                               "default: --design, else the file's [controller] num/den")
+    v.add_argument("--den", default=None, help='denominator coefficients, highest power first ("d0 d1 ...")')
+    v.add_argument("--design", metavar="DESIGN.json", default=None,
+                   help="verify the controller and prefilter of a qftopt design --json document")
     v.add_argument("--fnum", default=None, help="prefilter numerator (with --fden): tracking checks |Tl| <= |F T| <= |Tu|")
     v.add_argument("--fden", default=None, help="prefilter denominator, highest power first")
     v.add_argument("--json", metavar="PATH", help="write the verification as JSON")

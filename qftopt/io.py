@@ -57,12 +57,17 @@ Problem file reference
     poles = 2                                 # int >= 0 (zeros <= poles + integrators)
     integrators = 0                           # optional int >= 0 (default 0)
     complex_pairs = true                      # optional bool (default true)
+    num = [6.0, 30.0]                         # optional: a given controller G (highest power
+    den = [0.00333, 1.0, 0.0]                 # first, proper); qftopt verify uses it. Without
+                                              # zeros/poles its structure is counted from it
 
     [prefilter]                               # optional: qftopt design designs F
     zeros = 0                                 # int >= 0          (needs a tracking spec)
     poles = 2                                 # int >= zeros
     objective = "margin"                      # optional: "margin" | "bandwidth" | "effort"
     bandwidth = 8.0                           # optional: tolerances only up to it (rad/s)
+    num = [1.0]                               # optional: a given prefilter F (proper), as for
+    den = [0.25, 1.0, 1.0]                    # [controller]; qftopt verify uses it
 
     [reference]                               # optional: the least-peak-input prefilter for a reference
     e_max = 0.05                              # |r - y| <= e_max for every plant (from from_time on)
@@ -144,8 +149,8 @@ _TABLES = ("plant", "design", "specs", "controller", "prefilter", "reference", "
 _PLANT_KEYS = ("expression", "parameters", "nominal", "delay", "sampling", "name")
 _DESIGN_KEYS = ("frequencies", "phase_step_deg", "name", "description", "verify_frequencies",
                 "reduce_templates")
-_CONTROLLER_KEYS = ("zeros", "poles", "integrators", "complex_pairs")
-_PREFILTER_KEYS = ("zeros", "poles", "objective", "bandwidth")
+_CONTROLLER_KEYS = ("zeros", "poles", "integrators", "complex_pairs", "num", "den")
+_PREFILTER_KEYS = ("zeros", "poles", "objective", "bandwidth", "num", "den")
 _REFERENCE_KEYS = ("e_max", "t_final", "omega", "amplitude", "from_time", "poles", "relative_degree")
 _SYNTHESIS_KEYS = ("backend", "objective", "seed", "options")
 _SAMPLING_KEYS = {"grid": ("method", "points"), "edges": ("method", "points"),
@@ -309,6 +314,51 @@ def _frequency_list(ctx: _Ctx, key: str, value: Any) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 
 
+def _given_coefficients(ctx: _Ctx, key: str, value: Any) -> tuple[float, ...]:
+    """The ``num`` or ``den`` of a given controller/prefilter: finite numbers, leading zeros dropped, not all 0."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if _is_number(value):
+        value = [value]
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ctx.error(key, f"expected an array of coefficients (highest power first), got {_show(value)}")
+    out = [_number(ctx, f"{key}[{i}]", c) for i, c in enumerate(value)]
+    while out and out[0] == 0.0:
+        out.pop(0)
+    if not out:
+        raise ctx.error(key, "the coefficients are all zero")
+    return tuple(out)
+
+
+def _given_tf(ctx: _Ctx, what: str, num: Any, den: Any) -> tuple[tuple[float, ...], tuple[float, ...]] | None:
+    """Validated ``(num, den)`` of a given transfer function (both or neither; proper), or None."""
+    if num is None and den is None:
+        return None
+    if num is None or den is None:
+        raise ctx.missing("den" if num is not None else "num")
+    n = _given_coefficients(ctx, "num", num)
+    d = _given_coefficients(ctx, "den", den)
+    if len(n) > len(d):
+        raise ctx.error("num", f"the given {what} is improper (numerator degree {len(n) - 1} > denominator "
+                        f"degree {len(d) - 1})")
+    return n, d
+
+
+def _trailing_zeros(c: Sequence[float]) -> int:
+    n = 0
+    while n < len(c) - 1 and c[len(c) - 1 - n] == 0.0:
+        n += 1
+    return n
+
+
+def _tf_of(num: tuple[float, ...] | None, den: tuple[float, ...] | None) -> Any:
+    if num is None or den is None:
+        return None
+    import control
+
+    return control.tf(list(num), list(den))
+
+
 @dataclass(frozen=True)
 class ControllerTable:
     """The validated ``[controller]`` table: the structure of the controller ``G``.
@@ -323,26 +373,37 @@ class ControllerTable:
         Number of poles at the origin.
     complex_pairs : bool, default True
         Whether zeros and poles may form complex-conjugate pairs.
+    num, den : sequence of float, optional
+        A given controller ``G = num/den`` (coefficients highest power first, proper), which
+        ``qftopt verify`` verifies; :attr:`tf` is it as a ``control.TransferFunction``.
 
     Raises
     ------
     ProblemFileError
         On a wrong type or value (``table="controller"``), or an improper structure
-        (``zeros > poles + integrators``).
+        (``zeros > poles + integrators``) or given controller.
 
     Examples
     --------
     >>> ControllerTable(1, 2).to_dict()
     {'zeros': 1, 'poles': 2, 'integrators': 0, 'complex_pairs': True}
+    >>> t = ControllerTable.from_table({"num": [6, 30], "den": [0.00333, 1, 0]})
+    >>> (t.zeros, t.poles, t.integrators), t.tf.num[0][0].tolist()
+    ((1, 1, 1), [6.0, 30.0])
     """
 
     zeros: int
     poles: int
     integrators: int = 0
     complex_pairs: bool = True
+    num: tuple[float, ...] | None = None
+    den: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         ctx = _Ctx("controller")
+        given = _given_tf(ctx, "controller", self.num, self.den)
+        object.__setattr__(self, "num", None if given is None else given[0])
+        object.__setattr__(self, "den", None if given is None else given[1])
         object.__setattr__(self, "zeros", _integer(ctx, "zeros", self.zeros))
         object.__setattr__(self, "poles", _integer(ctx, "poles", self.poles))
         object.__setattr__(self, "integrators", _integer(ctx, "integrators", self.integrators))
@@ -367,15 +428,32 @@ class ControllerTable:
             raise ProblemFileError(f"[controller] must be a table, got {_show(table)}",
                                    key="controller", table=None)
         ctx.check_keys(table, _CONTROLLER_KEYS)
+        given = _given_tf(ctx, "controller", table.get("num"), table.get("den"))
+        if given is not None and "zeros" not in table and "poles" not in table:
+            num, den = given
+            integ = _trailing_zeros(den)
+            return cls(len(num) - 1, len(den) - 1 - integ, table.get("integrators", integ),
+                       table.get("complex_pairs", True), num, den)
         for key in ("zeros", "poles"):
             if key not in table:
                 raise ctx.missing(key)
         return cls(table["zeros"], table["poles"], table.get("integrators", 0),
-                   table.get("complex_pairs", True))
+                   table.get("complex_pairs", True), *(given or (None, None)))
+
+    @property
+    def tf(self) -> Any:
+        """The given controller as a ``control.TransferFunction`` (None without ``num``/``den``)."""
+        return _tf_of(self.num, self.den)
 
     def to_dict(self) -> dict[str, Any]:
-        """The table as a dict (problem-file keys)."""
-        return dataclasses.asdict(self)
+        """The table as a dict (problem-file keys; ``num``/``den`` only when given)."""
+        out = dataclasses.asdict(self)
+        for key in ("num", "den"):
+            if out[key] is None:
+                del out[key]
+            else:
+                out[key] = list(out[key])
+        return out
 
 
 @dataclass(frozen=True)
@@ -391,20 +469,30 @@ class PrefilterTable:
         ``"effort"`` (see :func:`qftopt.synthesize_prefilter`).
     bandwidth : float, optional
         Impose the tolerances only up to this frequency (rad/s).
+    num, den : sequence of float, optional
+        A given prefilter ``F = num/den`` (highest power first, proper), which ``qftopt verify``
+        verifies; :attr:`tf` is it as a ``control.TransferFunction``.
 
     Examples
     --------
     >>> PrefilterTable(0, 2)
-    PrefilterTable(zeros=0, poles=2, objective='margin', bandwidth=None)
+    PrefilterTable(zeros=0, poles=2, objective='margin', bandwidth=None, num=None, den=None)
+    >>> PrefilterTable.from_table({"num": [1.0], "den": [0.25, 1.0, 1.0]}).poles
+    2
     """
 
     zeros: int
     poles: int
     objective: str = "margin"
     bandwidth: float | None = None
+    num: tuple[float, ...] | None = None
+    den: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         ctx = _Ctx("prefilter")
+        given = _given_tf(ctx, "prefilter", self.num, self.den)
+        object.__setattr__(self, "num", None if given is None else given[0])
+        object.__setattr__(self, "den", None if given is None else given[1])
         object.__setattr__(self, "zeros", _integer(ctx, "zeros", self.zeros))
         object.__setattr__(self, "poles", _integer(ctx, "poles", self.poles))
         if self.zeros > self.poles:
@@ -429,14 +517,25 @@ class PrefilterTable:
             raise ProblemFileError(f"[prefilter] must be a table, got {_show(table)}",
                                    key="prefilter", table=None)
         ctx.check_keys(table, _PREFILTER_KEYS)
+        given = _given_tf(ctx, "prefilter", table.get("num"), table.get("den"))
+        if given is not None and "zeros" not in table and "poles" not in table:
+            return cls(len(given[0]) - 1, len(given[1]) - 1, table.get("objective", "margin"),
+                       table.get("bandwidth"), *given)
         for key in ("zeros", "poles"):
             if key not in table:
                 raise ctx.missing(key)
-        return cls(table["zeros"], table["poles"], table.get("objective", "margin"), table.get("bandwidth"))
+        return cls(table["zeros"], table["poles"], table.get("objective", "margin"), table.get("bandwidth"),
+                   *(given or (None, None)))
+
+    @property
+    def tf(self) -> Any:
+        """The given prefilter as a ``control.TransferFunction`` (None without ``num``/``den``)."""
+        return _tf_of(self.num, self.den)
 
     def to_dict(self) -> dict[str, Any]:
         """The table as a dict (problem-file keys; unset options left out)."""
-        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()
+                if v is not None}
 
 
 @dataclass(frozen=True)
