@@ -69,7 +69,13 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=300.0, help="per convex run (s)")
     ap.add_argument("--out", default="backends")
     ap.add_argument("--no-limits", dest="limits", action="store_false", help="skip the high-order asymptote")
+    ap.add_argument("--tables", action="store_true", help="only rewrite the markdown from the JSON results")
     args = ap.parse_args(argv)
+    if args.tables:
+        doc = json.loads((RESULTS / f"{args.out}.json").read_text())
+        (RESULTS / f"{args.out}.md").write_text(
+            "\n".join(_markdown(doc["rows"], doc["time_limit_s"]) + _limit_md(doc["limits"])) + "\n")
+        return 0
     builders = _cases()
     rows = []
     for name in args.cases.split(","):
@@ -150,6 +156,29 @@ def _fmt(r: dict | None, key: str, spec: str) -> str:
     return format(v, spec) if isinstance(v, (int, float)) and math.isfinite(v) else str(v)
 
 
+def _degrees(col: dict | None) -> tuple[int, int] | None:
+    """(zeros, poles) of a recorded controller, from its coefficients (None without one)."""
+    if not col or not col.get("controller"):
+        return None
+    num = list(col["controller"]["num"])
+    while len(num) > 1 and num[0] == 0.0:
+        num.pop(0)
+    return len(num) - 1, len(col["controller"]["den"]) - 1
+
+
+def _relative_degree(col: dict | None) -> int | None:
+    d = _degrees(col)
+    return None if d is None else d[1] - d[0]
+
+
+def _khf(col: dict | None, row: dict) -> str:
+    """k_hf in dB, marked with the effective structure when the design's degrees differ from the row's."""
+    txt = _fmt(col, "hf_gain_db", ".2f")
+    d = _degrees(col)
+    z, p = (int(v) for v in row["structure"].split("/"))
+    return txt if d is None or d == (z, p) else f"{txt} *(as {d[0]}/{d[1]})*"
+
+
 def _markdown(rows: list[dict], limit: float) -> list[str]:
     out = ["# Synthesis backends side by side (`benchmarks/backends.py`)", "",
            f"IPOPT: cold multistart (default options). Convex: `backend=\"convex\"` (time limit {limit:g} s). "
@@ -161,12 +190,17 @@ def _markdown(rows: list[dict], limit: float) -> list[str]:
            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         ip, cv, wm, wo = r["ipopt"], r["convex"], r["ipopt_warm"], r.get("ipopt_warm_only")
-        out.append(f"| {r['case']} | {r['structure']} | {_fmt(ip, 'hf_gain_db', '.2f')} | {_fmt(ip, 'wall_s', '.1f')} | "
-                   f"{_fmt(cv, 'hf_gain_db', '.2f')} | {cv['status']} | {_fmt(cv, 'worst_margin_db', '.3g')} | "
-                   f"{_fmt(cv, 'wall_s', '.1f')} | {_fmt(r, 'convex_minus_ipopt_db', '+.3f')} | "
-                   f"{_fmt(wm, 'hf_gain_db', '.2f')} | {_fmt(wm, 'wall_s', '.1f')} | "
-                   f"{_fmt(wo, 'hf_gain_db', '.2f')} | {_fmt(wo, 'wall_s', '.1f')} |")
-    out += ["", "Convex failures (message):", ""]
+        same = _relative_degree(ip) == _relative_degree(cv)
+        diff = _fmt(r, 'convex_minus_ipopt_db', '+.3f') if same else "— (rel. degrees differ)"
+        out.append(f"| {r['case']} | {r['structure']} | {_khf(ip, r)} | {_fmt(ip, 'wall_s', '.1f')} | "
+                   f"{_khf(cv, r)} | {cv['status']} | {_fmt(cv, 'worst_margin_db', '.3g')} | "
+                   f"{_fmt(cv, 'wall_s', '.1f')} | {diff} | "
+                   f"{_khf(wm, r)} | {_fmt(wm, 'wall_s', '.1f')} | "
+                   f"{_khf(wo, r)} | {_fmt(wo, 'wall_s', '.1f')} |")
+    out += ["", "A k_hf marked *(as z/p)* is that of a design reported as the lower structure it is (a root "
+            "parked at the root range's bound that the loop does not need is removed, `qftopt/synthesis/reduce.py`): "
+            "k_hf = lim s^r G(s) at its own relative degree r, so it is not comparable with a k_hf at another "
+            "relative degree (no difference is given then).", "", "Convex failures (message):", ""]
     out += [f"* {r['case']}: {r['convex']['message']}" for r in rows if not r["convex"]["success"]]
     return out
 
