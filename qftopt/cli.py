@@ -320,8 +320,10 @@ def _verify_designs(problem: Any, args: argparse.Namespace) -> tuple[Any, Any, s
         G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"))
         F, where = None, "--num/--den"
     elif args.design is not None:
-        saved = read_design(args.design)
+        saved = read_design(args.design, candidate=True)
         G, F, where = saved.controller, saved.prefilter, f"the design {args.design}"
+        if saved.candidate:
+            where = f"the best infeasible candidate of the failed design {args.design} (status {saved.status})"
     elif problem.controller is not None and problem.controller.tf is not None:
         G = problem.controller.tf
         F = problem.prefilter.tf if problem.prefilter is not None else None

@@ -117,6 +117,9 @@ class SavedDesign:
     document : dict
         The whole document.
     source : pathlib.Path or None
+    candidate : bool
+        The controller is the failed design's best infeasible candidate (``read_design(...,
+        candidate=True)``), not a design.
     """
 
     controller: Any
@@ -125,6 +128,7 @@ class SavedDesign:
     status: str | None
     document: dict
     source: Path | None = None
+    candidate: bool = False
 
 
 def _where(source: Path | None) -> str:
@@ -172,13 +176,16 @@ def _load_document(path_or_doc: Any) -> tuple[dict, Path | None]:
     return doc, source
 
 
-def read_design(path_or_doc: str | os.PathLike[str] | Mapping[str, Any]) -> SavedDesign:
+def read_design(path_or_doc: str | os.PathLike[str] | Mapping[str, Any], *, candidate: bool = False) -> SavedDesign:
     """Read a ``qftopt design --json`` document back: its controller and prefilter.
 
     Parameters
     ----------
     path_or_doc : path or mapping
         The JSON file, or the parsed document.
+    candidate : bool
+        For a failed design (``controller: null``), read its ``best_infeasible_candidate`` instead of
+        raising (``SavedDesign.candidate`` then says so).
 
     Returns
     -------
@@ -188,7 +195,7 @@ def read_design(path_or_doc: str | os.PathLike[str] | Mapping[str, Any]) -> Save
     ------
     InputError
         The file cannot be read or is not such a document; the design failed (``controller`` is
-        null: the message says where its best infeasible candidate is); a coefficient is not a number.
+        null) and ``candidate`` is False or it has no candidate; a coefficient is not a number.
 
     Examples
     --------
@@ -202,10 +209,16 @@ def read_design(path_or_doc: str | os.PathLike[str] | Mapping[str, Any]) -> Save
     if "controller" not in doc:
         raise InputError(f"{where}: no 'controller' key (not a qftopt design --json document)")
     ctrl = doc["controller"]
+    best = doc.get("best_infeasible_candidate")
+    is_candidate = ctrl is None and candidate and isinstance(best, Mapping)
+    if is_candidate:
+        ctrl = best
     if ctrl is None:
         hint = ("; its best infeasible candidate is under 'best_infeasible_candidate'"
-                if doc.get("best_infeasible_candidate") else "")
+                if isinstance(best, Mapping) else "")
         raise InputError(f"{where}: the design failed (status {doc.get('status')!r}) and has no controller{hint}")
+    if not isinstance(ctrl, Mapping):
+        raise InputError(f"{where}: 'controller' must be an object with num and den, got {ctrl!r}")
     if "loops" in ctrl:
         raise InputError(f"{where}: a MIMO design (controller.loops) is not read here")
     G = _tf(ctrl, where, "controller")
@@ -215,7 +228,8 @@ def read_design(path_or_doc: str | os.PathLike[str] | Mapping[str, Any]) -> Save
         F = _tf(pre, where, "prefilter")
     success = doc.get("success")
     return SavedDesign(G, F, success if isinstance(success, bool) else None,
-                       doc.get("status") if isinstance(doc.get("status"), str) else None, doc, source)
+                       doc.get("status") if isinstance(doc.get("status"), str) else None, doc, source,
+                       is_candidate)
 
 
 def verify_design(problem: Any, controller: Any, prefilter: Any = None) -> Any:
