@@ -24,7 +24,7 @@ import atexit
 import contextlib
 import tomllib
 from importlib import resources
-from importlib.abc import Traversable
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
