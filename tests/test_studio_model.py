@@ -72,7 +72,12 @@ def test_shape_value_is_product_and_tf_matches():
         ref = ref * _reference(el)
     np.testing.assert_allclose(G.value(S), np.asarray(ref(S), complex), rtol=1e-11)
     np.testing.assert_allclose(np.asarray(G.tf()(S), complex), np.asarray(ref(S), complex), rtol=1e-11)
-    assert G.counts() == (4, 5, 1) and G.structure().label == "4/5+1i"
+    st = G.structure()
+    assert G.counts() == (4, 5, 1) and (st.zeros, st.poles, st.integrators) == (4, 5, 1)
+    assert (st.zero_pairs, st.pole_pairs) == (1, 2)             # the notch's two pairs and the complex pole
+    # the structure's parameters reproduce the shape (a warm start maps onto it exactly)
+    x = st.from_tf(G.tf())
+    np.testing.assert_allclose(np.asarray(st.to_tf(x)(S), complex), G.value(S), rtol=1e-9)
     assert shape_from_dict(G.to_dict()) == G
 
 

@@ -542,6 +542,9 @@ class Shape:
     def structure(self) -> Any:
         """The :class:`qftopt.ControllerStructure` of the shape (for a warm-started synthesis).
 
+        Its complex pairs are the shape's (complex zeros/poles, a notch's two pairs); a lead/lag is a
+        real zero and a real pole.
+
         Raises
         ------
         InputError
@@ -550,8 +553,9 @@ class Shape:
 
         Examples
         --------
-        >>> Shape((Gain(1.0), RealZero(1.0), ComplexPole(5.0, 0.5))).structure().label
-        '1/2'
+        >>> st = Shape((Gain(1.0), RealZero(1.0), ComplexPole(5.0, 0.5))).structure()
+        >>> st.label, st.pole_pairs
+        ('1/2', 1)
         """
         from ..controllers import ControllerStructure
 
@@ -562,7 +566,9 @@ class Shape:
         z, p, n = self.counts()
         if z > p + n:
             raise InputError(f"the shape is improper ({z} zeros, {p} poles, {n} integrators)")
-        return ControllerStructure(z, p, integrators=n)
+        zp = sum(isinstance(e, (ComplexZero, Notch)) for e in self.elements)
+        pp = sum(isinstance(e, (ComplexPole, Notch)) for e in self.elements)
+        return ControllerStructure(z, p, integrators=n, zero_pairs=zp, pole_pairs=pp)
 
     def replace(self, index: int, element: Element) -> Shape:
         """A copy with element ``index`` replaced (index 0 only by a gain).
