@@ -152,7 +152,7 @@ def test_cancelled_process_job_stops_consuming_cpu(runner):
     started = threading.Event()
     j = runner.submit("synthesize", count_forever, counter, tag=0,
                       on_progress=lambda pid, n: (pids.append(pid), started.set()))
-    assert started.wait(SAFETY_S) and runner.live_processes() == 1
+    assert started.wait(SAFETY_S) and runner.live_processes() == 1 and runner.pid(j) == pids[0]
     assert runner.cancel(j)
     at_cancel = counter.value
     assert runner.result(j).status == "cancelled" and runner.live_processes() == 0
@@ -242,4 +242,7 @@ def test_synthesis_in_a_process_returns_the_result_and_a_cancelled_one_stops(run
     j = runner.submit("synthesize", qft.synthesize, ex2.templates, ex2.specs, qft.ControllerStructure(2, 3),
                       kwargs={"raise_on_failure": False}, tag=2, on_progress=lambda m: started.set())
     assert started.wait(SAFETY_S)
+    pid = runner.pid(j)
+    assert group_alive(pid)
     assert runner.cancel(j) and runner.result(j).status == "cancelled" and runner.live_processes() == 0
+    assert not group_alive(pid)

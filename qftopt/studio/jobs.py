@@ -223,6 +223,12 @@ class JobRunner:
         with self._lock:
             return [i for i, j in self._jobs.items() if not j.finished.is_set()]
 
+    def pid(self, job_id: int) -> int | None:
+        """The worker process id of a process job (the id of its process group too), else None."""
+        with self._lock:
+            job = self._jobs.get(job_id)
+        return None if job is None or job.process is None else job.process.pid
+
     def live_processes(self) -> int:
         """How many worker processes are alive."""
         with self._lock:
