@@ -342,3 +342,24 @@ def test_history_refuses_old_versions_and_keeps_prefilter():
     _ = h.undo()
     s = h.push(h.new_state(controller=Shape((Gain(3.0),))))
     assert s.version == 8 and not h.can_redo and len(h) == 2
+
+
+@settings(max_examples=300, deadline=None)
+@given(index=st.integers(0, len(BASE) - 1), log_w=st.floats(-2.0, 3.0), gain_db=st.floats(-60.0, 60.0),
+       phase_deg=st.floats(-179.9, 180.0))
+def test_retarget_any_target_gives_a_valid_shape_at_the_target_magnitude(index, log_w, gain_db, phase_deg):
+    """Whatever the pointer, the new shape is valid (it was constructed), only element `index` and the gain
+    changed, the loop's magnitude is the target's (the gain compensates), and "exact" means exact."""
+    w = 10.0 ** log_w
+    P = complex(P0(1j * w))
+    Lt = _loop(BASE, w) * 10 ** (gain_db / 20) * cmath.exp(1j * math.radians(phase_deg))
+    r = retarget_info(BASE, index, w, Lt, P0_value=P)
+    assert r.status in ("exact", "clamped", "magnitude only") and r.message
+    assert abs(abs(_loop(r.shape, w)) / abs(Lt) - 1) <= 1e-9
+    assert abs(r.achieved - _loop(r.shape, w)) <= 1e-12 * abs(Lt)
+    if r.status == "exact":
+        assert abs(r.achieved - Lt) <= 1e-9 * abs(Lt)
+    for i, (a, b) in enumerate(zip(BASE.elements, r.shape.elements, strict=True)):
+        if i not in (0, index):
+            assert a == b
+        assert type(a) is type(b) and getattr(a, "rhp", False) == getattr(b, "rhp", False)
