@@ -342,6 +342,19 @@ class Studio:
         with self._idle:
             return self._idle.wait_for(lambda: self._outstanding == 0, timeout)
 
+    def _later(self, fn: Callable[[], None]) -> None:
+        """Handle a browser edit after the current document event (never inside Bokeh's own update)."""
+        def run() -> None:
+            try:
+                fn()
+            except Exception as exc:  # noqa: BLE001 - shown in the page; the session keeps serving
+                self.message(f"{type(exc).__name__}: {exc}", error=True)
+
+        if self._doc is None:
+            run()
+        else:
+            self._doc.add_next_tick_callback(run)
+
     def _soon(self, fn: Callable[[], None]) -> None:
         """Run ``fn`` on the session's event loop (or now, without a document)."""
         if self._doc is None:
@@ -475,10 +488,11 @@ class Studio:
             return
         drag = list(new.get("drag", []))
         if 1 not in drag:
-            self._push_views()
+            self._later(self._push_views)
             return
         j = drag.index(1)
-        self.release_marker(j, float(new["tx"][j]), float(new["ty"][j]))
+        tx, ty = float(new["tx"][j]), float(new["ty"][j])
+        self._later(lambda: self.release_marker(j, tx, ty))
 
     def release_marker(self, j: int, phase_deg: float, mag_db: float, element: int | None = None) -> DesignState:
         """A loop marker released at (phase, dB): the gain (no element selected, or a gain/integrator
@@ -511,10 +525,11 @@ class Studio:
             return
         drag = list(new.get("drag", []))
         if 1 not in drag:                 # a root that does not move (at the origin): put it back
-            self._push_views()
+            self._later(self._push_views)
             return
         j = drag.index(1)
-        self.release_root(int(new["element"][j]), str(new["what"][j]), complex(float(new["x"][j]), float(new["y"][j])))
+        i, what, s = int(new["element"][j]), str(new["what"][j]), complex(float(new["x"][j]), float(new["y"][j]))
+        self._later(lambda: self.release_root(i, what, s))
 
     def release_root(self, index: int, what: str, s: complex) -> DesignState:
         """A pole or zero of element ``index`` released at ``s`` on the pole-zero map."""
@@ -547,7 +562,8 @@ class Studio:
     def _on_elements_data(self, attr: str, old: Any, new: Any) -> None:
         if self._pushing:
             return
-        self.edit_table(dict(new))
+        data = {k: list(v) for k, v in new.items()}
+        self._later(lambda: self.edit_table(data))
 
     def edit_table(self, data: dict[str, list]) -> DesignState:
         """A typed edit of the controller's table: validated, else refused with its message."""
@@ -562,16 +578,19 @@ class Studio:
     def _on_prefilter_data(self, attr: str, old: Any, new: Any) -> None:
         if self._pushing:
             return
-        data = dict(new)
-        if not data.get("kind"):
-            return
+        data = {k: list(v) for k, v in new.items()}
+        if data.get("kind"):
+            self._later(lambda: self.edit_prefilter_table(data))
+
+    def edit_prefilter_table(self, data: dict[str, list]) -> DesignState:
+        """A typed edit of the prefilter's table: validated, else refused with its message."""
         try:
             shape = self._shape_from_table(data)
         except InputError as exc:
             self.message(f"refused (prefilter): {exc}", error=True)
             self._push_views()
-            return
-        self.commit(prefilter=shape, label="prefilter typed")
+            return self.state
+        return self.commit(prefilter=shape, label="prefilter typed")
 
     def add_element(self, kind: str, *, prefilter: bool = False) -> DesignState:
         """Append a default element of ``kind`` (at the middle of the design band)."""

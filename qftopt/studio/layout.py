@@ -25,10 +25,10 @@ def _html(cls: str, text: str = "", **kw: Any) -> Any:
     return pn.pane.HTML(text, css_classes=[cls], **kw)
 
 
-def _button(st: Any, name: str, cls: str, fn: Any, button_type: str = "default") -> Any:
+def _button(st: Any, name: str, cls: str, fn: Any, color: str = "default") -> Any:
     import panel as pn
 
-    b = pn.widgets.Button(name=name, css_classes=[cls], button_type=button_type)
+    b = pn.widgets.Button(label=name, css_classes=[cls], color=color)
     b.on_click(lambda event: _guard(st, fn))
     return b
 
@@ -80,29 +80,29 @@ def widgets(st: Any) -> dict[str, Any]:
     w["progress"] = _html("qs-progress", sizing_mode="stretch_width")
     w["undo"] = _button(st, "↶ Undo", "qs-undo", st.undo)
     w["redo"] = _button(st, "↷ Redo", "qs-redo", st.redo)
-    w["structure"] = pn.widgets.TextInput(name="structure (Z/P; empty: from the elements)", value="",
+    w["structure"] = pn.widgets.TextInput(label="structure (Z/P; empty: from the elements)", value="",
                                           css_classes=["qs-structure"], width=230)
     w["optimize"] = _button(st, "Optimize from here", "qs-optimize", lambda: st.optimize(w["structure"].value),
                             "primary")
     w["cancel"] = _button(st, "Cancel", "qs-cancel", st.cancel, "warning")
-    w["orders"] = pn.widgets.TextInput(name="sweep orders", value="0/1,1/1,1/2,2/2,2/3",
+    w["orders"] = pn.widgets.TextInput(label="sweep orders", value="0/1,1/1,1/2,2/2,2/3",
                                        css_classes=["qs-sweep-orders"], width=230)
     w["sweep"] = _button(st, "Order sweep", "qs-sweep", lambda: st.sweep(w["orders"].value))
-    w["sweep_select"] = pn.widgets.Select(name="sweep point", options={}, css_classes=["qs-sweep-select"],
+    w["sweep_select"] = pn.widgets.Select(label="sweep point", options={}, css_classes=["qs-sweep-select"],
                                           width=230)
     w["sweep_load"] = _button(st, "Load point", "qs-sweep-load",
                               lambda: st.load_sweep_point(w["sweep_select"].value)
                               if w["sweep_select"].value is not None else st.message("no sweep point", error=True))
     w["design_prefilter"] = _button(st, "Design prefilter", "qs-design-prefilter", st.design_prefilter)
-    w["add_kind"] = pn.widgets.Select(name="add element", options=_kinds(), value="real_pole",
+    w["add_kind"] = pn.widgets.Select(label="add element", options=_kinds(), value="real_pole",
                                       css_classes=["qs-add-kind"], width=160)
     w["add"] = _button(st, "Add", "qs-add", lambda: st.add_element(w["add_kind"].value))
     w["remove"] = _button(st, "Remove selected", "qs-remove", lambda: _remove_selected(st))
     w["f_add"] = _button(st, "Add to F", "qs-prefilter-add", lambda: st.add_element(w["add_kind"].value,
                                                                                     prefilter=True))
-    w["save_format"] = pn.widgets.Select(name="format", options=["toml", "json", "python"], value="toml",
+    w["save_format"] = pn.widgets.Select(label="format", options=["toml", "json", "python"], value="toml",
                                          css_classes=["qs-save-format"], width=100)
-    w["save_path"] = pn.widgets.TextInput(name="save to (path)", placeholder="design.toml",
+    w["save_path"] = pn.widgets.TextInput(label="save to (path)", placeholder="design.toml",
                                           css_classes=["qs-save-path"], width=260)
     w["save"] = _button(st, "Save", "qs-save", lambda: st.save(w["save_path"].value, None) if w["save_path"].value
                         else st.message("save: type a file name (.toml, .json, .py)", error=True))
@@ -111,7 +111,7 @@ def widgets(st: Any) -> dict[str, Any]:
                                             width=160)
     w["save_format"].param.watch(lambda e: setattr(w["download"], "filename", "design." + {
         "toml": "toml", "json": "json", "python": "py"}[e.new]), "value")
-    w["load_path"] = pn.widgets.TextInput(name="load (path)", placeholder="design.toml",
+    w["load_path"] = pn.widgets.TextInput(label="load (path)", placeholder="design.toml",
                                           css_classes=["qs-load-path"], width=260)
     w["load"] = _button(st, "Load", "qs-load", lambda: st.load(w["load_path"].value))
     w["load_file"] = pn.widgets.FileInput(accept=".toml,.json", css_classes=["qs-load-file"], width=260)
@@ -174,14 +174,14 @@ def _toggles(st: Any, rend: dict) -> Any:
     import panel as pn
 
     labels = {f"{w:g}": float(w) for w in st.bounds.omega}
-    freq = pn.widgets.CheckButtonGroup(name="design frequencies", options=list(labels), value=list(labels),
+    freq = pn.widgets.CheckButtonGroup(label="design frequencies", options=list(labels), value=list(labels),
                                        css_classes=["qs-freq-toggles"])
     layers = {"all specs": None}
     if len(st.problem.specs) > 1:
         layers.update({f"{j}: {s.kind}": j for j, s in enumerate(st.problem.specs)})
-    layer = pn.widgets.RadioButtonGroup(name="bounds of", options=list(layers), value="all specs",
+    layer = pn.widgets.RadioButtonGroup(label="bounds of", options=list(layers), value="all specs",
                                         css_classes=["qs-spec-layer"])
-    tmpl = pn.widgets.Checkbox(name="templates", value=True, css_classes=["qs-templates-toggle"])
+    tmpl = pn.widgets.Checkbox(label="templates", value=True, css_classes=["qs-templates-toggle"])
 
     def update(*_: Any) -> None:
         st.show_bounds(layers[layer.value], [labels[x] for x in freq.value], tmpl.value)

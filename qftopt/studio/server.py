@@ -82,8 +82,8 @@ class Session:
         from .. import examples
 
         opts = {f"{n}: {examples.describe(n)}": n for n in examples.names()}
-        sel = pn.widgets.Select(name="bundled examples", options=opts, css_classes=["qs-chooser"], width=640)
-        btn = pn.widgets.Button(name="Open", button_type="primary", css_classes=["qs-open"])
+        sel = pn.widgets.Select(label="bundled examples", options=opts, css_classes=["qs-chooser"], width=640)
+        btn = pn.widgets.Button(label="Open", color="primary", css_classes=["qs-open"])
         msg = pn.pane.HTML("", css_classes=["qs-message"])
 
         def go(_: Any) -> None:

@@ -361,7 +361,8 @@ def step_data(templates: Any, controller_tf: Any, prefilter_tf: Any, t: np.ndarr
         P = control.tf(np.trim_zeros(np.asarray(models.num[k], float), "f"),
                        np.trim_zeros(np.asarray(models.den[k], float), "f"))
         T = control.feedback(controller_tf * P, 1) * F
-        resp = control.step_response(T, T=t)
+        with np.errstate(all="ignore"):                # an unstable loop's response grows: clipped below
+            resp = control.step_response(T, T=t)
         xs.append(np.asarray(resp.time, float).tolist())
         ys.append(np.clip(np.asarray(resp.outputs, float).ravel(), -1e6, 1e6).tolist())
     return {"xs": xs, "ys": ys}

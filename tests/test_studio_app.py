@@ -1,0 +1,270 @@
+"""Server-side tests of the studio page (no browser): Example 2's sources hold the library's bounds,
+templates and loop; typed edits, released drags, verification, undo/redo, save and load go through
+the Python callbacks as the browser would trigger them."""
+from __future__ import annotations
+
+import json
+import math
+
+import control
+import numpy as np
+import pytest
+
+pytest.importorskip("panel")
+pytest.importorskip("bokeh")
+
+import qftopt as qft  # noqa: E402
+from qftopt.plotting import bound_curves  # noqa: E402
+from qftopt.studio import views  # noqa: E402
+from qftopt.studio.app import Studio, badge_text  # noqa: E402
+from qftopt.studio.elements import (ComplexPole, Gain, RealPole, RealZero, Shape, gain_for,  # noqa: E402
+                                    retarget, shape_from_tf)
+from qftopt.templates import loop_response  # noqa: E402
+
+# a verified 1/2 design of Example 2 (qft.synthesize, k_hf 128.85 dB)
+G_PASS = control.tf([2770224.3284581583, 10523726.912535653], [1.0, 1193.7122915660416, 704320.1774318471])
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return qft.examples.load("benchmark_ex2")
+
+
+@pytest.fixture
+def studio(problem):
+    st = Studio(problem, controller=Shape((Gain(2.0), RealZero(1.0), RealPole(50.0))), verify_on_start=False)
+    st.view()                         # the page builds (figures, widgets, callbacks)
+    yield st
+    st.close()
+
+
+def _db(x):
+    return 20.0 * np.log10(np.abs(x))
+
+
+def test_bounds_sources_are_the_librarys_curves(studio, problem):
+    bounds = qft.compute_bounds(problem.templates, problem.specs, phases_deg=problem.phases_deg)
+    shifts = views._shifts(bounds.phases_deg, studio.window)
+    for kind in ("lower", "upper", "closure"):
+        src = studio.sources[f"bound-{kind}"].data
+        expected = []
+        for w, fb in zip(bounds.omega, bounds.bounds):
+            for s in shifts:
+                expected += [(float(w), (p + [s, 0.0])[:, 0].tolist()) for p in bound_curves(fb.phases_deg, fb.lo_db,
+                                                                                               fb.hi_db)[kind]]
+        assert sorted((w, tuple(x)) for w, x in zip(src["omega"], src["xs"])) == \
+            sorted((w, tuple(x)) for w, x in expected)
+        assert set(src["color"]) <= set(studio.colors.values())
+    assert len(studio.sources["bound-lower"].data["xs"]) > 0
+
+
+def test_toggles_show_one_spec_and_some_frequencies(studio, problem):
+    studio.show_bounds(1, [0.1, 15.0], templates=False)
+    d = studio.sources["bound-lower"].data
+    assert set(d["omega"]) <= {0.1, 15.0} and d["omega"]
+    fb = studio.bounds.per_spec[1][0]                        # the tracking bound at 0.1 rad/s
+    first = bound_curves(fb.phases_deg, fb.lo_db, fb.hi_db)["lower"][0]
+    assert any(np.allclose(np.array(x), first[:, 0]) for x in d["xs"])
+    assert studio.sources["templates"].data["x"] == []
+    studio.show_bounds(None, problem.omega, templates=True)
+    assert len(studio.sources["templates"].data["x"]) == problem.templates.values.size
+
+
+def test_loop_markers_and_nominal_plant_match_the_library(studio, problem):
+    G = studio.state.controller.tf()
+    ts = problem.templates
+    loop = studio.sources["loop"].data
+    L, ph = loop_response(ts, G, np.asarray(loop["omega"]))
+    assert np.allclose(loop["x"], ph) and np.allclose(loop["y"], _db(L))
+    assert len(loop["omega"]) == views.LOOP_POINTS + len(problem.omega)
+    m = studio.sources["markers"].data
+    Lw, phw = loop_response(ts, G, problem.omega)
+    assert m["omega"] == list(problem.omega)
+    assert np.allclose(m["x"], phw) and np.allclose(m["y"], _db(Lw))
+    p0 = studio.sources["p0"].data
+    v, ph0 = ts.nominal_response(np.asarray(p0["omega"]))
+    assert np.allclose(p0["mag_db"], _db(v)) and np.allclose(p0["phase_deg"], ph0)
+    # the browser's loop = P0 + G (dB, deg) from the element formulas: G's own response on the same grid
+    g = studio.state.controller.value(1j * np.asarray(p0["omega"]))
+    assert np.allclose(np.asarray(p0["mag_db"]) + _db(g), loop["y"])
+    tmpl = studio.sources["templates"].data
+    assert np.allclose(sorted(tmpl["x"]), sorted(np.asarray(ts.phase_deg).ravel()))
+
+
+def test_typed_edit_is_validated(studio):
+    data = {k: list(v) for k, v in studio.sources["elements"].data.items()}
+    data["p1"][2] = -3.0                                   # a real pole at omega = -3 is refused
+    st = studio.edit_table(data)
+    assert st.version == 0 and "real pole: omega = -3" in studio.messages[-1]
+    assert studio.sources["elements"].data["p1"][2] == 50.0     # the table shows the design again
+    data["p1"][2] = 20.0
+    st = studio.edit_table(data)
+    assert st.version == 1 and studio.state.controller[2] == RealPole(20.0)
+    studio.add_element("complex_pole")
+    data = {k: list(v) for k, v in studio.sources["elements"].data.items()}
+    data["p2"][3] = 1.3
+    studio.edit_table(data)
+    assert "zeta = 1.3 is outside (0, 1]" in studio.messages[-1]
+    assert isinstance(studio.state.controller[3], ComplexPole) and studio.state.controller[3].zeta == 0.7
+
+
+def test_table_edit_from_the_browser_goes_through_the_source(studio):
+    src = studio.sources["elements"]
+    src.patch({"p1": [(0, 4.0)]})                          # what a DataTable cell edit sends
+    assert studio.state.controller.gain == 4.0 and studio.state.version == 1
+
+
+def test_marker_release_moves_the_gain(studio, problem):
+    m = {k: list(v) for k, v in studio.sources["markers"].data.items()}
+    j = 2                                                   # omega = 1 rad/s
+    m["drag"][j], m["ty"][j] = 1, m["y"][j] + 6.0
+    target = m["ty"][j]
+    before = studio.state.controller
+    studio.sources["markers"].data = m                       # the PointDrawTool's release
+    P0 = complex(problem.templates.nominal_response([1.0])[0][0])
+    assert studio.state.version == 1
+    assert studio.state.controller == gain_for(before, P0, target, omega=1.0)
+    assert math.isclose(studio.sources["markers"].data["y"][j], target, abs_tol=1e-9)
+    assert studio.sources["markers"].data["drag"] == [0] * len(problem.omega)
+
+
+def test_marker_release_with_an_element_selected_retargets_it(studio, problem):
+    studio.sources["elements"].selected.indices = [2]        # the real pole
+    m = {k: list(v) for k, v in studio.sources["markers"].data.items()}
+    j = 3                                                   # omega = 15 rad/s
+    m["drag"][j], m["tx"][j], m["ty"][j] = 1, m["x"][j] - 10.0, m["y"][j] + 2.0
+    before = studio.state.controller
+    studio.sources["markers"].data = m
+    P0 = complex(problem.templates.nominal_response([15.0])[0][0])
+    L_target = 10 ** (m["ty"][j] / 20) * np.exp(1j * np.radians(m["tx"][j]))
+    assert studio.state.controller == retarget(before, 2, 15.0, complex(L_target), P0_value=P0)
+    assert studio.state.controller[2].omega < 50.0           # more phase lag at 15 rad/s: a lower pole
+    mk = studio.sources["markers"].data
+    assert math.isclose(mk["x"][j], m["tx"][j], abs_tol=1e-6) and math.isclose(mk["y"][j], m["ty"][j], abs_tol=1e-6)
+
+
+def test_pole_zero_release(studio):
+    pz = {k: list(v) for k, v in studio.sources["pz"].data.items()}
+    j = pz["what"].index("pole")
+    assert pz["x"][j] == pytest.approx(-50.0)
+    pz["drag"][j], pz["x"][j], pz["y"][j] = 1, -12.5, 0.0
+    studio.sources["pz"].data = pz
+    assert studio.state.controller[2] == RealPole(12.5)
+    assert studio.sources["pz"].data["x"][j] == pytest.approx(-12.5)
+    # a root dragged into the right half-plane is refused (typed and dragged values are never RHP)
+    pz = {k: list(v) for k, v in studio.sources["pz"].data.items()}
+    pz["drag"][j], pz["x"][j] = 1, 3.0
+    studio.sources["pz"].data = pz
+    assert studio.state.controller[2] == RealPole(12.5) and "must be > 0" in studio.messages[-1]
+
+
+def test_verification_round_trip_and_stale_results(problem):
+    st = Studio(problem, controller=G_PASS, verify_on_start=True)
+    try:
+        assert st.wait_idle(120)
+        v = qft.verify(problem.plant, problem.specs, G_PASS, design_omega=problem.omega,
+                       extra_omega=problem.verify_omega)
+        badge = st.w["badge"].object
+        assert v.success and "PASS v0:" in badge and badge_text(v, 0).split(" dB")[0][:40] in badge
+        assert f"{max(c.worst_margin_db for c in v.specs):+.3f} dB" in badge
+        assert "<table" in st.w["table"].object
+        assert st.last_verification.success
+        # a new state: the old result is never shown for it
+        st.commit(controller=st.state.controller.with_gain(st.state.controller.gain * 30))
+        assert "v1" in st.w["version"].object and "PASS" not in st.w["badge"].object.split("v1")[0]
+        assert st.wait_idle(120)
+        assert "FAIL v1:" in st.w["badge"].object
+        old = type("R", (), {"kind": "verify", "tag": 0, "status": "done", "value": (v, []), "message": ""})()
+        st._verified(old)                                    # a late result of v0 while v1 is shown
+        assert "FAIL v1:" in st.w["badge"].object and "stale" in st.messages[-1]
+        # undo shows v0's cached result at once
+        st.undo()
+        assert "PASS v0:" in st.w["badge"].object
+        st.redo()
+        assert "FAIL v1:" in st.w["badge"].object
+        state = json.loads(st.state_json() and json.dumps(st.state_json()))
+        G = control.tf(state["controller"]["num"], state["controller"]["den"])
+        assert np.allclose(G(1j), st.state.controller.tf()(1j))
+    finally:
+        st.close()
+
+
+def test_undo_redo_buttons_state(studio):
+    assert studio.w["undo"].disabled and studio.w["redo"].disabled
+    studio.commit(controller=studio.state.controller.with_gain(3.0))
+    studio.commit(controller=studio.state.controller.with_gain(4.0))
+    assert not studio.w["undo"].disabled
+    assert studio.undo().version == 1 and studio.undo().version == 0 and studio.undo() is None
+    assert studio.redo().version == 1 and not studio.w["redo"].disabled
+    studio.commit(controller=studio.state.controller.with_gain(7.0))   # drops the redo branch
+    assert studio.state.version == 3 and studio.w["redo"].disabled
+
+
+def test_save_and_load(studio, tmp_path):
+    studio.commit(controller=shape_from_tf(G_PASS),
+                  prefilter=Shape((Gain(1.0), RealPole(3.0), RealPole(8.0))))
+    for name in ("d.toml", "d.json", "d.py"):
+        assert studio.save(str(tmp_path / name)) == tmp_path / name
+    assert "control.tf(" in (tmp_path / "d.py").read_text()
+    doc = json.loads((tmp_path / "d.json").read_text())       # this prefilter misses the tolerances
+    assert doc["status"] == "verification_failed" and doc["controller"] is None
+    assert doc["best_infeasible_candidate"]["num"] and doc["prefilter"] is not None
+    studio.commit(controller=studio.state.controller.with_gain(1.0))
+    v_before = studio.state.version
+    studio.load(str(tmp_path / "d.toml"))
+    assert studio.state.version == v_before + 1
+    assert np.allclose(studio.state.controller.tf()(2j), G_PASS(2j))
+    assert studio.state.prefilter is not None and np.isclose(studio.state.prefilter.tf()(1j),
+                                                               1.0 / ((1j / 3 + 1) * (1j / 8 + 1)))
+    studio.commit(controller=studio.state.controller.with_gain(1.0), prefilter=None)
+    studio.load(str(tmp_path / "d.json"))
+    assert np.allclose(studio.state.controller.tf()(2j), G_PASS(2j)) and studio.state.prefilter is not None
+    studio.load(str(tmp_path / "nope.toml"))
+    assert studio.messages[-1].startswith("load:")
+    assert studio.save(str(tmp_path / "d.txt")) is None and "save:" in studio.messages[-1]
+
+
+def test_views_of_the_family(studio, problem):
+    ft = studio.sources["ft"].data
+    lo, up = problem.tracking[0].tolerances(np.asarray(ft["omega"]))
+    assert np.allclose(ft["tl"], _db(lo)) and np.allclose(ft["tu"], _db(up))
+    w = np.asarray(ft["omega"])
+    P = problem.templates.response(w)
+    L = studio.state.controller.value(1j * w)[:, None] * P
+    T = _db(L / (1 + L))
+    assert np.allclose(ft["max"], T.max(axis=1)) and np.allclose(studio.sources["S"].data["min"],
+                                                                 _db(1 / (1 + L)).min(axis=1))
+
+
+def test_session_and_server_helpers(problem):
+    from qftopt.studio.server import Session, origins_for, resolve_problem
+
+    assert origins_for("127.0.0.1", 5077) == ["127.0.0.1:5077", "localhost:5077"]
+    assert origins_for("10.0.0.2", 80) == ["10.0.0.2:80"]
+    p, G, F = resolve_problem("examples/benchmark_ex2.toml")       # a checkout's path: the bundled file
+    assert p.name == problem.name and G is None and F is None
+    with pytest.raises(qft.InputError, match="no problem file"):
+        resolve_problem("no_such_problem.toml")
+    s = Session(problem, verify_on_start=False)
+    assert s.studio is not None and s.container.objects
+    s.close()
+    with pytest.raises(qft.InputError):
+        s.runner.submit("verify", abs, -1)                       # the tab closed: its runner is shut down
+    chooser = Session(None)
+    assert chooser.studio is None
+    chooser.close()
+
+
+@pytest.mark.slow
+def test_optimize_from_here_and_prefilter(problem):
+    st = Studio(problem, controller=Shape((Gain(10.0), RealZero(2.0), RealPole(100.0), RealPole(300.0))),
+                verify_on_start=False)
+    try:
+        st.optimize()
+        assert st.wait_idle(300)
+        assert st.state.version == 1 and st.last_result["optimize"].success
+        assert st.wait_idle(120) and "PASS v1:" in st.w["badge"].object
+        st.design_prefilter()
+        assert st.wait_idle(300) and st.state.prefilter is not None and st.state.version == 2
+    finally:
+        st.close()
