@@ -88,9 +88,10 @@ def design_document(res: Any) -> dict:
     >>> import qftopt as qft
     >>> p = qft.UncertainPlant.from_expression("k/(s*(s+2))", {"k": (1, 4)}, nominal={"k": 1})
     >>> ts = qft.TemplateSet.from_plant(p, [0.5, 2.0, 10.0], points=4)
-    >>> res = qft.synthesize(ts, [qft.RobustStability(1.3)], qft.ControllerStructure(0, 1))  # doctest: +SKIP
-    >>> sorted(design_document(res))[:3]  # doctest: +SKIP
-    ['backend', 'binding', 'controller']
+    >>> res = qft.synthesize(ts, [qft.RobustStability(1.3)], qft.ControllerStructure(0, 1))
+    >>> d = design_document(res)
+    >>> d["success"], d["time_limit_reached"], sorted(d["controller"])
+    (True, False, ['den', 'gain', 'num', 'poles', 'zeros'])
     """
     out = res.to_dict()
     out["time_limit_reached"] = time_limit_reached(res)

@@ -213,9 +213,9 @@ def design_json(problem: Any, controller_tf: Any, prefilter_tf: Any = None, *, v
     --------
     >>> import control, qftopt as qft
     >>> p = qft.examples.load("benchmark_ex2")
-    >>> d = design_json(p, control.tf([6.0, 30.0], [0.00333, 1.0]))   # doctest: +SKIP
-    >>> d["status"], d["controller"]                                  # doctest: +SKIP
-    ('verification_failed', None)
+    >>> d = design_json(p, control.tf([6.0, 30.0], [0.00333, 1.0]))
+    >>> d["status"], d["controller"], d["best_infeasible_candidate"]["worst_violation"]["spec"]
+    ('verification_failed', None, 'robust_stability')
     """
     from ..io import to_jsonable
 
