@@ -32,6 +32,7 @@ Examples
 """
 from __future__ import annotations
 
+import abc
 import cmath
 import math
 from dataclasses import MISSING, dataclass, fields
@@ -100,7 +101,7 @@ def _quad(s: np.ndarray, wn: float, zeta: float) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- elements
-class Element:
+class Element(abc.ABC):
     """Base of the elements: ``kind``, ``value(s)``, ``num_den()``, ``tf()``, ``to_dict()``.
 
     Examples
@@ -114,11 +115,13 @@ class Element:
     n_zeros: ClassVar[int] = 0
     n_poles: ClassVar[int] = 0
 
-    def value(self, s: Any) -> np.ndarray:  # pragma: no cover - every element overrides it
-        raise NotImplementedError
+    @abc.abstractmethod
+    def value(self, s: Any) -> np.ndarray:
+        """The factor at the complex frequencies ``s`` (vectorized, same shape)."""
 
-    def num_den(self) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover - every element overrides it
-        raise NotImplementedError
+    @abc.abstractmethod
+    def num_den(self) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator coefficients (highest power first)."""
 
     def tf(self) -> Any:
         """The element as a ``control.TransferFunction``.
@@ -468,7 +471,7 @@ class Shape:
         if not els or not isinstance(els[0], Gain):
             raise InputError("a shape needs a gain as its first element")
         for i, e in enumerate(els):
-            if not isinstance(e, Element) or type(e) is Element:
+            if not isinstance(e, Element):
                 raise InputError(f"shape element {i}: expected an element, got {e!r}")
             if i and isinstance(e, Gain):
                 raise InputError(f"shape element {i}: a shape has exactly one gain (the first element)")

@@ -5,7 +5,8 @@ prefilter's (or None) and a ``version`` that is strictly increasing within a ses
 are tagged with it: a result is current only if its tag is the version shown). :class:`History`
 hands out the versions (:meth:`History.new_state`), keeps the states in order and moves back and
 forth; pushing after an undo drops the redo branch; the oldest states are forgotten beyond
-``max_depth``.
+``max_depth``. Undo and redo return earlier states with their own versions: a result computed for a
+version belongs to that state again when the page returns to it.
 
 Examples
 --------
