@@ -53,7 +53,7 @@ from .prefilter.time_domain import ReferenceSignal
 
 __version__ = "0.1.0"
 
-_LAZY_SUBMODULES = ("fjr", "ltie", "plotting", "cli", "examples")
+_LAZY_SUBMODULES = ("fjr", "ltie", "plotting", "cli", "examples", "studio")
 
 
 def __getattr__(name: str):

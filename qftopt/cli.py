@@ -435,8 +435,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------- parser
+def _cmd_studio(args: argparse.Namespace) -> int:
+    from .studio.cli import run
+
+    return run(args)
+
+
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
-    "bounds": _cmd_bounds, "fjr": _cmd_fjr, "design": _cmd_design, "verify": _cmd_verify, "sweep": _cmd_sweep}
+    "bounds": _cmd_bounds, "fjr": _cmd_fjr, "design": _cmd_design, "verify": _cmd_verify, "sweep": _cmd_sweep,
+    "studio": _cmd_studio}
 
 
 #: default ``--time-limit`` of ``qftopt design`` (s of wall-clock time for the synthesis)
@@ -588,6 +595,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "'none' or 0: no limit); a structure cut by it is reported as such")
     w.add_argument("--no-prefilter", dest="prefilter", action="store_false",
                    help="skip the [prefilter] of every verified point (designed when the file has one)")
+    from .studio.cli import DESCRIPTION as _STUDIO, add_arguments as _studio_arguments
+
+    _studio_arguments(sub.add_parser("studio", help="interactive loop shaping in the browser (qftopt[studio])",
+                                     formatter_class=raw, description=_STUDIO))
     f = sub.add_parser("fjr", help="the flexible-joint-robot case study end to end (the main job)",
                        formatter_class=raw, description=_EXAMPLES["fjr"])
     f.add_argument("--out", default="fjr-report", metavar="DIR", help="output folder (default: fjr-report)")

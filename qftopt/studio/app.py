@@ -270,6 +270,8 @@ class Studio:
         st = self.history.edit(controller=controller, prefilter=prefilter, label=label)
         self._push_views()
         if st is not before:
+            if label:
+                self.message(f"v{st.version}: {label}")
             self.schedule_verification()
         return st
 
