@@ -59,7 +59,9 @@ __all__ = ["JobRunner", "JobResult", "JobCancelled", "DEFAULT_WORKERS", "STATUSE
 DEFAULT_WORKERS = {"synthesize": "process", "sweep": "process", "prefilter": "process"}
 #: the statuses a job ends with
 STATUSES = ("done", "failed", "cancelled")
-_PRELOAD = ["qftopt", "qftopt.synthesis", "qftopt.verify", "qftopt.sweep", "qftopt.prefilter"]
+#: imported once by the forkserver, so that a process job starts with them loaded (a missing one is skipped)
+_PRELOAD = ["qftopt", "control", "qftopt.synthesis", "qftopt.synthesis.ipopt", "qftopt.verify", "qftopt.sweep",
+            "qftopt.prefilter", "qftopt.design_file", "casadi"]
 
 
 class JobCancelled(Exception):
