@@ -198,3 +198,17 @@ def test_verify_option_errors_are_one_line(tmp_path, capsys):
     js.write_text("[1, 2]")
     assert main(["verify", str(EX2), "--design", str(js)]) == 2
     assert "expected a JSON object" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", qft.examples.names())
+def test_every_bundled_problem_is_written_back_unchanged(name):
+    """Delays, operating-point lists, random sampling, verify_frequencies: the saved file is the same problem."""
+    p = qft.examples.load(name)
+    q = qft.load_problem(problem_with_design(p, G_BAD, F_OK))
+    a, b = p.to_dict(), q.to_dict()
+    assert b["controller"]["num"] == [6.0, 30.0] and b["prefilter"]["den"] == tf_coefficients(F_OK)[1]
+    for d in (a, b):
+        d.pop("controller", None)
+        d.pop("prefilter", None)
+    assert a == b
+    np.testing.assert_array_equal(q.templates.values, p.templates.values)
