@@ -74,7 +74,6 @@ class JobResult:
 
     Attributes
     ----------
-    job_id : int
     kind : str
     tag : int or None
         The state version the job was started for.
@@ -84,18 +83,20 @@ class JobResult:
         The function's return value (``"done"`` only; else None).
     message : str
         ``"failed"``: the error's first line; ``"cancelled"``: why; ``"done"``: empty.
+    job_id : int
+        The id :meth:`JobRunner.submit` returned.
     stale : bool
         The runner's current tag was not ``tag`` when the job ended (the page must not show it as current).
     detail : str
         The traceback of a failure.
     """
 
-    job_id: int
     kind: str
     tag: Any
     status: str
     value: Any = None
     message: str = ""
+    job_id: int = 0
     stale: bool = False
     detail: str = ""
 
@@ -104,7 +105,7 @@ class JobResult:
 
         Examples
         --------
-        >>> JobResult(1, "verify", 4, "done").is_current(5)
+        >>> JobResult("verify", 4, "done").is_current(5)
         False
         """
         return self.tag == version
@@ -371,9 +372,9 @@ class JobRunner:
         with job.lock:
             if job.finished.is_set():
                 return False
-            job.result = JobResult(job.job_id, job.kind, job.tag, status, value if status == "done" else None,
-                                   message, job.tag != self._current if self._current is not None else False,
-                                   detail)
+            stale = job.tag != self._current if self._current is not None else False
+            job.result = JobResult(job.kind, job.tag, status, value if status == "done" else None, message,
+                                   job.job_id, stale, detail)
             job.finished.set()
         cb = job.on_done
         if cb is not None:
