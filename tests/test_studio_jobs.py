@@ -193,6 +193,18 @@ def test_supersede_and_shutdown(runner):
         runner.submit("verify", square, 1, tag=4)
 
 
+def test_old_results_are_forgotten_beyond_keep():
+    r = JobRunner(keep=3)
+    try:
+        ids = [r.submit("verify", square, i, tag=i) for i in range(6)]
+        assert r.wait(ids[-1], SAFETY_S).value == 25
+        assert [r.result(i) is not None for i in ids] == [False, False, False, True, True, True]
+        with pytest.raises(InputError, match="no job"):
+            r.wait(ids[0])
+    finally:
+        r.shutdown()
+
+
 def test_unpicklable_process_job_is_refused_with_a_message(runner):
     with pytest.raises(InputError, match="module-level function and picklable arguments"):
         runner.submit("synthesize", lambda: 1, tag=0)

@@ -175,6 +175,9 @@ class JobRunner:
         Threads for ``"thread"`` jobs (1: one after the other).
     start_method : str, optional
         Of the process workers: ``"forkserver"`` (default where available, else ``"spawn"``).
+    keep : int, default 100
+        Ended jobs whose results stay available to :meth:`wait` and :meth:`result` (the oldest are
+        forgotten: a session verifies on every release, and each result holds its verification).
 
     Examples
     --------
@@ -187,9 +190,11 @@ class JobRunner:
     """
 
     def __init__(self, *, dispatch: Callable[[Callable[[], None]], Any] | None = None, threads: int = 1,
-                 start_method: str | None = None) -> None:
-        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
-            raise InputError(f"JobRunner: threads = {threads!r} must be an integer >= 1")
+                 start_method: str | None = None, keep: int = 100) -> None:
+        for name, v in (("threads", threads), ("keep", keep)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError(f"JobRunner: {name} = {v!r} must be an integer >= 1")
+        self._keep = keep
         methods = mp.get_all_start_methods()
         method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
         if method not in methods:
@@ -375,12 +380,20 @@ class JobRunner:
             stale = job.tag != self._current if self._current is not None else False
             job.result = JobResult(job.kind, job.tag, status, value if status == "done" else None, message,
                                    job.job_id, stale, detail)
+            self._forget_old(job.job_id)
             job.finished.set()
         cb = job.on_done
         if cb is not None:
             res = job.result
             self._dispatch(lambda: cb(res))
         return True
+
+    def _forget_old(self, ending: int) -> None:
+        """Drop the oldest ended jobs beyond ``keep`` (``ending``: the job being ended now counts as ended)."""
+        with self._lock:
+            ended = [i for i, j in self._jobs.items() if j.finished.is_set() or i == ending]
+            for i in ended[: max(0, len(ended) - self._keep)]:
+                del self._jobs[i]
 
     def cancel(self, job_id: int, *, message: str = "cancelled") -> bool:
         """Cancel a job: it ends ``"cancelled"`` (reported at once); a process worker is killed first.
