@@ -298,6 +298,18 @@ class StudioPage:
         self.wait_text("qs-version", rf"\bv{v}\b", timeout=timeout)
         return self.state()
 
+    def wait_new_version(self, after: int, *, timeout: float = 60.0) -> dict[str, Any]:
+        """Wait for a state newer than version ``after`` (versions only grow: a new state after an
+        undo skips the versions of the dropped redo branch); the state."""
+        stop = time.monotonic() + timeout
+        while True:
+            st = self.state()
+            if int(st["version"]) > after:
+                return self.wait_version(int(st["version"]), timeout=timeout)
+            if time.monotonic() > stop:
+                raise AssertionError(f"no state newer than v{after} after {timeout:.0f} s: qs-state {st}")
+            self.page.wait_for_timeout(100)
+
     def wait_badge(self, v: int, *, timeout: float = VERIFY_S) -> str:
         """Wait for the verification badge of version ``v``; its text."""
         return self.wait_text("qs-badge", rf"^\s*(PASS|FAIL) v{v}:", timeout=timeout).strip()

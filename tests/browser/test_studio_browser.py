@@ -12,7 +12,8 @@ failure in one does not change what the next one checks:
 * undo and redo with the buttons and with Ctrl+Z / Ctrl+Shift+Z;
 * a bad value typed in the element list is refused with a message in ``qs-message``;
 * a second tab is an independent session;
-* "Optimize from here" gives a verified design as a new step of the history (slow);
+* "Optimize from here" (structure 1/2) gives a verified design as a new step of the history (8.6 s
+  on the loaded 2-core machine, so not marked slow);
 * save (TOML and JSON) and load: the saved files re-verify with ``qftopt verify`` identically.
 
 Screenshots for docs/studio.md are written to docs/_static/studio/.  No assertion is timed.
@@ -129,7 +130,7 @@ def add_element(tab: StudioPage, kind: str) -> dict[str, Any]:
     v = tab.version()
     tab.page.locator(".qs-add-kind select").first.select_option(kind)
     tab.click("qs-add")
-    return tab.wait_version(v + 1)
+    return tab.wait_new_version(v)
 
 
 def neutral_focus(tab: StudioPage) -> None:
@@ -187,19 +188,19 @@ def test_drag_pole_changes_elements_and_loop_and_badge_agrees(tab: StudioPage, p
     assert el_mid["p1"][i] != el0["p1"][i], "the element did not follow the pointer while dragging"
     assert max(abs(a - b) for a, b in zip(loop_mid["y"], loop0["y"])) > 1e-3, "the loop was not redrawn while dragging"
     mouse.up()
-    state = tab.wait_version(v1 + 1)
+    state = tab.wait_new_version(v1)
+    v2 = state["version"]
     el1, loop1 = tab.data("el"), tab.data("loop")
     omega_new = el1["p1"][i]
     assert el1["kind"] == el0["kind"], f"element kinds changed: {el0['kind']} -> {el1['kind']}"
     assert math.isclose(omega_new, -target[0], rel_tol=0.02), \
         f"real pole at omega = {omega_new}, released at s = {target[0]:.6g}"
     assert omega_new > el0["p1"][i], f"the pole moved right ({el0['p1'][i]} -> {omega_new}), dragged left"
-    expect_text = tab.elements_text()
-    assert expect_text != text0, f"the element list did not change: {expect_text!r}"
+    tab.wait_text("qs-elements", "(?!" + re.escape(text0) + "$)", timeout=30.0)   # the list shows the new value
     assert max(abs(a - b) for a, b in zip(loop1["y"], loop0["y"])) > 1e-3, "the loop did not change"
     poles = np.roots(state["controller"]["den"])
     assert np.isclose(poles, -omega_new, rtol=1e-6).any(), f"qs-state's poles {poles}, element at -{omega_new}"
-    check_badge(tab, problem, v1 + 1)
+    check_badge(tab, problem, v2)
     tab.screenshot("drag")
 
 
@@ -209,12 +210,12 @@ def test_undo_redo_buttons_and_keys(tab: StudioPage, problem: Any) -> None:
     s2 = add_element(tab, "real_pole")
     v0, v1, v2 = s0["version"], s1["version"], s2["version"]
     n0 = len(tab.data("el")["kind"]) - 2
+    count = {v0: n0, v1: n0 + 1, v2: n0 + 2}
 
     def at(v: int, s: dict[str, Any]) -> None:
         got = tab.wait_version(v)
         assert same_tf(got["controller"], s["controller"]), f"v{v}: {got['controller']} != {s['controller']}"
-        tab.page.wait_for_function("(n) => qs_t.data('el').kind.length === n",
-                                   arg=n0 + (v - v0))   # the element list follows
+        tab.page.wait_for_function("(n) => qs_t.data('el').kind.length === n", arg=count[v])   # the list follows
 
     tab.click("qs-undo")
     at(v1, s1)
@@ -287,22 +288,22 @@ def test_two_tabs_are_independent(tab: StudioPage, open_tab: Any) -> None:
         page_b.close()
 
 
-@pytest.mark.slow
 def test_optimize_from_here_gives_a_verified_step(tab: StudioPage, problem: Any) -> None:
     s0 = tab.state()
     v0 = s0["version"]
     tab.fill("qs-structure", "1/2")
     tab.click("qs-optimize")
-    state = tab.wait_version(v0 + 1, timeout=600.0)
+    state = tab.wait_new_version(v0, timeout=600.0)
+    v1 = state["version"]
     assert not same_tf(state["controller"], s0["controller"]), "the optimizer left the controller as it was"
-    text, v = check_badge(tab, problem, v0 + 1)
+    text, v = check_badge(tab, problem, v1)
     assert text.startswith("PASS") and v.success, f"the optimized design does not verify: {text!r}"
     tab.screenshot("optimized")
     tab.click("qs-undo")                                 # the optimized design is one more step of the history
     back = tab.wait_version(v0)
     assert same_tf(back["controller"], s0["controller"])
     tab.click("qs-redo")
-    tab.wait_version(v0 + 1)
+    tab.wait_version(v1)
 
 
 def _qftopt_verify(*args: str, out: Path) -> dict[str, Any]:
