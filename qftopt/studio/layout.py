@@ -147,7 +147,7 @@ def _nichols(st: Any) -> tuple[Any, dict]:
     tool = PointDrawTool(renderers=[rend["markers"]], add=False, description="drag a loop marker")
     fig.add_tools(tool)
     fig.toolbar.active_drag = tool
-    st.sources["markers"].js_on_change("change", marker_drag_callback(st.sources))
+    st.sources["markers"].js_on_change("change", marker_drag_callback(st.sources, rend["hover"]))
     return fig, rend
 
 

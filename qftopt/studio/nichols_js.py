@@ -119,7 +119,12 @@ _MARKER_DRAG = r"""
 // CustomJS callbacks run asynchronously: our own redraws of this source call us again later, and are
 // recognized by the dragged marker being where we put it
 const sel = markers.selected.indices;
-if (sel.length === 0) { window.qs_drag = null; return; }   // not a drag (a push from the server, a redraw)
+if (sel.length === 0) {                        // not a drag (a push from the server, a redraw): the end of one
+  window.qs_drag = null;
+  if (hover != null && !hover.active) hover.active = true;
+  return;
+}
+if (hover != null && hover.active) hover.active = false;   // no hit-testing of the loop while dragging
 const j = sel[0];
 const w = markers.data.omega[j];
 // the pointer: the tool adds each move to the marker, which we put back on the loop after every move
@@ -225,11 +230,12 @@ def _args(sources: dict[str, Any]) -> dict[str, Any]:
             "pz": sources["pz"]}
 
 
-def marker_drag_callback(sources: dict[str, Any]) -> Any:
-    """The ``CustomJS`` run on every move of a loop marker (connect to the markers source's ``change``)."""
+def marker_drag_callback(sources: dict[str, Any], hover: Any = None) -> Any:
+    """The ``CustomJS`` run on every move of a loop marker (connect to the markers source's ``change``);
+    ``hover`` (the chart's HoverTool) is switched off while a marker is dragged."""
     from bokeh.models import CustomJS
 
-    return CustomJS(args={**_args(sources), "params": {k: list(v) for k, v in PARAMS.items()}},
+    return CustomJS(args={**_args(sources), "params": {k: list(v) for k, v in PARAMS.items()}, "hover": hover},
                     code=ELEMENT_JS + _MARKER_DRAG)
 
 

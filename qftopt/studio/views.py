@@ -256,9 +256,10 @@ def nichols_figure(*, bounds: dict[str, Any], mcontours: dict[str, list], templa
     rend["markers"] = fig.scatter("x", "y", source=markers, size=11, fill_color="color", line_color="black",
                                   line_width=1.2)
     fig.text("x", "y", text="label", source=markers, x_offset=7, y_offset=-4, text_font_size="9pt")
-    fig.add_tools(HoverTool(renderers=[rend["loop"], rend["markers"]],
-                            tooltips=[("ω", "@omega{0.000g} rad/s"), ("phase", "@x{0.0} deg"),
-                                      ("magnitude", "@y{0.00} dB")]))
+    rend["hover"] = HoverTool(renderers=[rend["loop"], rend["markers"]],
+                              tooltips=[("ω", "@omega{0.000g} rad/s"), ("phase", "@x{0.0} deg"),
+                                        ("magnitude", "@y{0.00} dB")])
+    fig.add_tools(rend["hover"])
     return fig, rend
 
 
