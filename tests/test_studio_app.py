@@ -219,6 +219,14 @@ def test_save_and_load(studio, tmp_path):
     studio.commit(controller=studio.state.controller.with_gain(1.0), prefilter=None)
     studio.load(str(tmp_path / "d.json"))
     assert np.allclose(studio.state.controller.tf()(2j), G_PASS(2j)) and studio.state.prefilter is not None
+    opened = []
+    studio.on_open = lambda *a: opened.append(a)          # a served session: another problem opens a page
+    studio.load(str(tmp_path / "d.toml"))                # the same problem: a new state of this history
+    assert not opened and studio.state.version == v_before + 3
+    (tmp_path / "other.toml").write_text(qft.examples.path("qft_toolbox_ex1").read_text())
+    studio.load(str(tmp_path / "other.toml"))
+    assert len(opened) == 1 and opened[0][0].name != studio.problem.name
+    studio.on_open = None
     studio.load(str(tmp_path / "nope.toml"))
     assert studio.messages[-1].startswith("load:")
     assert studio.save(str(tmp_path / "d.txt")) is None and "save:" in studio.messages[-1]

@@ -171,6 +171,25 @@ def _roots(shape: Shape) -> list[tuple[int, str, complex]]:
     return out
 
 
+def _same_problem(a: Any, b: Any) -> bool:
+    """Whether two problems are the same design problem (plant, frequencies, specs; whatever their
+    controller or prefilter tables)."""
+    if a is b:
+        return True
+    if a is None or b is None:
+        return False
+    from ..io import to_jsonable
+
+    def key(p: Any) -> str:
+        d = p.to_dict()
+        return json.dumps(to_jsonable({k: d.get(k) for k in ("plant", "design", "specs")}), sort_keys=True)
+
+    try:
+        return key(a) == key(b)
+    except (QFTError, TypeError, ValueError):
+        return False
+
+
 def _tf_dict(shape: Shape | None) -> dict[str, list] | None:
     if shape is None:
         return None
@@ -840,7 +859,7 @@ class Studio:
         except (QFTError, OSError) as exc:
             self.message(f"load: {exc}", error=True)
             return None
-        if problem is not self.problem and self.on_open is not None:     # another problem: a new page
+        if not _same_problem(problem, self.problem) and self.on_open is not None:   # another problem: a new page
             self.on_open(problem, G, F)
             return None
         st = self.commit(controller=shape_from_tf(G) if G is not None else None,
