@@ -276,12 +276,17 @@ def page(st: Any) -> Any:
                          _element_table(st.sources["elements"], "qs-elements"),
                          pn.Row(w["add_kind"], w["add"], w["remove"]), _pzmap(st))
     optimize = pn.Column("### Optimizer", pn.Row(w["structure"], w["optimize"], w["cancel"]), w["progress"],
-                         pn.Row(w["orders"], w["sweep"]), _sweep_chart(st), pn.Row(w["sweep_select"], w["sweep_load"]))
-    prefilter = pn.Column("### Prefilter F", _element_table(st.sources["prefilter"], "qs-prefilter-elements"),
-                          pn.Row(w["f_add"], w["design_prefilter"]), _prefilter_view(st))
+                         pn.Row(w["orders"], w["sweep"]), pn.Row(w["sweep_select"], w["sweep_load"]))
     files = pn.Column("### Files", pn.Row(w["save_format"], w["save_path"], w["save"], w["download"]),
                       pn.Row(w["load_path"], w["load"], w["load_file"]))
     verification = pn.Column("### Verification", w["table"], "### Design warnings", w["warnings"])
-    right = pn.Column(elements, optimize, files)
-    return pn.Column(header, pn.Row(left, right), pn.Row(prefilter, pn.Column("### Analysis", _analysis(st))),
-                     verification, css_classes=["qs-page"])
+
+    def rest() -> Any:          # built once the page is up (a served page shows the chart first)
+        prefilter = pn.Column("### Prefilter F", _element_table(st.sources["prefilter"], "qs-prefilter-elements"),
+                              pn.Row(w["f_add"], w["design_prefilter"]), _prefilter_view(st))
+        return pn.Column(pn.Row(pn.Column("### Order sweep", _sweep_chart(st)), prefilter),
+                         pn.Column("### Analysis", _analysis(st)))
+
+    deferred = pn.panel(rest, defer_load=st._doc is not None)
+    return pn.Column(header, pn.Row(left, pn.Column(elements, optimize, files)), verification, deferred,
+                     css_classes=["qs-page"])
