@@ -276,3 +276,32 @@ def test_optimize_from_here_and_prefilter(problem):
         assert st.wait_idle(300) and st.state.prefilter is not None and st.state.version == 2
     finally:
         st.close()
+
+
+def test_prefilter_table_and_job_errors(studio):
+    studio.add_element("real_pole", prefilter=True)
+    f = {k: list(v) for k, v in studio.sources["prefilter"].data.items()}
+    assert f["kind"] == ["gain", "real_pole"]
+    f["p1"][1] = 4.0
+    studio.edit_prefilter_table(f)
+    assert studio.state.prefilter[1] == RealPole(4.0)
+    f["p1"][1] = 0.0
+    studio.edit_prefilter_table(f)
+    assert "refused (prefilter)" in studio.messages[-1] and studio.state.prefilter[1] == RealPole(4.0)
+    # an improper controller: the verification job fails, its message is shown, nothing crashes
+    studio.commit(controller=Shape((Gain(1.0), RealZero(1.0))))
+    assert studio.wait_idle(120)
+    assert "verification of v" in studio.w["badge"].object and "improper" in " ".join(studio.messages[-3:])
+    assert studio.optimize() is None and "optimize:" in studio.messages[-1]
+
+
+def test_serve_prints_the_url(capsys):
+    from qftopt.studio.server import serve
+
+    server = serve("benchmark_ex2", port=0, open_browser=False, block=False)
+    try:
+        out = capsys.readouterr().out.strip().splitlines()
+        assert out[-1] == f"qftopt studio: http://127.0.0.1:{server.port}/"
+        assert server.address == "127.0.0.1"
+    finally:
+        server.stop()
