@@ -707,6 +707,11 @@ class Studio:
                 struct = ControllerStructure(z, p, integrators=max(n, 0))
             else:
                 struct = st.controller.structure()
+                table = self.problem.controller
+                if struct.zeros == 0 and struct.poles == 0 and struct.integrators == 0 and table is not None:
+                    # a pure gain: the problem file's structure, warm-started from the gain
+                    struct = ControllerStructure(table.zeros, table.poles, integrators=table.integrators,
+                                                 complex_pairs=table.complex_pairs)
         except (InputError, ValueError) as exc:
             self.message(f"optimize: {exc}", error=True)
             return None
