@@ -126,3 +126,39 @@ def test_published_design_verification_is_reproduced():
     assert bool(v.success) == want["verified"] and bool(v.stable) == want["stable"]
     assert (int(v.omega.size), int(v.n_plants)) == (want["n_omega"], want["n_plants"])
     assert v.worst_margin_db == pytest.approx(want["worst_margin_db"], rel=1e-6)
+
+
+STRUCTURES = json.loads((RESULTS / "fjr_structures.json").read_text())
+
+
+def _fjr_rows():
+    rows = [r for r in SYNTHESIS if r.get("case") in ("fjr", "fjr (IPOPT only)")]
+    rows += [{**r, "_from": "fjr_structures"} for r in STRUCTURES if r["success"]]
+    return [pytest.param(r, marks=pytest.mark.slow,
+                         id=f"{r.get('_from', 'synthesis')}-{r['case']}-{r['structure']}") for r in rows]
+
+
+@pytest.fixture(scope="module")
+def fjr_problem():
+    from qftopt.fjr import paper_design, paper_problem
+    from qftopt.fjr.report import VERIFICATION_FAMILY
+
+    ts, specs = paper_problem()
+    dense, _ = paper_problem(**VERIFICATION_FAMILY)
+    return ts, specs, dense, paper_design()["G"]
+
+
+@pytest.mark.parametrize("row", _fjr_rows())
+def test_fjr_benchmark_design_is_reproduced(row, fjr_problem):
+    """synthesis.py --fjr --compare (warm from the paper's G) and --structures (warm for 2/2 only),
+    verified on the dense LTIE family: the same k_hf and roots."""
+    ts, specs, dense, G = fjr_problem
+    z, p = (int(v) for v in row["structure"].split("/"))
+    warm = G if row.get("_from") is None or (z, p) == (2, 2) else None
+    res = qft.synthesize(ts, specs, qft.ControllerStructure(z, p), raise_on_failure=False, warm_start=warm,
+                         verification=dense, options=row.get("options") or None)
+    assert res.status.value == row["status"] and res.success == row["success"], res.message
+    assert res.hf_gain == pytest.approx(row["hf_gain"], rel=1e-6)
+    for key, got in (("zeros", res.controller.zeros()), ("poles", res.controller.poles())):
+        want = np.sort_complex(np.array([complex(v) for v in row[key]]))
+        np.testing.assert_allclose(np.sort_complex(np.asarray(got, complex)), want, rtol=1e-6)
