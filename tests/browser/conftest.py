@@ -93,6 +93,7 @@ HELPERS_JS = r"""
                     points: Array.from(r.data_source.data.xs).reduce((a, xs) => a + xs.length, 0),
                     omega: Array.from(r.data_source.data.omega)}));
     },
+    selected() { return Array.from(redraw().el.selected.indices); },
     rootPoint(j) { const pz = redraw().pz; return toPage(plotOf(pz), pz.data.x[j], pz.data.y[j]); },
     markerPoint(j) { const m = redraw().markers; return toPage(plotOf(m), m.data.x[j], m.data.y[j]); },
     pzData(px, py) { return toData(plotOf(redraw().pz), px, py); },
