@@ -99,8 +99,11 @@ class Session:
         """Show a new studio page for ``problem`` (replacing the current one)."""
         from .app import Studio
 
+        later = self.doc is not None and self.verify_on_start and self.studio is None
         studio = Studio(problem, controller=controller, prefilter=prefilter, runner=self.runner, doc=self.doc,
-                        verify_on_start=self.verify_on_start)
+                        verify_on_start=self.verify_on_start and not later)
+        if later:       # the first page: verify once it is being drawn (not competing with its building)
+            self.doc.add_timeout_callback(lambda: studio.schedule_verification(immediate=True), 1000)
         studio.on_open = self.open
         self.studio = studio
         self.container.objects = [studio.view()]
