@@ -43,7 +43,7 @@ from ..exceptions import InputError, QFTError
 from . import views
 from .elements import (ELEMENT_KINDS, ComplexPole, ComplexZero, Differentiator, Gain, Integrator, LeadLag, Notch,
                        RealPole, RealZero, Shape, element_from_dict, gain_for, retarget_info, shape_from_tf)
-from .nichols_js import PARAMS, marker_drag_callback, pz_drag_callback
+from .nichols_js import PARAMS
 from .state import DesignState, History
 
 __all__ = ["Studio", "badge_text", "verification_html", "shape_columns", "DEFAULT_ORDERS"]
