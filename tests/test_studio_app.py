@@ -305,3 +305,17 @@ def test_serve_prints_the_url(capsys):
         assert server.address == "127.0.0.1"
     finally:
         server.stop()
+
+
+@pytest.mark.parametrize("name", qft.examples.names())
+def test_every_bundled_example_opens(name):
+    p = qft.examples.load(name)
+    st = Studio(p, verify_on_start=False)
+    try:
+        st.view()
+        loop = st.sources["loop"].data
+        L, ph = loop_response(p.templates, 1.0, np.asarray(loop["omega"]))
+        assert np.allclose(loop["x"], ph) and np.allclose(loop["y"], np.clip(_db(L), -1e3, 1e3))
+        assert st.sources["bound-lower"].data["xs"] or st.sources["bound-upper"].data["xs"]
+    finally:
+        st.close()
