@@ -319,3 +319,18 @@ def test_every_bundled_example_opens(name):
         assert st.sources["bound-lower"].data["xs"] or st.sources["bound-upper"].data["xs"]
     finally:
         st.close()
+
+
+def test_cancel_the_optimizer(problem):
+    import time
+
+    st = Studio(problem, verify_on_start=False)
+    try:
+        assert st.optimize("2/3") is not None
+        time.sleep(0.5)
+        st.cancel()
+        assert st.wait_idle(60)
+        assert st.messages[-1].startswith("optimizer cancelled") and "cancelled" in st.w["progress"].object
+        assert st.runner.live_processes() == 0 and st.state.version == 0
+    finally:
+        st.close()
