@@ -334,3 +334,93 @@ def test_cancel_the_optimizer(problem):
         assert st.runner.live_processes() == 0 and st.state.version == 0
     finally:
         st.close()
+
+
+def _node(script: str) -> str:
+    import shutil
+    import subprocess
+
+    node = shutil.which("node") or shutil.which("nodejs")
+    if node is None:
+        pytest.skip("node is not installed (the JavaScript formulas are checked in the browser tests too)")
+    out = subprocess.run([node, "-e", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_the_browsers_formulas_are_the_elements(studio, problem):
+    """The JavaScript of the live redraw (nichols_js) against elements.Shape.value and loop_response."""
+    from qftopt.studio import nichols_js
+    from qftopt.studio.app import shape_columns
+    from qftopt.studio.elements import ComplexZero, Integrator, LeadLag, Notch
+
+    shape = Shape((Gain(-3.0), Integrator(1), RealZero(0.7), RealPole(40.0), ComplexPole(8.0, 0.3),
+                   ComplexZero(2.0, 0.6), LeadLag(1.5, 9.0), Notch(5.0, 0.05, 0.5),
+                   RealPole(-2.0, rhp=True)))
+    w = np.logspace(-2, 3, 2001)
+    el = shape_columns(shape)
+    js = nichols_js.ELEMENT_JS + f"""
+const el = {{data: {json.dumps({k: el[k] for k in ("kind", "p1", "p2", "p3")}, allow_nan=True).replace("NaN", "null")}}};
+const w = {json.dumps(w.tolist())};
+console.log(JSON.stringify(w.map((x) => qs_controller(el, x, -1, null))));
+"""
+    got = np.array(json.loads(_node(js)))
+    G = shape.value(1j * w)
+    assert np.allclose(got[:, 0], _db(G), atol=1e-9)
+    dphi = (got[:, 1] - np.degrees(np.angle(G)) + 180.0) % 360.0 - 180.0
+    assert np.allclose(dphi, 0.0, atol=1e-7)
+    assert np.all(np.abs(np.diff(got[:, 1])) < 45.0)            # continuous along the grid
+
+    # a gain drag as the browser does it: the loop, the markers and the gain follow (Python's gain_for)
+    src = {k: studio.sources[k].data for k in ("p0", "elements", "loop", "markers", "pz")}
+    j, up = 2, 7.5
+    js = nichols_js.ELEMENT_JS + f"""
+globalThis.window = {{}};
+const mk = (d) => ({{data: d, selected: {{indices: []}}, change: {{emit: () => null}}}});
+const p0 = mk({json.dumps(src["p0"])}), el = mk({json.dumps(dict(src["elements"]), allow_nan=True).replace("NaN", "null")});
+const loop = mk({json.dumps(src["loop"])}), markers = mk({json.dumps(src["markers"])}), pz = mk({json.dumps(src["pz"])});
+const params = {json.dumps({k: list(v) for k, v in nichols_js.PARAMS.items()})}, hover = null;
+markers.selected.indices = [{j}];
+markers.data.y[{j}] += {up};
+(function () {{ {nichols_js._MARKER_DRAG} }})();
+console.log(JSON.stringify({{k: el.data.p1[0], x: loop.data.x, y: loop.data.y, drag: markers.data.drag, ty: markers.data.ty}}));
+"""
+    out = json.loads(_node(js))
+    w_j = float(problem.omega[j])
+    P0 = complex(problem.templates.nominal_response([w_j])[0][0])
+    target = src["markers"]["y"][j] + up
+    expect = gain_for(studio.state.controller, P0, target, omega=w_j)
+    assert out["k"] == pytest.approx(expect.gain, rel=1e-9)
+    assert out["drag"][j] == 1 and out["ty"][j] == pytest.approx(target)
+    L, ph = loop_response(problem.templates, expect.tf(), np.asarray(src["loop"]["omega"]))
+    assert np.allclose(out["x"], ph, atol=1e-7) and np.allclose(out["y"], _db(L), atol=1e-7)
+
+
+def test_the_browsers_pole_drag(studio, problem):
+    from qftopt.studio import nichols_js
+
+    src = {k: studio.sources[k].data for k in ("p0", "elements", "loop", "markers", "pz")}
+    j = src["pz"]["what"].index("pole")
+    js = nichols_js.ELEMENT_JS + f"""
+globalThis.window = {{}};
+const mk = (d) => ({{data: d, selected: {{indices: []}}, change: {{emit: () => null}}}});
+const p0 = mk({json.dumps(src["p0"])}), el = mk({json.dumps(dict(src["elements"]), allow_nan=True).replace("NaN", "null")});
+const loop = mk({json.dumps(src["loop"])}), markers = mk({json.dumps(src["markers"])}), pz = mk({json.dumps(src["pz"])});
+pz.selected.indices = [{j}];
+pz.data.x[{j}] = -12.5; pz.data.y[{j}] = 0.3;
+(function () {{ {nichols_js._PZ_DRAG} }})();
+console.log(JSON.stringify({{p1: el.data.p1, x: loop.data.x, y: loop.data.y, pz: [pz.data.x[{j}], pz.data.y[{j}]],
+                             drag: pz.data.drag, my: markers.data.y}}));
+"""
+    out = json.loads(_node(js))
+    assert out["p1"][2] == pytest.approx(12.5) and out["pz"] == [-12.5, 0] and out["drag"][j] == 1
+    expect = studio.state.controller.replace(2, RealPole(12.5))
+    L, ph = loop_response(problem.templates, expect.tf(), np.asarray(src["loop"]["omega"]))
+    assert np.allclose(out["x"], ph, atol=1e-7) and np.allclose(out["y"], _db(L), atol=1e-7)
+    Lm, _ = loop_response(problem.templates, expect.tf(), problem.omega)
+    assert np.allclose(out["my"], _db(Lm), atol=1e-7)
+    # the release then gives the same controller on the server
+    pz = {k: list(v) for k, v in src["pz"].items()}
+    pz["x"][j], pz["y"][j], pz["drag"][j] = -12.5, 0.0, 1
+    studio.sources["pz"].data = pz
+    assert studio.state.controller == expect
