@@ -90,6 +90,10 @@ function qs_redraw(p0, el, loop, markers, emit) {
   if (emit) markers.change.emit();
   return shift;
 }
+function qs_table(el) {            // the element table follows at most every 100 ms (a grid redraw is costly)
+  const now = performance.now();
+  if (window.qs_table_t == null || now - window.qs_table_t > 100) { window.qs_table_t = now; el.change.emit(); }
+}
 function qs_roots(el, pz, emit = true) {   // pole-zero map from the elements, in place (same roots, moved)
   const X = [], Y = [], E = [], W = [], M = [];
   const push = (i, what, re, im) => { X.push(re); Y.push(im); E.push(i); W.push(what); M.push(what === "pole" ? "x" : "circle"); };
@@ -185,7 +189,7 @@ window.qs_drag = st;
 // what the server reads at the release: which marker, and the pointer
 for (let i = 0; i < markers.data.drag.length; i++) markers.data.drag[i] = (i === j) ? 1 : 0;
 markers.data.tx[j] = tx; markers.data.ty[j] = ty;
-el.change.emit(); markers.change.emit(); qs_roots(el, pz);
+qs_table(el); markers.change.emit(); qs_roots(el, pz);
 if (window.qs_perf) window.qs_perf.push(performance.now());
 """
 
@@ -220,7 +224,7 @@ qs_roots(el, pz, false);
 pz.data.x[j] = keep[0]; pz.data.y[j] = (kind === "real_pole" || kind === "real_zero" || kind === "lead_lag") ? 0 : keep[1];
 for (let q = 0; q < pz.data.drag.length; q++) pz.data.drag[q] = (q === j) ? 1 : 0;
 window.qs_pzdrag = {j: j, x: pz.data.x[j], y: pz.data.y[j]};
-el.change.emit(); pz.change.emit();
+qs_table(el); pz.change.emit();
 if (window.qs_perf) window.qs_perf.push(performance.now());
 """
 
