@@ -672,7 +672,8 @@ class Studio:
         badge = badge_text(v, res.tag)
         colour = "#1b5e20" if v.success else "#b00020"
         table = verification_html(v)
-        warn = "\n".join(f"* {w}" for w in warnings) if warnings else "no design warnings"
+        warn = ("**Design warnings**\n\n" + "\n".join(f"* {w}" for w in warnings)) if warnings else \
+            "no design warnings"
         self._results[res.tag] = ((badge, colour), table, warn)
         if res.tag != self.state.version:
             self.message(f"verification of v{res.tag}: stale (the design is now v{self.state.version}), discarded")

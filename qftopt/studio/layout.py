@@ -271,7 +271,7 @@ def page(st: Any) -> Any:
     header = pn.Row(pn.pane.HTML(f"<h2 style='margin:4px 0'>qftopt studio: {title}</h2>"), w["version"],
                     w["undo"], w["redo"], w["keys"])
     left = pn.Column(pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-nichols"]), _toggles(st, rend), w["badge"],
-                     w["message"], w["state"])
+                     w["message"], w["warnings"], w["state"], width=790)
     elements = pn.Column("### Controller G (type to edit; select a row to drag that element)",
                          _element_table(st.sources["elements"], "qs-elements"),
                          pn.Row(w["add_kind"], w["add"], w["remove"]), _pzmap(st))
@@ -279,7 +279,7 @@ def page(st: Any) -> Any:
                          pn.Row(w["orders"], w["sweep"]), pn.Row(w["sweep_select"], w["sweep_load"]))
     files = pn.Column("### Files", pn.Row(w["save_format"], w["save_path"], w["save"], w["download"]),
                       pn.Row(w["load_path"], w["load"], w["load_file"]))
-    verification = pn.Column("### Verification", w["table"], "### Design warnings", w["warnings"])
+    verification = pn.Column("### Verification", w["table"])
 
     def rest() -> Any:          # built once the page is up (a served page shows the chart first)
         prefilter = pn.Column("### Prefilter F", _element_table(st.sources["prefilter"], "qs-prefilter-elements"),
