@@ -424,3 +424,33 @@ console.log(JSON.stringify({{p1: el.data.p1, x: loop.data.x, y: loop.data.y, pz:
     pz["x"][j], pz["y"][j], pz["drag"][j] = -12.5, 0.0, 1
     studio.sources["pz"].data = pz
     assert studio.state.controller == expect
+
+
+def test_prefilter_pole_drag(studio, problem):
+    """F's roots on its own map: the browser shifts the |F T| band by |F| (node), the release sets F."""
+    from qftopt.studio import nichols_js
+
+    studio.commit(prefilter=Shape((Gain(1.0), RealPole(3.0), RealPole(8.0))))
+    src = {k: studio.sources[k].data for k in ("prefilter", "fpz", "T", "ft")}
+    j = 0                                                    # the pole at -3
+    assert src["fpz"]["x"][j] == pytest.approx(-3.0)
+    js = nichols_js.ELEMENT_JS + f"""
+globalThis.window = {{}};
+const mk = (d) => ({{data: d, selected: {{indices: []}}, change: {{emit: () => null}}}});
+const el = mk({json.dumps(dict(src["prefilter"]), allow_nan=True).replace("NaN", "null")});
+const pz = mk({json.dumps(src["fpz"])}), T = mk({json.dumps(src["T"])}), ft = mk({json.dumps(src["ft"])});
+pz.selected.indices = [{j}];
+pz.data.x[{j}] = -1.5;
+(function () {{ {nichols_js._FPZ_DRAG} }})();
+console.log(JSON.stringify({{p1: el.data.p1, max: ft.data.max, min: ft.data.min}}));
+"""
+    out = json.loads(_node(js))
+    assert out["p1"][1] == pytest.approx(1.5)
+    F = Shape((Gain(1.0), RealPole(1.5), RealPole(8.0)))
+    d = views.closed_loop_data(problem.templates, studio.state.controller.value, F.value, np.asarray(src["T"]["omega"]))
+    assert np.allclose(out["max"], d["FT"]["max"], atol=1e-7) and np.allclose(out["min"], d["FT"]["min"], atol=1e-7)
+    fpz = {k: list(v) for k, v in src["fpz"].items()}
+    fpz["x"][j], fpz["drag"][j] = -1.5, 1
+    studio.sources["fpz"].data = fpz
+    assert studio.state.prefilter == F
+    assert np.allclose(studio.sources["ft"].data["max"], d["FT"]["max"])

@@ -252,6 +252,7 @@ class Studio:
         self._lock = threading.RLock()
         self._idle = threading.Condition()
         self._outstanding = 0
+        self._closed = False
         self._timer: Any = None
         self._results: dict[int, tuple[str, str, str]] = {}   # version -> (badge, table, warnings)
         self._jobs: dict[str, Any] = {}                       # kind -> job id of the running job
@@ -377,12 +378,20 @@ class Studio:
             self._doc.add_next_tick_callback(run)
 
     def _soon(self, fn: Callable[[], None]) -> None:
-        """Run ``fn`` on the session's event loop (or now, without a document)."""
+        """Run ``fn`` on the session's event loop (or now, without a document); nothing once closed."""
+        if self._closed:
+            with self._idle:
+                self._outstanding = 0
+                self._idle.notify_all()
+            return
         if self._doc is None:
             with self._lock:
                 fn()
         else:
-            self._doc.add_next_tick_callback(fn)
+            try:
+                self._doc.add_next_tick_callback(fn)
+            except Exception:  # noqa: BLE001 - the session's document is gone (the tab closed)
+                self._closed = True
 
     # ------------------------------------------------------------------ sources
     def _build_sources(self) -> None:
@@ -399,6 +408,7 @@ class Studio:
             "markers": ColumnDataSource({"omega": [], "x": [], "y": [], "color": [], "label": [], "drag": [],
                                          "tx": [], "ty": []}),
             "pz": ColumnDataSource({"x": [], "y": [], "element": [], "what": [], "marker": [], "drag": []}),
+            "fpz": ColumnDataSource({"x": [], "y": [], "element": [], "what": [], "marker": [], "drag": []}),
             "templates": ColumnDataSource(views.template_data(self.templates, self.colors)),
             "bound-lower": ColumnDataSource(), "bound-upper": ColumnDataSource(), "bound-closure": ColumnDataSource(),
             "mcontours": views.mcontour_data(window),
@@ -410,10 +420,14 @@ class Studio:
             "sweep": ColumnDataSource({"poles": [], "zeros": [], "hf_gain_db": [], "label": [], "status": [],
                                        "color": [], "index": []}),
         }
+        for key, src in self.sources.items():        # found by name in the browser: doc.get_model_by_name("qs-src-loop")
+            if hasattr(src, "name"):
+                src.name = f"qs-src-{key}"
         self._all_templates = views.template_data(self.templates, self.colors)
         self.show_bounds(None, self.bounds.omega, True)
         self.sources["markers"].on_change("data", self._on_marker_data)
         self.sources["pz"].on_change("data", self._on_pz_data)
+        self.sources["fpz"].on_change("data", self._on_fpz_data)
         self.sources["elements"].on_change("data", self._on_elements_data)
         self.sources["prefilter"].on_change("data", self._on_prefilter_data)
 
@@ -460,6 +474,9 @@ class Studio:
         self._set("loop", loop)
         self._set("markers", markers)
         self._set("pz", pz)
+        fpz = views.pz_data(_roots(st.prefilter) if st.prefilter is not None else [])
+        fpz["drag"] = [0] * len(fpz["x"])
+        self._set("fpz", fpz)
         self._set("elements", shape_columns(st.controller))
         self._set("prefilter", shape_columns(st.prefilter))
         self._markers_sent = markers
@@ -552,9 +569,23 @@ class Studio:
         i, what, s = int(new["element"][j]), str(new["what"][j]), complex(float(new["x"][j]), float(new["y"][j]))
         self._later(lambda: self.release_root(i, what, s))
 
-    def release_root(self, index: int, what: str, s: complex) -> DesignState:
-        """A pole or zero of element ``index`` released at ``s`` on the pole-zero map."""
-        shape = self.state.controller
+    def _on_fpz_data(self, attr: str, old: Any, new: Any) -> None:
+        if self._pushing:
+            return
+        drag = list(new.get("drag", []))
+        if 1 not in drag:
+            self._later(self._push_views)
+            return
+        j = drag.index(1)
+        i, what, s = int(new["element"][j]), str(new["what"][j]), complex(float(new["x"][j]), float(new["y"][j]))
+        self._later(lambda: self.release_root(i, what, s, prefilter=True))
+
+    def release_root(self, index: int, what: str, s: complex, *, prefilter: bool = False) -> DesignState:
+        """A pole or zero of element ``index`` (of G, or of F with ``prefilter``) released at ``s``
+        on the pole-zero map."""
+        shape = self.state.prefilter if prefilter else self.state.controller
+        if shape is None:
+            return self.state
         el = shape[index]
         r = abs(s)
         try:
@@ -575,6 +606,8 @@ class Studio:
             self.message(str(exc), error=True)
             self._push_views()
             return self.state
+        if prefilter:
+            return self.commit(prefilter=shape.replace(index, new), label=f"prefilter {el.label} dragged to {s:.4g}")
         return self.commit(controller=shape.replace(index, new), label=f"{el.label} dragged to {s:.4g}")
 
     def _shape_from_table(self, data: dict[str, list]) -> Shape:
@@ -898,7 +931,8 @@ class Studio:
         return layout.page(self)
 
     def close(self) -> None:
-        """Stop the session's background work (the tab closed)."""
+        """Stop the session's background work (the tab closed): no result is applied any more."""
+        self._closed = True
         if self._own_runner:
             self.runner.shutdown()
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import io
 from typing import Any
 
-from .nichols_js import marker_drag_callback, pz_drag_callback
+from .nichols_js import marker_drag_callback, prefilter_pz_callback, pz_drag_callback
 
 __all__ = ["widgets", "page"]
 
@@ -205,6 +205,22 @@ def _pzmap(st: Any) -> Any:
     return pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-pzmap"])
 
 
+def _prefilter_pzmap(st: Any) -> Any:
+    import panel as pn
+    from bokeh.models import PointDrawTool
+
+    from . import views
+
+    fig, r = views.pzmap_figure(st.sources["fpz"], st.omega)
+    fig.height, fig.width = 300, 360
+    fig.title.text = "Prefilter poles and zeros (drag them)"
+    tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero of F")
+    fig.add_tools(tool)
+    fig.toolbar.active_drag = tool
+    st.sources["fpz"].js_on_change("change", prefilter_pz_callback(st.sources))
+    return pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-prefilter-pzmap"])
+
+
 def _prefilter_view(st: Any) -> Any:
     import panel as pn
 
@@ -283,7 +299,8 @@ def page(st: Any) -> Any:
 
     def rest() -> Any:          # built once the page is up (a served page shows the chart first)
         prefilter = pn.Column("### Prefilter F", _element_table(st.sources["prefilter"], "qs-prefilter-elements"),
-                              pn.Row(w["f_add"], w["design_prefilter"]), _prefilter_view(st))
+                              pn.Row(w["f_add"], w["design_prefilter"]), pn.Row(_prefilter_view(st),
+                                                                                 _prefilter_pzmap(st)))
         return pn.Column(pn.Row(pn.Column("### Order sweep", _sweep_chart(st)), prefilter),
                          pn.Column("### Analysis", _analysis(st)))
 

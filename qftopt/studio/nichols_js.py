@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["PARAMS", "ELEMENT_JS", "marker_drag_callback", "pz_drag_callback"]
+__all__ = ["PARAMS", "ELEMENT_JS", "marker_drag_callback", "pz_drag_callback", "prefilter_pz_callback"]
 
 #: Parameter names of each element kind, in the order of the ``p1, p2, p3`` columns.
 PARAMS: dict[str, tuple[str, ...]] = {
@@ -89,6 +89,34 @@ function qs_redraw(p0, el, loop, markers, emit) {
   }
   if (emit) markers.change.emit();
   return shift;
+}
+function qs_move_root(el, pz, j) {    // element of root j follows its new position; false: not movable
+  const i = pz.data.element[j];
+  const kind = el.data.kind[i];
+  const x = pz.data.x[j], y = pz.data.y[j];
+  const tiny = 1e-6;
+  const r = Math.max(Math.hypot(x, y), tiny);
+  const wnew = Math.max(-x, tiny);
+  const what = pz.data.what[j];
+  const rhp = el.data.rhp[i];                   // a right-half-plane root (from a loaded design) stays there
+  if (kind === "real_pole" || kind === "real_zero") el.data.p1[i] = rhp ? Math.min(-x, -tiny) : wnew;
+  else if (kind === "lead_lag") { if (what === "zero") el.data.p1[i] = wnew; else el.data.p2[i] = wnew; }
+  else if (kind === "complex_pole" || kind === "complex_zero") {
+    el.data.p1[i] = r;
+    el.data.p2[i] = rhp ? Math.min(0, Math.max(-x / r, -1)) : Math.min(1, Math.max(-x / r, 1e-3));
+  } else if (kind === "notch") {
+    el.data.p1[i] = r;
+    const z = Math.min(1, Math.max(-x / r, 0));
+    if (what === "zero") el.data.p2[i] = Math.min(z, el.data.p3[i] * 0.999);
+    else el.data.p3[i] = Math.max(z, el.data.p2[i] * 1.001, 1e-3);
+  } else return false;
+  return true;
+}
+function qs_keep_root(el, pz, j, keep) {      // the dragged root under the pointer (real roots on the axis)
+  const kind = el.data.kind[pz.data.element[j]];
+  pz.data.x[j] = keep[0];
+  pz.data.y[j] = (kind === "real_pole" || kind === "real_zero" || kind === "lead_lag") ? 0 : keep[1];
+  for (let q = 0; q < pz.data.drag.length; q++) pz.data.drag[q] = (q === j) ? 1 : 0;
 }
 function qs_table(el) {            // the element table follows at most every 100 ms (a grid redraw is costly)
   const now = performance.now();
@@ -199,33 +227,35 @@ if (sel.length === 0) { window.qs_pzdrag = null; return; }
 const j = sel[0];
 const last = window.qs_pzdrag;                  // our own redraw (callbacks run asynchronously)
 if (last != null && last.j === j && pz.data.x[j] === last.x && pz.data.y[j] === last.y) return;
-const i = pz.data.element[j];
-const kind = el.data.kind[i];
-const x = pz.data.x[j], y = pz.data.y[j];
-const tiny = 1e-6;
-const r = Math.max(Math.hypot(x, y), tiny);
-const wnew = Math.max(-x, tiny);
-const what = pz.data.what[j];
-const rhp = el.data.rhp[i];                   // a right-half-plane root (from a loaded design) stays there
-if (kind === "real_pole" || kind === "real_zero") el.data.p1[i] = rhp ? Math.min(-x, -tiny) : wnew;
-else if (kind === "lead_lag") { if (what === "zero") el.data.p1[i] = wnew; else el.data.p2[i] = wnew; }
-else if (kind === "complex_pole" || kind === "complex_zero") {
-  el.data.p1[i] = r;
-  el.data.p2[i] = rhp ? Math.min(0, Math.max(-x / r, -1)) : Math.min(1, Math.max(-x / r, 1e-3));
-} else if (kind === "notch") {
-  el.data.p1[i] = r;
-  const z = Math.min(1, Math.max(-x / r, 0));
-  if (what === "zero") el.data.p2[i] = Math.min(z, el.data.p3[i] * 0.999); else el.data.p3[i] = Math.max(z, el.data.p2[i] * 1.001, 1e-3);
-} else return;                                  // gain, integrator: not dragged here
-// keep the dragged point under the pointer; redraw the others (conjugates) from the elements
-const keep = [x, y];
+const keep = [pz.data.x[j], pz.data.y[j]];     // the dragged point stays under the pointer
+if (!qs_move_root(el, pz, j)) return;           // gain, integrator: not dragged here
 qs_redraw(p0, el, loop, markers, true);
 qs_roots(el, pz, false);
-pz.data.x[j] = keep[0]; pz.data.y[j] = (kind === "real_pole" || kind === "real_zero" || kind === "lead_lag") ? 0 : keep[1];
-for (let q = 0; q < pz.data.drag.length; q++) pz.data.drag[q] = (q === j) ? 1 : 0;
+qs_keep_root(el, pz, j, keep);
 window.qs_pzdrag = {j: j, x: pz.data.x[j], y: pz.data.y[j]};
 qs_table(el); pz.change.emit();
 if (window.qs_perf) window.qs_perf.push(performance.now());
+"""
+
+_FPZ_DRAG = r"""
+const sel = pz.selected.indices;
+if (sel.length === 0) { window.qs_fpzdrag = null; return; }
+const j = sel[0];
+const last = window.qs_fpzdrag;
+if (last != null && last.j === j && pz.data.x[j] === last.x && pz.data.y[j] === last.y) return;
+const keep = [pz.data.x[j], pz.data.y[j]];
+if (!qs_move_root(el, pz, j)) return;
+// |F T| over the plants: F is common to them, so its envelope is the |T| envelope shifted by |F| (dB)
+const om = T.data.omega;
+for (let i = 0; i < om.length; i++) {
+  const f = qs_controller(el, om[i], -1, null)[0];
+  ft.data.max[i] = T.data.max[i] + f; ft.data.min[i] = T.data.min[i] + f;
+}
+ft.change.emit();
+qs_roots(el, pz, false);
+qs_keep_root(el, pz, j, keep);
+window.qs_fpzdrag = {j: j, x: pz.data.x[j], y: pz.data.y[j]};
+qs_table(el); pz.change.emit();
 """
 
 
@@ -248,3 +278,12 @@ def pz_drag_callback(sources: dict[str, Any]) -> Any:
     from bokeh.models import CustomJS
 
     return CustomJS(args=_args(sources), code=ELEMENT_JS + _PZ_DRAG)
+
+
+def prefilter_pz_callback(sources: dict[str, Any]) -> Any:
+    """The ``CustomJS`` run on every move of a prefilter pole or zero: F's table and the |F T| band
+    follow (connect to the prefilter's pole-zero source's ``change``)."""
+    from bokeh.models import CustomJS
+
+    return CustomJS(args={"el": sources["prefilter"], "pz": sources["fpz"], "T": sources["T"], "ft": sources["ft"]},
+                    code=ELEMENT_JS + _FPZ_DRAG)

@@ -105,12 +105,16 @@ class Session:
         if later:       # the first page: verify once it is being drawn (not competing with its building)
             self.doc.add_timeout_callback(lambda: studio.schedule_verification(immediate=True), 1000)
         studio.on_open = self.open
+        if self.studio is not None:
+            self.studio.close()             # the old page's results are not applied to the new one
         self.studio = studio
         self.container.objects = [studio.view()]
         return studio
 
     def close(self) -> None:
-        """Stop this tab's background work."""
+        """Stop this tab's background work (its results are no longer applied, its processes killed)."""
+        if self.studio is not None:
+            self.studio.close()
         self.runner.shutdown()
 
 
