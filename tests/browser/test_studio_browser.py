@@ -160,9 +160,9 @@ def test_bounds_and_loop_drawn(tab: StudioPage, problem: Any) -> None:
     np.testing.assert_allclose(markers["y"], 20 * np.log10(np.abs(L)), atol=1e-6)
     dphi = (np.asarray(markers["x"]) - np.degrees(np.angle(L)) + 180.0) % 360.0 - 180.0
     np.testing.assert_allclose(dphi, 0.0, atol=1e-6)
-    check_badge(tab, problem, state["version"])
     tab.screenshot("nichols", "qs-nichols")
     tab.screenshot("page")
+    check_badge(tab, problem, state["version"])
 
 
 def test_drag_pole_changes_elements_and_loop_and_badge_agrees(tab: StudioPage, problem: Any) -> None:
@@ -196,12 +196,13 @@ def test_drag_pole_changes_elements_and_loop_and_badge_agrees(tab: StudioPage, p
     assert math.isclose(omega_new, -target[0], rel_tol=0.02), \
         f"real pole at omega = {omega_new}, released at s = {target[0]:.6g}"
     assert omega_new > el0["p1"][i], f"the pole moved right ({el0['p1'][i]} -> {omega_new}), dragged left"
-    tab.wait_text("qs-elements", "(?!" + re.escape(text0) + "$)", timeout=30.0)   # the list shows the new value
+    tab.wait_text("qs-elements", "^(?!" + re.escape(text0) + "$)", timeout=30.0)   # the list shows the new value
     assert max(abs(a - b) for a, b in zip(loop1["y"], loop0["y"])) > 1e-3, "the loop did not change"
     poles = np.roots(state["controller"]["den"])
     assert np.isclose(poles, -omega_new, rtol=1e-6).any(), f"qs-state's poles {poles}, element at -{omega_new}"
-    check_badge(tab, problem, v2)
+    tab.wait_badge(v2)
     tab.screenshot("drag")
+    check_badge(tab, problem, v2)
 
 
 def test_undo_redo_buttons_and_keys(tab: StudioPage, problem: Any) -> None:
@@ -296,9 +297,10 @@ def test_optimize_from_here_gives_a_verified_step(tab: StudioPage, problem: Any)
     state = tab.wait_new_version(v0, timeout=600.0)
     v1 = state["version"]
     assert not same_tf(state["controller"], s0["controller"]), "the optimizer left the controller as it was"
+    tab.wait_badge(v1)
+    tab.screenshot("optimized")
     text, v = check_badge(tab, problem, v1)
     assert text.startswith("PASS") and v.success, f"the optimized design does not verify: {text!r}"
-    tab.screenshot("optimized")
     tab.click("qs-undo")                                 # the optimized design is one more step of the history
     back = tab.wait_version(v0)
     assert same_tf(back["controller"], s0["controller"])
@@ -325,7 +327,7 @@ def _same_verification(doc: dict[str, Any], v: Any, what: str) -> None:
 
 def test_save_and_load(tab: StudioPage, problem: Any, tmp_path: Path) -> None:
     state = tab.state()
-    text, v = check_badge(tab, problem, state["version"])
+    v = verify_state(problem, state)
     saved: dict[str, Path] = {}
     for fmt in ("json", "toml"):
         path = tmp_path / f"design.{fmt}"
@@ -342,7 +344,8 @@ def test_save_and_load(tab: StudioPage, problem: Any, tmp_path: Path) -> None:
     tab.fill("qs-load-path", str(saved["toml"]))
     tab.click("qs-load")
     loaded = _wait_for_design(tab, state["controller"])
-    check_badge(tab, problem, loaded["version"])
+    _, v_loaded = check_badge(tab, problem, loaded["version"])
+    assert abs(v_loaded.worst_margin_db - v.worst_margin_db) <= MARGIN_TOL_DB
 
 
 def _wait_for_design(tab: StudioPage, controller: dict[str, Any], timeout_s: float = 120.0) -> dict[str, Any]:
