@@ -697,6 +697,8 @@ class Studio:
     def _verified(self, res: Any) -> None:
         if res.status != "done":
             self._results.pop(res.tag, None)
+            if res.status == "cancelled" and res.tag != self.state.version:
+                return                          # superseded by the verification of a newer state
             if res.tag == self.state.version:
                 self._text("badge", f"verification of v{res.tag} {res.status}", "#b00020")
             self.message(f"verification of v{res.tag} {res.status}: {res.message}", error=res.status == "failed")
