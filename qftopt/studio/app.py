@@ -324,10 +324,12 @@ class Studio:
         colour = "#b00020" if error else "#1b5e20"
         self._text("message", text, colour)
 
-    def _text(self, name: str, text: str, colour: str | None = None) -> None:
-        """Set a text pane: the text (escaped) in a ``<div class="qs-text">`` (what the tests read)."""
+    def _text(self, name: str, text: str, colour: str | None = None, attrs: dict[str, Any] | None = None) -> None:
+        """Set a text pane: the text (escaped) in a ``<div class="qs-text">`` (what the tests read),
+        with ``attrs`` as its (``data-*``) attributes."""
         style = f' style="color:{colour};font-weight:bold"' if colour else ""
-        self.w[name].object = f'<div class="qs-text"{style}>{html.escape(text)}</div>'
+        extra = "".join(f' {k}="{html.escape(str(v), quote=True)}"' for k, v in (attrs or {}).items())
+        self.w[name].object = f'<div class="qs-text"{style}{extra}>{html.escape(text)}</div>'
 
     # ------------------------------------------------------------------ threads
     def _track(self, handler: Callable[[Any], None]) -> Callable[[Any], None]:
@@ -709,7 +711,10 @@ class Studio:
         table = verification_html(v)
         warn = ("**Design warnings**\n\n" + "\n".join(f"* {w}" for w in warnings)) if warnings else \
             "no design warnings"
-        self._results[res.tag] = ((badge, colour), table, warn)
+        margins = [c.worst_margin_db for c in v.specs if not math.isnan(c.worst_margin_db)]
+        attrs = {"data-version": res.tag, "data-status": "PASS" if v.success else "FAIL",
+                 "data-worst-margin-db": repr(float(max(margins))) if margins else "nan"}
+        self._results[res.tag] = ((badge, colour, attrs), table, warn)
         if res.tag != self.state.version:
             self.message(f"verification of v{res.tag}: stale (the design is now v{self.state.version}), discarded")
             return
@@ -718,7 +723,7 @@ class Studio:
 
     def _show_result(self, version: int) -> None:
         badge, table, warn = self._results[version]
-        self._text("badge", badge[0], badge[1])
+        self._text("badge", badge[0], badge[1], badge[2])
         self.w["table"].object = table
         self.w["warnings"].object = warn
 
