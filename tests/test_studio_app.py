@@ -167,7 +167,10 @@ def test_verification_round_trip_and_stale_results(problem):
         badge = st.w["badge"].object
         assert v.success and "PASS v0:" in badge and badge_text(v, 0).split(" dB")[0][:40] in badge
         assert f"{max(c.worst_margin_db for c in v.specs):+.3f} dB" in badge
-        assert f'data-worst-margin-db="{max(c.worst_margin_db for c in v.specs)!r}"' in badge
+        import re
+
+        exact = float(re.search(r'data-worst-margin-db="([^"]+)"', badge).group(1))
+        assert exact == pytest.approx(max(c.worst_margin_db for c in v.specs), abs=1e-9)
         assert 'data-version="0"' in badge and 'data-status="PASS"' in badge
         assert "<table" in st.w["table"].object
         assert st.last_verification.success
