@@ -260,6 +260,10 @@ def test_session_and_server_helpers(problem):
         resolve_problem("no_such_problem.toml")
     s = Session(problem, verify_on_start=False)
     assert s.studio is not None and s.container.objects
+    s.studio.commit(controller=s.studio.state.controller.with_gain(2.0))
+    old = s.studio
+    s.open(qft.examples.load("qft_toolbox_ex1"), None, None)          # another problem, same session
+    assert s.studio is not old and s.studio.state.version == 2 and old._closed
     s.close()
     with pytest.raises(qft.InputError):
         s.runner.submit("verify", abs, -1)                       # the tab closed: its runner is shut down

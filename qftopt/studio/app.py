@@ -223,6 +223,8 @@ class Studio:
     doc : bokeh Document, optional
         The session's document: background results are applied on its event loop.  Without one
         (tests, scripts) results are applied in the worker thread that produced them.
+    first_version : int
+        The version of the starting state (a session that opens another problem goes on counting).
 
     Examples
     --------
@@ -233,7 +235,8 @@ class Studio:
     """
 
     def __init__(self, problem: Any, *, controller: Any = None, prefilter: Any = None, runner: Any = None,
-                 debounce_s: float = 0.25, verify_on_start: bool = True, doc: Any = None) -> None:
+                 debounce_s: float = 0.25, verify_on_start: bool = True, doc: Any = None,
+                 first_version: int = 0) -> None:
         from ..bounds import compute_bounds
         from .jobs import JobRunner
 
@@ -264,7 +267,7 @@ class Studio:
         self.on_open: Callable[[Any, Any, Any], None] | None = None
         G = self._as_shape(controller) if controller is not None else Shape((Gain(1.0),))
         F = self._as_shape(prefilter) if prefilter is not None else None
-        self.history = History(DesignState(G, F, 0, "start"))
+        self.history = History(DesignState(G, F, int(first_version), "start"))
         self._build_sources()
         self._build_widgets()
         self._push_views()
@@ -874,10 +877,11 @@ class Studio:
             return files.python_snippet(G, F)
         raise InputError(f"save: unknown format {fmt!r} (toml, json, python)")
 
-    def save(self, path: str, fmt: str | None = None) -> Path | None:
-        """Write the design to ``path`` (format from ``fmt`` or the suffix: .toml, .json, .py)."""
-        p = Path(path).expanduser()
-        fmt = fmt or {".toml": "toml", ".json": "json", ".py": "python"}.get(p.suffix.lower())
+    def save(self, path: str, fmt: str | None = None, *, default_fmt: str | None = None) -> Path | None:
+        """Write the design to ``path`` (format ``fmt``, else from the suffix .toml, .json, .py, else
+        ``default_fmt``)."""
+        p = Path(str(path).strip()).expanduser()
+        fmt = fmt or {".toml": "toml", ".json": "json", ".py": "python"}.get(p.suffix.lower()) or default_fmt
         if fmt is None:
             self.message(f"save: give a .toml, .json or .py file name (got {str(p)!r})", error=True)
             return None

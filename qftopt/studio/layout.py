@@ -104,7 +104,9 @@ def widgets(st: Any) -> dict[str, Any]:
                                          css_classes=["qs-save-format"], width=100)
     w["save_path"] = pn.widgets.TextInput(label="save to (path)", placeholder="design.toml",
                                           css_classes=["qs-save-path"], width=260)
-    w["save"] = _button(st, "Save", "qs-save", lambda: st.save(w["save_path"].value, None) if w["save_path"].value
+    w["save"] = _button(st, "Save", "qs-save", lambda: st.save(w["save_path"].value,
+                                                             default_fmt=w["save_format"].value)
+                        if w["save_path"].value
                         else st.message("save: type a file name (.toml, .json, .py)", error=True))
     w["download"] = pn.widgets.FileDownload(callback=lambda: io.StringIO(st.document(w["save_format"].value)),
                                             filename="design.toml", label="Download", css_classes=["qs-download"],

@@ -100,8 +100,9 @@ class Session:
         from .app import Studio
 
         later = self.doc is not None and self.verify_on_start and self.studio is None
+        first = 0 if self.studio is None else self.studio.history.new_state().version   # versions only grow
         studio = Studio(problem, controller=controller, prefilter=prefilter, runner=self.runner, doc=self.doc,
-                        verify_on_start=self.verify_on_start and not later)
+                        verify_on_start=self.verify_on_start and not later, first_version=first)
         if later:       # the first page: verify once it is being drawn (not competing with its building)
             self.doc.add_timeout_callback(lambda: studio.schedule_verification(immediate=True), 1000)
         studio.on_open = self.open
