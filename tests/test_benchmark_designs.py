@@ -162,3 +162,38 @@ def test_fjr_benchmark_design_is_reproduced(row, fjr_problem):
     for key, got in (("zeros", res.controller.zeros()), ("poles", res.controller.poles())):
         want = np.sort_complex(np.array([complex(v) for v in row[key]]))
         np.testing.assert_allclose(np.sort_complex(np.asarray(got, complex)), want, rtol=1e-6)
+
+
+SWEEP = json.loads((RESULTS / "sweep.json").read_text())
+
+
+@pytest.mark.parametrize("other", ["fjr_serial", "fjr_dask"])
+def test_sweep_benchmark_gives_the_same_points_on_every_executor(other):
+    """benchmarks/sweep.py's FJR sweep ran serially, on a process pool and on Dask: the same points
+    (status, effective structure, k_hf and controller to 1e-9)."""
+    if SWEEP.get(other) is None:
+        pytest.fail(f"sweep.json has no {other} run")
+    for a, b in zip(SWEEP["fjr"]["points"], SWEEP[other]["points"], strict=True):
+        assert (a["zeros"], a["poles"], a["status"]) == (b["zeros"], b["poles"], b["status"])
+        if a["controller"] is not None:
+            _assert_same(a["controller"]["num"], a["controller"]["den"], b["controller"]["num"], b["controller"]["den"])
+            assert a["hf_gain"] == pytest.approx(b["hf_gain"], rel=1e-9)
+
+
+def _sweep_heads():
+    """The Example 2 sweep points that are a chain's first structure: a cold synthesis each."""
+    pts = SWEEP["ex2"]["points"]
+    heads = [p for p in pts if p.get("warm_from") is None and p["source"] == "cold" and p["controller"]]
+    return [pytest.param(p, id=f"{p['zeros']}/{p['poles']}",
+                         marks=[pytest.mark.slow] if p["time_s"] > 5 else []) for p in heads]
+
+
+@pytest.mark.parametrize("point", _sweep_heads())
+def test_sweep_benchmark_cold_point_is_reproduced(point):
+    pr = qft.examples.load("benchmark_ex2")
+    res = qft.synthesize(pr.templates, pr.specs, qft.ControllerStructure(point["zeros"], point["poles"]),
+                         raise_on_failure=False)
+    assert res.success, res.message
+    _assert_same(res.controller.num[0][0], res.controller.den[0][0], point["controller"]["num"],
+                 point["controller"]["den"])
+    assert res.hf_gain == pytest.approx(point["hf_gain"], rel=1e-6)

@@ -44,7 +44,14 @@ def _normalized(num, den) -> np.ndarray:
     return np.concatenate([num / den[0], den / den[0]])
 
 
-@pytest.mark.parametrize("row", ROWS, ids=[f"{r['case']} {r['structure']}" for r in ROWS])
+def _params():
+    """Every recorded row; the FJR rows (40-50 s each on a loaded 2-core CI machine, which holds .ci/run
+    under its 20 minutes) are ``slow``: the same reproduction, run with ``-m slow``."""
+    return [pytest.param(r, id=f"{r['case']} {r['structure']}",
+                         marks=[pytest.mark.slow] if r["case"].startswith("fjr") else []) for r in ROWS]
+
+
+@pytest.mark.parametrize("row", _params())
 def test_recorded_design_is_reproduced(row):
     z, p, builder = CASES[(row["case"], row["structure"])]
     res = BENCH.cold_call(z, p, builder)

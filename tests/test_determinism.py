@@ -148,7 +148,7 @@ def test_order_sweep_identical_under_cpu_load():
     import concurrent.futures as cf
 
     ts, specs, _ = _example2(1, 1)
-    orders = [(0, 1), (1, 1), (1, 2)]
+    orders = [(1, 1), (1, 2)]     # two chains (relative degrees 0 and 1), one structure each
     with cf.ThreadPoolExecutor(1) as ex:
         idle = qft.order_sweep(ts, specs, orders, executor=ex, prefilter=None, limit_poles=None)
     with cpu_burners(), cf.ThreadPoolExecutor(1) as ex:

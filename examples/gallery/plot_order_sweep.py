@@ -13,9 +13,10 @@ servo :math:`k a/(s(s+a))`, :math:`k, a \\in [1, 10]`, robust stability and
 tracking).  :math:`k_{hf}` is a gain of :math:`G \\approx k_{hf}/s^r` at high
 frequency, so values are comparable only between structures of the same
 relative degree :math:`r`: the sweep runs each relative degree as a *chain*
-(1/1, 2/2, 3/3 and 0/1, 1/2, 2/3, 3/4), each structure warm-started from
-the previous one's verified controller, padded with a cancelling zero-pole
-pair, so that :math:`k_{hf}` never rises along a chain.
+(1/1, 2/2 and 0/1, 1/2, 2/3). Each structure gets its own cold synthesis;
+when that does not beat the previous structure of its chain, the previous
+verified controller, padded with a cancelling zero-pole pair, is the warm
+start, so :math:`k_{hf}` never rises along a chain.
 """
 
 import concurrent.futures as cf
@@ -37,16 +38,16 @@ templates = problem.templates
 # %%
 # The sweep
 # ---------
-# Seven structures on two worker processes (the two chains run in parallel).
+# Five structures on two worker processes (the two chains run in parallel).
 # ``limit_poles=6`` adds, per relative degree, the *asymptote*: a verified
 # convex design with 6 fixed poles started from the best point of that
 # relative degree (:func:`qftopt.hf_gain_limit`), an estimate of what a
-# much higher order could still gain.  In a sweep, a structure from which no
-# start reaches a feasible point is reported ``infeasible`` at once, naming
-# the binding spec (``fallback=False``; this is an answer for that structure's
-# starts, not a proof).
+# much higher order could still gain.  A structure is ``infeasible`` only
+# with a proof (a spec pair impossible at one frequency, a limit, a plant no
+# controller of the structure stabilizes); a search that finds nothing is
+# ``not_found``, with its least violation as evidence (:doc:`/sweep`).
 
-orders = "0/1,1/1,1/2,2/2,2/3,3/3,3/4"
+orders = "0/1,1/1,1/2,2/2,2/3"
 with cf.ProcessPoolExecutor(max_workers=2) as pool:
     sweep = qft.order_sweep(templates, problem.specs, orders, executor=pool, limit_poles=6)
 print(sweep)
@@ -55,8 +56,8 @@ print(sweep.to_markdown())
 # %%
 # Each point is a verified design: its controller is at hand.
 
-best = sweep.point(3, 3)
-print(f"3/3: k_hf = {best.hf_gain_db:.2f} dB, crossover {best.crossover:.3g} rad/s, "
+best = sweep.point(2, 3)
+print(f"2/3: k_hf = {best.hf_gain_db:.2f} dB, crossover {best.crossover:.3g} rad/s, "
       f"worst margin {best.worst_margin_db:+.4f} dB")
 print("G(s) =", best.tf())
 print("0/1:", sweep.point(0, 1).status, "-", sweep.point(0, 1).message)
@@ -67,10 +68,11 @@ print("0/1:", sweep.point(0, 1).status, "-", sweep.point(0, 1).message)
 # Left: :math:`k_{hf}` against the number of controller poles, one line per
 # relative degree, with the 6-pole asymptotes dashed and failed structures
 # as crosses below; right: the crossover frequencies.  For relative degree 0
-# (biproper controllers), going from 1/1 to 2/2 saves 8 dB and 3/3 only half
-# a dB more, about 1 dB above the asymptote: after the second zero-pole pair
-# the returns stop.  For relative degree 1, 2/3 saves about 20 dB over 1/2 and 3/4
-# another 7 dB, which brings it within a dB of its asymptote.  The crossover
+# (biproper controllers), going from 1/1 to 2/2 saves 8 dB (62.3 to 54.3 dB);
+# for relative degree 1, 2/3 saves about 19.5 dB over 1/2 (128.9 to 109.4 dB).
+# The dashed asymptotes show what a much higher order could still buy.  (A
+# 3/3 asked for on this problem comes back as the 2/3 it is: its third zero
+# parks on the root range's bound, :doc:`/synthesis`.)  The crossover
 # hardly moves: the specs fix the bandwidth, and more order buys a cheaper
 # way of reaching it.
 
