@@ -256,6 +256,9 @@ class Studio:
         self._idle = threading.Condition()
         self._outstanding = 0
         self._closed = False
+        #: the element tables' DataTable models (set by the layout)
+        self.tables: dict[str, Any] = {}
+        self._table_tick = 0
         self._timer: Any = None
         self._results: dict[int, tuple[str, str, str]] = {}   # version -> (badge, table, warnings)
         self._jobs: dict[str, Any] = {}                       # kind -> job id of the running job
@@ -484,6 +487,9 @@ class Studio:
         self._set("fpz", fpz)
         self._set("elements", shape_columns(st.controller))
         self._set("prefilter", shape_columns(st.prefilter))
+        self._table_tick += 1
+        for table in self.tables.values():    # a DataTable redraws same-size data only when the model changes
+            table.tags = [self._table_tick]
         self._markers_sent = markers
         self._pz_sent = pz
         self._push_frequency_views()

@@ -63,7 +63,7 @@ def _element_table(source: Any, cls: str) -> Any:
             TableColumn(field="p3", title="3rd", editor=NumberEditor(step=1e-9), formatter=fmt, width=90)]
     table = DataTable(source=source, columns=cols, editable=True, selectable=True, index_position=None,
                       width=530, height=190, reorderable=False, sortable=False)
-    return pn.Column(pn.pane.Bokeh(table), css_classes=[cls])
+    return table, pn.Column(pn.pane.Bokeh(table), css_classes=[cls])
 
 
 def widgets(st: Any) -> dict[str, Any]:
@@ -149,7 +149,8 @@ def _nichols(st: Any) -> tuple[Any, dict]:
     tool = PointDrawTool(renderers=[rend["markers"]], add=False, description="drag a loop marker")
     fig.add_tools(tool)
     fig.toolbar.active_drag = tool
-    st.sources["markers"].js_on_change("change", marker_drag_callback(st.sources, rend["hover"]))
+    st.sources["markers"].js_on_change("change", marker_drag_callback(st.sources, rend["hover"],
+                                                                      st.tables.get("elements")))
     return fig, rend
 
 
@@ -203,7 +204,7 @@ def _pzmap(st: Any) -> Any:
     tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero")
     fig.add_tools(tool)
     fig.toolbar.active_drag = tool
-    st.sources["pz"].js_on_change("change", pz_drag_callback(st.sources))
+    st.sources["pz"].js_on_change("change", pz_drag_callback(st.sources, st.tables.get("elements")))
     return pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-pzmap"])
 
 
@@ -219,7 +220,7 @@ def _prefilter_pzmap(st: Any) -> Any:
     tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero of F")
     fig.add_tools(tool)
     fig.toolbar.active_drag = tool
-    st.sources["fpz"].js_on_change("change", prefilter_pz_callback(st.sources))
+    st.sources["fpz"].js_on_change("change", prefilter_pz_callback(st.sources, st.tables.get("prefilter")))
     return pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-prefilter-pzmap"])
 
 
@@ -284,6 +285,8 @@ def page(st: Any) -> Any:
     import panel as pn
 
     w = st.w
+    table, table_pane = _element_table(st.sources["elements"], "qs-elements")
+    st.tables["elements"] = table
     fig, rend = _nichols(st)
     title = st.problem.name or (st.problem.source.name if st.problem.source is not None else "problem")
     header = pn.Row(pn.pane.HTML(f"<h2 style='margin:4px 0'>qftopt studio: {title}</h2>"), w["version"],
@@ -291,7 +294,7 @@ def page(st: Any) -> Any:
     left = pn.Column(pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-nichols"]), _toggles(st, rend), w["badge"],
                      w["message"], w["warnings"], w["state"], width=790)
     elements = pn.Column("### Controller G (type to edit; select a row to drag that element)",
-                         _element_table(st.sources["elements"], "qs-elements"),
+                         table_pane,
                          pn.Row(w["add_kind"], w["add"], w["remove"]), _pzmap(st))
     optimize = pn.Column("### Optimizer", pn.Row(w["structure"], w["optimize"], w["cancel"]), w["progress"],
                          pn.Row(w["orders"], w["sweep"]), pn.Row(w["sweep_select"], w["sweep_load"]))
@@ -300,7 +303,9 @@ def page(st: Any) -> Any:
     verification = pn.Column("### Verification", w["table"])
 
     def rest() -> Any:          # built once the page is up (a served page shows the chart first)
-        prefilter = pn.Column("### Prefilter F", _element_table(st.sources["prefilter"], "qs-prefilter-elements"),
+        ftable, ftable_pane = _element_table(st.sources["prefilter"], "qs-prefilter-elements")
+        st.tables["prefilter"] = ftable
+        prefilter = pn.Column("### Prefilter F", ftable_pane,
                               pn.Row(w["f_add"], w["design_prefilter"]), pn.Row(_prefilter_view(st),
                                                                                  _prefilter_pzmap(st)))
         return pn.Column(pn.Row(pn.Column("### Order sweep", _sweep_chart(st)), prefilter),

@@ -118,9 +118,13 @@ function qs_keep_root(el, pz, j, keep) {      // the dragged root under the poin
   pz.data.y[j] = (kind === "real_pole" || kind === "real_zero" || kind === "lead_lag") ? 0 : keep[1];
   for (let q = 0; q < pz.data.drag.length; q++) pz.data.drag[q] = (q === j) ? 1 : 0;
 }
-function qs_table(el) {            // the element table follows at most every 100 ms (a grid redraw is costly)
+function qs_table(el, table) {     // the element table follows at most every 100 ms (a grid redraw is costly)
   const now = performance.now();
-  if (window.qs_table_t == null || now - window.qs_table_t > 100) { window.qs_table_t = now; el.change.emit(); }
+  if (window.qs_table_t == null || now - window.qs_table_t > 100) {
+    window.qs_table_t = now;
+    el.change.emit();
+    if (table != null) table.view.change.emit();   // the DataTable redraws its cells on its view's change only
+  }
 }
 function qs_roots(el, pz, emit = true) {   // pole-zero map from the elements, in place (same roots, moved)
   const X = [], Y = [], E = [], W = [], M = [];
@@ -217,7 +221,7 @@ window.qs_drag = st;
 // what the server reads at the release: which marker, and the pointer
 for (let i = 0; i < markers.data.drag.length; i++) markers.data.drag[i] = (i === j) ? 1 : 0;
 markers.data.tx[j] = tx; markers.data.ty[j] = ty;
-qs_table(el); markers.change.emit(); qs_roots(el, pz);
+qs_table(el, typeof table === 'undefined' ? null : table); markers.change.emit(); qs_roots(el, pz);
 if (window.qs_perf) window.qs_perf.push(performance.now());
 """
 
@@ -233,7 +237,7 @@ qs_redraw(p0, el, loop, markers, true);
 qs_roots(el, pz, false);
 qs_keep_root(el, pz, j, keep);
 window.qs_pzdrag = {j: j, x: pz.data.x[j], y: pz.data.y[j]};
-qs_table(el); pz.change.emit();
+qs_table(el, typeof table === 'undefined' ? null : table); pz.change.emit();
 if (window.qs_perf) window.qs_perf.push(performance.now());
 """
 
@@ -255,35 +259,36 @@ ft.change.emit();
 qs_roots(el, pz, false);
 qs_keep_root(el, pz, j, keep);
 window.qs_fpzdrag = {j: j, x: pz.data.x[j], y: pz.data.y[j]};
-qs_table(el); pz.change.emit();
+qs_table(el, typeof table === 'undefined' ? null : table); pz.change.emit();
 """
 
 
-def _args(sources: dict[str, Any]) -> dict[str, Any]:
+def _args(sources: dict[str, Any], table: Any = None) -> dict[str, Any]:
     return {"p0": sources["p0"], "el": sources["elements"], "loop": sources["loop"], "markers": sources["markers"],
-            "pz": sources["pz"]}
+            "pz": sources["pz"], "table": table}
 
 
-def marker_drag_callback(sources: dict[str, Any], hover: Any = None) -> Any:
+def marker_drag_callback(sources: dict[str, Any], hover: Any = None, table: Any = None) -> Any:
     """The ``CustomJS`` run on every move of a loop marker (connect to the markers source's ``change``);
     ``hover`` (the chart's HoverTool) is switched off while a marker is dragged."""
     from bokeh.models import CustomJS
 
-    return CustomJS(args={**_args(sources), "params": {k: list(v) for k, v in PARAMS.items()}, "hover": hover},
+    return CustomJS(args={**_args(sources, table), "params": {k: list(v) for k, v in PARAMS.items()}, "hover": hover},
                     code=ELEMENT_JS + _MARKER_DRAG)
 
 
-def pz_drag_callback(sources: dict[str, Any]) -> Any:
+def pz_drag_callback(sources: dict[str, Any], table: Any = None) -> Any:
     """The ``CustomJS`` run on every move of a pole or zero (connect to the pole-zero source's ``change``)."""
     from bokeh.models import CustomJS
 
-    return CustomJS(args=_args(sources), code=ELEMENT_JS + _PZ_DRAG)
+    return CustomJS(args=_args(sources, table), code=ELEMENT_JS + _PZ_DRAG)
 
 
-def prefilter_pz_callback(sources: dict[str, Any]) -> Any:
+def prefilter_pz_callback(sources: dict[str, Any], table: Any = None) -> Any:
     """The ``CustomJS`` run on every move of a prefilter pole or zero: F's table and the |F T| band
     follow (connect to the prefilter's pole-zero source's ``change``)."""
     from bokeh.models import CustomJS
 
-    return CustomJS(args={"el": sources["prefilter"], "pz": sources["fpz"], "T": sources["T"], "ft": sources["ft"]},
+    return CustomJS(args={"el": sources["prefilter"], "pz": sources["fpz"], "T": sources["T"], "ft": sources["ft"],
+                          "table": table},
                     code=ELEMENT_JS + _FPZ_DRAG)
