@@ -166,7 +166,7 @@ def test_verification_round_trip_and_stale_results(problem):
                        extra_omega=problem.verify_omega)
         badge = st.w["badge"].object
         assert v.success and "PASS v0:" in badge and badge_text(v, 0).split(" dB")[0][:40] in badge
-        assert f"{max(c.worst_margin_db for c in v.specs):+.3f} dB" in badge
+        assert f"{max(c.worst_margin_db for c in v.specs):+.6f} dB" in badge
         import re
 
         exact = float(re.search(r'data-worst-margin-db="([^"]+)"', badge).group(1))

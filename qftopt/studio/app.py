@@ -72,7 +72,7 @@ def badge_text(verification: Any, version: int) -> str:
     if rows:
         c = max(rows, key=lambda r: r.worst_margin_db)
         where = c.worst.describe() if c.worst is not None else f"at omega = {c.at_omega:.5g} rad/s (plant {c.at_plant})"
-        head += f" worst {c.kind} margin {c.worst_margin_db:+.3f} dB {where}"
+        head += f" worst {c.kind} margin {c.worst_margin_db:+.6f} dB {where}"
     if verification.stable is False:
         n = len(verification.unstable_plants)
         head += f"; closed loop UNSTABLE ({n} plant{'s' if n != 1 else ''} of the checked set)" if n else \
