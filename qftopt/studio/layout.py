@@ -302,7 +302,7 @@ def page(st: Any) -> Any:
                       pn.Row(w["load_path"], w["load"], w["load_file"]))
     verification = pn.Column("### Verification", w["table"])
 
-    def rest() -> Any:          # built once the page is up (a served page shows the chart first)
+    def rest() -> Any:
         ftable, ftable_pane = _element_table(st.sources["prefilter"], "qs-prefilter-elements")
         st.tables["prefilter"] = ftable
         prefilter = pn.Column("### Prefilter F", ftable_pane,
@@ -311,6 +311,7 @@ def page(st: Any) -> Any:
         return pn.Column(pn.Row(pn.Column("### Order sweep", _sweep_chart(st)), prefilter),
                          pn.Column("### Analysis", _analysis(st)))
 
-    deferred = pn.panel(rest, defer_load=st._doc is not None)
+    # built with the page: with Panel's defer_load the first clicks of a fresh page were lost (browser tests)
+    deferred = rest()
     return pn.Column(header, pn.Row(left, pn.Column(elements, optimize, files)), verification, deferred,
                      css_classes=["qs-page"])
