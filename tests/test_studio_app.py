@@ -304,13 +304,13 @@ def test_prefilter_table_and_job_errors(studio):
     assert studio.optimize() is None and "optimize:" in studio.messages[-1]
 
 
-def test_serve_prints_the_url(capsys):
+def test_serve_announces_the_url():
     from qftopt.studio.server import serve
 
-    server = serve("benchmark_ex2", port=0, open_browser=False, block=False)
+    lines = []
+    server = serve("benchmark_ex2", port=0, open_browser=False, block=False, announce=lines.append)
     try:
-        out = capsys.readouterr().out.strip().splitlines()
-        assert out[-1] == f"qftopt studio: http://127.0.0.1:{server.port}/"
+        assert lines == [f"qftopt studio: http://127.0.0.1:{server.port}/"]
         assert server.address == "127.0.0.1"
     finally:
         server.stop()
@@ -463,3 +463,11 @@ console.log(JSON.stringify({{p1: el.data.p1, max: ft.data.max, min: ft.data.min}
     studio.sources["fpz"].data = fpz
     assert studio.state.prefilter == F
     assert np.allclose(studio.sources["ft"].data["max"], d["FT"]["max"])
+
+
+def test_serve_on_another_address_warns():
+    from qftopt.studio.server import serve
+
+    with pytest.warns(UserWarning, match="anyone who can reach this address"):
+        server = serve("benchmark_ex2", port=0, host="0.0.0.0", open_browser=False, block=False)
+    server.stop()

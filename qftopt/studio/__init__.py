@@ -43,7 +43,8 @@ def studio(problem: Any = None, *, controller: Any = None, prefilter: Any = None
 
 
 def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_browser: bool = True,
-          controller: Any = None, prefilter: Any = None, block: bool = True) -> Any:
+          controller: Any = None, prefilter: Any = None, block: bool = True,
+          announce: Any = None) -> Any:
     """Serve the studio on ``http://host:port/`` (one independent session per browser tab).
 
     See :func:`qftopt.studio.server.serve`.
@@ -51,7 +52,7 @@ def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_b
     from .server import serve as _serve
 
     return _serve(problem, port=port, host=host, open_browser=open_browser, controller=controller,
-                  prefilter=prefilter, block=block)
+                  prefilter=prefilter, block=block, announce=announce)
 
 
 def __getattr__(name: str) -> Any:

@@ -14,6 +14,7 @@ Examples
 from __future__ import annotations
 
 import argparse
+import sys
 
 __all__ = ["DESCRIPTION", "add_arguments", "run"]
 
@@ -59,5 +60,11 @@ def run(args: argparse.Namespace) -> int:
                        "pip install 'qftopt[studio]'") from None
     from . import serve
 
-    serve(args.problem, port=args.port, host=args.host, open_browser=not args.no_browser)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda m, *a, **k: print(f"warning: {m}", file=sys.stderr, flush=True)
+        serve(args.problem, port=args.port, host=args.host, open_browser=not args.no_browser,
+              announce=lambda line: print(line, flush=True))
     return 0

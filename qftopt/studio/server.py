@@ -8,10 +8,10 @@ the address served.  Each tab gets its own :class:`Session` (its own history and
 from __future__ import annotations
 
 import socket
-import sys
+import warnings
 import webbrowser
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from ..exceptions import InputError
 
@@ -139,8 +139,9 @@ def origins_for(host: str, port: int) -> list[str]:
 
 
 def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_browser: bool = True,
-          controller: Any = None, prefilter: Any = None, block: bool = True) -> Any:
-    """Serve the studio and print ``qftopt studio: http://HOST:PORT/`` (flushed).
+          controller: Any = None, prefilter: Any = None, block: bool = True,
+          announce: Callable[[str], None] | None = None) -> Any:
+    """Serve the studio; ``announce`` gets the line ``qftopt studio: http://HOST:PORT/``.
 
     Parameters
     ----------
@@ -154,6 +155,9 @@ def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_b
         Open the URL in the default browser.
     block : bool
         Run the server's loop here (until interrupted); else return the started server.
+    announce : callable, optional
+        Receives the URL line once the server listens (``qftopt studio`` passes ``print``; library
+        code never prints). A non-loopback ``host`` is warned about with :func:`warnings.warn`.
 
     Returns
     -------
@@ -165,8 +169,8 @@ def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_b
 
     resolve_problem(problem)            # a wrong file or name fails here, before the server starts
     if host not in LOOPBACK:
-        print(f"qftopt studio: warning: serving on {host}: anyone who can reach this address can use the "
-              "studio (and run the optimizer on this machine)", file=sys.stderr, flush=True)
+        warnings.warn(f"qftopt studio: serving on {host}: anyone who can reach this address can use the "
+                      "studio (and run the optimizer on this machine)", UserWarning, stacklevel=2)
     port = int(port) or _free_port(host)
 
     def make() -> Any:
@@ -178,7 +182,8 @@ def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_b
     server.start()
     shown = f"[{host}]" if ":" in host else host
     url = f"http://{shown}:{port}/"
-    print(f"qftopt studio: {url}", flush=True)
+    if announce is not None:
+        announce(f"qftopt studio: {url}")
     if open_browser:
         webbrowser.open(url)
     if block:

@@ -307,8 +307,8 @@ def closed_loop_data(templates: Any, controller_value: Any, prefilter_value: Any
     >>> p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)}, {"k": 1})
     >>> ts = qft.TemplateSet.from_plant(p, [1.0], points=2)
     >>> d = closed_loop_data(ts, lambda s: 1.0 + 0 * s, None, np.array([1.0]))
-    >>> round(d["T"]["max"][0], 3)
-    -3.522
+    >>> round(d["T"]["max"][0], 3)          # |2/(j + 3)| in dB: the plant k = 2
+    -3.979
     """
     s = 1j * np.asarray(grid, float)
     P = np.asarray(templates.response(grid), complex)
