@@ -236,15 +236,24 @@ def test_undo_redo_buttons_and_keys(tab: StudioPage, problem: Any) -> None:
     check_badge(tab, problem, v2)
 
 
-def _edit_cell(tab: StudioPage, row_text: str, column: int, value: str) -> None:
+def _edit_cell(tab: StudioPage, row_text: str, column: int, value: str, expect: str) -> str:
     """Type ``value`` into column ``column`` (0: #, 1: element, 2: names, 3..5: parameters) of the row
-    of the element list whose text contains ``row_text``."""
-    row = tab.page.locator(".qs-elements .slick-row", has_text=row_text).first
-    cell = row.locator(f".slick-cell.l{column}")
-    cell.dblclick()
-    editor = tab.page.locator(".qs-elements .slick-cell.editable input, .qs-elements .slick-cell.active input").first
-    editor.fill(value)
-    editor.press("Enter")
+    of the element list whose text contains ``row_text``; wait for ``expect`` (a pattern) in
+    ``qs-message`` and return the message.  The cell editor is typed into with the keyboard; a
+    redraw of the table that closes the editor before Enter (right after the row was added) is
+    retried, twice at most."""
+    last: AssertionError | None = None
+    for _ in range(3):
+        cell = tab.page.locator(".qs-elements .slick-row", has_text=row_text).first.locator(f".slick-cell.l{column}")
+        cell.dblclick()
+        tab.page.keyboard.press("Control+a")
+        tab.page.keyboard.type(value)
+        tab.page.keyboard.press("Enter")
+        try:
+            return tab.wait_text("qs-message", expect, timeout=10.0)
+        except AssertionError as exc:
+            last = exc
+    raise AssertionError(f"typing {value!r} into the {row_text} row: {last}")
 
 
 def test_bad_value_refused_with_message(tab: StudioPage) -> None:
@@ -253,14 +262,12 @@ def test_bad_value_refused_with_message(tab: StudioPage) -> None:
     el = tab.data("el")
     i = el["kind"].index("complex_pole")
     zeta = el["p2"][i]
-    _edit_cell(tab, "complex pole", 4, "1.3")
-    msg = tab.wait_text("qs-message", r"1\.3")
+    msg = _edit_cell(tab, "complex pole", 4, "1.3", r"1\.3")
     assert re.search(r"zeta|ζ", msg) and "(0, 1]" in msg, f"qs-message: {msg!r}"
     assert tab.state()["version"] == v, "a refused value made a new state"
     assert same_tf(tab.state()["controller"], state["controller"]), "a refused value changed the controller"
     tab.page.wait_for_function("([i, z]) => qs_t.data('el').p2[i] === z", arg=[i, zeta])
-    _edit_cell(tab, "complex pole", 3, "-2")
-    msg = tab.wait_text("qs-message", r"-2\b")
+    msg = _edit_cell(tab, "complex pole", 3, "-2", r"-2\b")
     assert "must be > 0" in msg, f"qs-message: {msg!r}"
     assert tab.state()["version"] == v, "a refused value made a new state"
     tab.screenshot("refused", "qs-message")
@@ -345,11 +352,13 @@ def test_save_and_load(tab: StudioPage, problem: Any, tmp_path: Path) -> None:
     tab.click("qs-load")
     loaded = _wait_for_design(tab, state["controller"])
     _, v_loaded = check_badge(tab, problem, loaded["version"])
+    assert same_tf(tab.state()["controller"], state["controller"])
     assert abs(v_loaded.worst_margin_db - v.worst_margin_db) <= MARGIN_TOL_DB
 
 
 def _wait_for_design(tab: StudioPage, controller: dict[str, Any], timeout_s: float = 120.0) -> dict[str, Any]:
-    """Wait until ``qs-state`` holds ``controller`` (a loaded file rebuilds the page); the state."""
+    """Wait until ``qs-state`` holds ``controller`` (a loaded file rebuilds the page, or adds states)
+    and the badge shows that state's version; the state."""
     import time
 
     stop = time.monotonic() + timeout_s
@@ -357,9 +366,11 @@ def _wait_for_design(tab: StudioPage, controller: dict[str, Any], timeout_s: flo
     while time.monotonic() < stop:
         try:
             last = tab.state()
-            if same_tf(last["controller"], controller, rtol=1e-9) and tab.page.evaluate("qs_t.ready()"):
+            if (same_tf(last["controller"], controller, rtol=1e-9) and tab.page.evaluate("qs_t.ready()")
+                    and re.match(rf"^\s*(PASS|FAIL) v{last['version']}:", tab.text("qs-badge"))):
                 return last
         except AssertionError:
             pass
         tab.page.wait_for_timeout(250)
-    raise AssertionError(f"after loading, qs-state does not hold the saved controller {controller}: {last}")
+    raise AssertionError(f"after loading, qs-state does not hold the saved controller {controller} with its badge: "
+                         f"{last}; badge {tab.text('qs-badge')!r}")
