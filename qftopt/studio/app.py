@@ -632,13 +632,18 @@ class Studio:
 
     def edit_table(self, data: dict[str, list]) -> DesignState:
         """A typed edit of the controller's table: validated, else refused with its message."""
+        return self._typed_edit(data, "controller")
+
+    def _typed_edit(self, data: dict[str, list], which: str) -> DesignState:
+        """Commit the table ``data`` as the ``which`` ("controller" or "prefilter") shape, or refuse it."""
         try:
             shape = self._shape_from_table(data)
         except InputError as exc:
-            self.message(f"refused: {exc}", error=True)
+            self.message(f"refused{'' if which == 'controller' else ' (prefilter)'}: {exc}", error=True)
             self._push_views()
             return self.state
-        return self.commit(controller=shape, label="typed")
+        label = "typed" if which == "controller" else "prefilter typed"
+        return self.commit(**{which: shape}, label=label)
 
     def _on_prefilter_data(self, attr: str, old: Any, new: Any) -> None:
         if self._pushing:
@@ -649,13 +654,7 @@ class Studio:
 
     def edit_prefilter_table(self, data: dict[str, list]) -> DesignState:
         """A typed edit of the prefilter's table: validated, else refused with its message."""
-        try:
-            shape = self._shape_from_table(data)
-        except InputError as exc:
-            self.message(f"refused (prefilter): {exc}", error=True)
-            self._push_views()
-            return self.state
-        return self.commit(prefilter=shape, label="prefilter typed")
+        return self._typed_edit(data, "prefilter")
 
     def add_element(self, kind: str, *, prefilter: bool = False) -> DesignState:
         """Append a default element of ``kind`` (at the middle of the design band)."""
