@@ -33,6 +33,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import logging
 import threading
 from pathlib import Path
 from typing import Any, Callable
@@ -45,6 +46,8 @@ from .elements import (ELEMENT_KINDS, ComplexPole, ComplexZero, Differentiator, 
                        RealPole, RealZero, Shape, element_from_dict, gain_for, retarget_info, shape_from_tf)
 from .nichols_js import PARAMS
 from .state import DesignState, History
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["Studio", "badge_text", "verification_html", "shape_columns", "DEFAULT_ORDERS"]
 
@@ -372,12 +375,26 @@ class Studio:
         with self._idle:
             return self._idle.wait_for(lambda: self._outstanding == 0, timeout)
 
-    def _later(self, fn: Callable[[], None]) -> None:
-        """Handle a browser edit after the current document event (never inside Bokeh's own update)."""
+    def later(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` (a browser edit, a button's action) on the session's next tick, under Bokeh's
+        document lock and after the current document event; without a document, now.  An error in
+        ``fn`` becomes a message in the page (and a logged traceback); the session keeps serving.
+
+        Examples
+        --------
+        >>> import qftopt as qft
+        >>> from qftopt.studio.app import Studio
+        >>> st = Studio(qft.examples.load("benchmark_ex2"), verify_on_start=False)
+        >>> st.later(lambda: st.add_element("real_pole"))
+        >>> st.state.version, [e.kind for e in st.state.controller]
+        (1, ['gain', 'real_pole'])
+        >>> st.close()
+        """
         def run() -> None:
             try:
                 fn()
             except Exception as exc:  # noqa: BLE001 - shown in the page; the session keeps serving
+                _log.exception("studio: an action failed")
                 self.message(f"{type(exc).__name__}: {exc}", error=True)
 
         if self._doc is None:
@@ -537,11 +554,11 @@ class Studio:
             return
         drag = list(new.get("drag", []))
         if 1 not in drag:
-            self._later(self._push_views)
+            self.later(self._push_views)
             return
         j = drag.index(1)
         tx, ty = float(new["tx"][j]), float(new["ty"][j])
-        self._later(lambda: self.release_marker(j, tx, ty))
+        self.later(lambda: self.release_marker(j, tx, ty))
 
     def release_marker(self, j: int, phase_deg: float, mag_db: float, element: int | None = None) -> DesignState:
         """A loop marker released at (phase, dB): the gain (no element selected, or a gain/integrator
@@ -574,22 +591,22 @@ class Studio:
             return
         drag = list(new.get("drag", []))
         if 1 not in drag:                 # a root that does not move (at the origin): put it back
-            self._later(self._push_views)
+            self.later(self._push_views)
             return
         j = drag.index(1)
         i, what, s = int(new["element"][j]), str(new["what"][j]), complex(float(new["x"][j]), float(new["y"][j]))
-        self._later(lambda: self.release_root(i, what, s))
+        self.later(lambda: self.release_root(i, what, s))
 
     def _on_fpz_data(self, attr: str, old: Any, new: Any) -> None:
         if self._pushing:
             return
         drag = list(new.get("drag", []))
         if 1 not in drag:
-            self._later(self._push_views)
+            self.later(self._push_views)
             return
         j = drag.index(1)
         i, what, s = int(new["element"][j]), str(new["what"][j]), complex(float(new["x"][j]), float(new["y"][j]))
-        self._later(lambda: self.release_root(i, what, s, prefilter=True))
+        self.later(lambda: self.release_root(i, what, s, prefilter=True))
 
     def release_root(self, index: int, what: str, s: complex, *, prefilter: bool = False) -> DesignState:
         """A pole or zero of element ``index`` (of G, or of F with ``prefilter``) released at ``s``
@@ -628,7 +645,7 @@ class Studio:
         if self._pushing:
             return
         data = {k: list(v) for k, v in new.items()}
-        self._later(lambda: self.edit_table(data))
+        self.later(lambda: self.edit_table(data))
 
     def edit_table(self, data: dict[str, list]) -> DesignState:
         """A typed edit of the controller's table: validated, else refused with its message."""
@@ -650,7 +667,7 @@ class Studio:
             return
         data = {k: list(v) for k, v in new.items()}
         if data.get("kind"):
-            self._later(lambda: self.edit_prefilter_table(data))
+            self.later(lambda: self.edit_prefilter_table(data))
 
     def edit_prefilter_table(self, data: dict[str, list]) -> DesignState:
         """A typed edit of the prefilter's table: validated, else refused with its message."""
@@ -724,7 +741,8 @@ class Studio:
                  "data-worst-margin-db": repr(float(max(margins))) if margins else "nan"}
         self._results[res.tag] = ((badge, colour, attrs), table, warn)
         if res.tag != self.state.version:
-            self.message(f"verification of v{res.tag}: stale (the design is now v{self.state.version}), discarded")
+            self.message(f"verification of v{res.tag}: stale (the design is now v{self.state.version}), "
+                         f"not shown; kept for an undo to v{res.tag}")
             return
         self.last_verification = v
         self._show_result(res.tag)

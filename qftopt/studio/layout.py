@@ -12,9 +12,12 @@ Every interactive element carries a ``qs-*`` CSS class (see docs/studio.md and t
 from __future__ import annotations
 
 import io
+import logging
 from typing import Any
 
 from .nichols_js import marker_drag_callback, prefilter_pz_callback, pz_drag_callback
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["widgets", "page"]
 
@@ -34,11 +37,14 @@ def _button(st: Any, name: str, cls: str, fn: Any, color: str = "default") -> An
 
 
 def _guard(st: Any, fn: Any) -> None:
-    """Run a button's action; an error becomes a message, never a dead session."""
-    try:
-        fn()
-    except Exception as exc:  # noqa: BLE001 - the page reports every failure and keeps serving
-        st.message(f"{type(exc).__name__}: {exc}", error=True)
+    """Run a button's action on the session's next tick (under Bokeh's document lock); an error
+    becomes a message, never a dead session.
+
+    Panel runs a widget's event callback as an asyncio task, outside the document lock, whenever a
+    property change of the same document is still pending (after a drag on a Bokeh tool, say): a
+    model changed there raises Bokeh's ``_pending_writes should be non-None`` and the click is lost.
+    """
+    st.later(fn)
 
 
 def _key_component(st: Any) -> Any:
@@ -196,7 +202,7 @@ def _toggles(st: Any, rend: dict) -> Any:
 
 def _pzmap(st: Any) -> Any:
     import panel as pn
-    from bokeh.models import PointDrawTool
+    from bokeh.models import HoverTool, PointDrawTool
 
     from . import views
 
@@ -204,13 +210,14 @@ def _pzmap(st: Any) -> Any:
     tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero")
     fig.add_tools(tool)
     fig.toolbar.active_drag = tool
-    st.sources["pz"].js_on_change("change", pz_drag_callback(st.sources, st.tables.get("elements")))
+    st.sources["pz"].js_on_change("change", pz_drag_callback(st.sources, st.tables.get("elements"),
+                                                             fig.select_one(HoverTool)))
     return pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-pzmap"])
 
 
 def _prefilter_pzmap(st: Any) -> Any:
     import panel as pn
-    from bokeh.models import PointDrawTool
+    from bokeh.models import HoverTool, PointDrawTool
 
     from . import views
 
@@ -220,7 +227,8 @@ def _prefilter_pzmap(st: Any) -> Any:
     tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero of F")
     fig.add_tools(tool)
     fig.toolbar.active_drag = tool
-    st.sources["fpz"].js_on_change("change", prefilter_pz_callback(st.sources, st.tables.get("prefilter")))
+    st.sources["fpz"].js_on_change("change", prefilter_pz_callback(st.sources, st.tables.get("prefilter"),
+                                                                   fig.select_one(HoverTool)))
     return pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-prefilter-pzmap"])
 
 

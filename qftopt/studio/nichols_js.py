@@ -226,8 +226,14 @@ if (window.qs_perf) window.qs_perf.push(performance.now());
 """
 
 _PZ_DRAG = r"""
+const hv = (typeof hover === 'undefined') ? null : hover;   // the map's HoverTool (absent: none)
 const sel = pz.selected.indices;
-if (sel.length === 0) { window.qs_pzdrag = null; return; }
+if (sel.length === 0) {                         // not a drag: the end of one
+  window.qs_pzdrag = null;
+  if (hv != null && !hv.active) hv.active = true;
+  return;
+}
+if (hv != null && hv.active) hv.active = false;   // no tooltip following the dragged root
 const j = sel[0];
 const last = window.qs_pzdrag;                  // our own redraw (callbacks run asynchronously)
 if (last != null && last.j === j && pz.data.x[j] === last.x && pz.data.y[j] === last.y) return;
@@ -242,8 +248,14 @@ if (window.qs_perf) window.qs_perf.push(performance.now());
 """
 
 _FPZ_DRAG = r"""
+const hv = (typeof hover === 'undefined') ? null : hover;   // the map's HoverTool (absent: none)
 const sel = pz.selected.indices;
-if (sel.length === 0) { window.qs_fpzdrag = null; return; }
+if (sel.length === 0) {
+  window.qs_fpzdrag = null;
+  if (hv != null && !hv.active) hv.active = true;
+  return;
+}
+if (hv != null && hv.active) hv.active = false;
 const j = sel[0];
 const last = window.qs_fpzdrag;
 if (last != null && last.j === j && pz.data.x[j] === last.x && pz.data.y[j] === last.y) return;
@@ -277,18 +289,20 @@ def marker_drag_callback(sources: dict[str, Any], hover: Any = None, table: Any 
                     code=ELEMENT_JS + _MARKER_DRAG)
 
 
-def pz_drag_callback(sources: dict[str, Any], table: Any = None) -> Any:
-    """The ``CustomJS`` run on every move of a pole or zero (connect to the pole-zero source's ``change``)."""
+def pz_drag_callback(sources: dict[str, Any], table: Any = None, hover: Any = None) -> Any:
+    """The ``CustomJS`` run on every move of a pole or zero (connect to the pole-zero source's ``change``);
+    ``hover`` (the map's HoverTool) is switched off while a root is dragged: its tooltip, re-placed on
+    every move, cost about a seventh of the page's time in a drag (Chromium profile)."""
     from bokeh.models import CustomJS
 
-    return CustomJS(args=_args(sources, table), code=ELEMENT_JS + _PZ_DRAG)
+    return CustomJS(args={**_args(sources, table), "hover": hover}, code=ELEMENT_JS + _PZ_DRAG)
 
 
-def prefilter_pz_callback(sources: dict[str, Any], table: Any = None) -> Any:
+def prefilter_pz_callback(sources: dict[str, Any], table: Any = None, hover: Any = None) -> Any:
     """The ``CustomJS`` run on every move of a prefilter pole or zero: F's table and the |F T| band
     follow (connect to the prefilter's pole-zero source's ``change``)."""
     from bokeh.models import CustomJS
 
     return CustomJS(args={"el": sources["prefilter"], "pz": sources["fpz"], "T": sources["T"], "ft": sources["ft"],
-                          "table": table},
+                          "table": table, "hover": hover},
                     code=ELEMENT_JS + _FPZ_DRAG)
