@@ -471,3 +471,45 @@ def test_serve_on_another_address_warns():
     with pytest.warns(UserWarning, match="anyone who can reach this address"):
         server = serve("benchmark_ex2", port=0, host="0.0.0.0", open_browser=False, block=False)
     server.stop()
+
+
+def test_inline_in_jupyter_renders_the_page():
+    """``qft.studio(problem)`` in a notebook: Panel's notebook bundle of the page (the HTML of the Bokeh
+    document with the studio's hooks and sources, and the exec MIME type that JupyterLab's Panel
+    extension runs).  A live kernel's comm is not exercised here."""
+    pytest.importorskip("IPython")
+    import panel as pn
+
+    pn.extension()
+    page = qft.studio("benchmark_ex2", verify_on_start=False)
+    data, meta = page._repr_mimebundle_()
+    html = data["text/html"]
+    assert "application/vnd.holoviews_exec.v0+json" in data and meta["application/vnd.holoviews_exec.v0+json"]["id"]
+    for hook in ("qs-nichols", "qs-elements", "qs-pzmap", "qs-badge", "qs-state", "qs-src-loop"):
+        assert hook in html, f"the notebook bundle has no {hook!r}"
+    # the loop's points are in the bundle: the first phase of the nominal loop of G = 1, to 12 digits
+    p = qft.examples.load("benchmark_ex2")
+    w0 = float(views.loop_grid(np.asarray(p.omega, float))[0])
+    _, ph = loop_response(p.templates, 1.0, np.array([w0]))
+    assert f"{float(ph[0]):.12g}"[:12] in html
+
+
+def test_studio_without_panel_is_a_clear_error(monkeypatch, capsys):
+    """``qftopt studio`` without the ``studio`` extra: exit 2 with the install command, no traceback."""
+    import builtins
+
+    from qftopt import cli
+
+    real_import = builtins.__import__
+
+    def no_panel(name, *args, **kwargs):
+        if name == "panel" or name.startswith("panel."):
+            raise ImportError(f"No module named {name!r}", name=name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_panel)
+    code = cli.main(["studio", "benchmark_ex2", "--no-browser"])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "needs Panel and Bokeh (panel is missing)" in err and "pip install 'qftopt[studio]'" in err
+    assert "Traceback" not in err

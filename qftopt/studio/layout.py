@@ -310,16 +310,13 @@ def page(st: Any) -> Any:
                       pn.Row(w["load_path"], w["load"], w["load_file"]))
     verification = pn.Column("### Verification", w["table"])
 
-    def rest() -> Any:
-        ftable, ftable_pane = _element_table(st.sources["prefilter"], "qs-prefilter-elements")
-        st.tables["prefilter"] = ftable
-        prefilter = pn.Column("### Prefilter F", ftable_pane,
-                              pn.Row(w["f_add"], w["design_prefilter"]), pn.Row(_prefilter_view(st),
-                                                                                 _prefilter_pzmap(st)))
-        return pn.Column(pn.Row(pn.Column("### Order sweep", _sweep_chart(st)), prefilter),
-                         pn.Column("### Analysis", _analysis(st)))
-
-    # built with the page: with Panel's defer_load the first clicks of a fresh page were lost (browser tests)
-    deferred = rest()
-    return pn.Column(header, pn.Row(left, pn.Column(elements, optimize, files)), verification, deferred,
+    ftable, ftable_pane = _element_table(st.sources["prefilter"], "qs-prefilter-elements")
+    st.tables["prefilter"] = ftable
+    prefilter = pn.Column(ftable_pane, pn.Row(w["f_add"], w["design_prefilter"]),
+                          pn.Row(_prefilter_view(st), _prefilter_pzmap(st)))
+    # the views below the editor are tabs, each drawn when first shown (Panel's dynamic tabs): a page of
+    # 8 figures took 2.9 s from the URL to the loop drawn, on 2 cores (browser tests, 2026-12-22)
+    views_below = pn.Tabs(("Analysis: |T|, |S|, steps", _analysis(st)), ("Prefilter F", prefilter),
+                          ("Order sweep", _sweep_chart(st)), dynamic=True, css_classes=["qs-views"])
+    return pn.Column(header, pn.Row(left, pn.Column(elements, optimize, files)), verification, views_below,
                      css_classes=["qs-page"])
