@@ -513,3 +513,22 @@ def test_studio_without_panel_is_a_clear_error(monkeypatch, capsys):
     assert code == 2, err
     assert "needs Panel and Bokeh (panel is missing)" in err and "pip install 'qftopt[studio]'" in err
     assert "Traceback" not in err
+
+
+def test_the_first_tab_gets_the_prebuilt_page():
+    """``serve`` builds the first tab's page before it announces the URL; the tab adopts it (same
+    studio, same page, its runner) and verifies it; a tab after it builds its own."""
+    from qftopt.studio.server import Session
+
+    pre = Session.prebuild("benchmark_ex2")
+    assert pre is not None and pre.state.version == 0 and not pre._results      # not verified yet
+    first = Session("benchmark_ex2", prebuilt=pre)
+    second = Session("benchmark_ex2", verify_on_start=False)
+    try:
+        assert first.studio is pre and first.container.objects == [pre.view()] and first.runner is pre.runner
+        assert pre.wait_idle(120) and 0 in pre._results and "v0:" in pre.w["badge"].object
+        assert second.studio is not pre and second.runner is not pre.runner
+        assert Session.prebuild(None) is None                                  # the chooser: nothing to build
+    finally:
+        first.close()
+        second.close()

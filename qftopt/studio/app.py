@@ -959,10 +959,17 @@ class Studio:
         self.w = layout.widgets(self)
 
     def view(self) -> Any:
-        """The page (a Panel layout)."""
+        """The page (a Panel layout), built once (later calls return the same page)."""
         from . import layout
 
-        return layout.page(self)
+        if getattr(self, "_page", None) is None:
+            self._page = layout.page(self)
+        return self._page
+
+    def attach(self, doc: Any) -> None:
+        """Serve this studio (built without a document, before any tab asked for it) in the session
+        document ``doc``: browser edits, timers and the worker's results go through ``doc`` from now."""
+        self._doc = doc
 
     def close(self) -> None:
         """Stop the session's background work (the tab closed): no result is applied any more."""

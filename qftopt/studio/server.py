@@ -58,21 +58,25 @@ class Session:
     """
 
     def __init__(self, problem: Any = None, *, controller: Any = None, prefilter: Any = None,
-                 verify_on_start: bool = True) -> None:
+                 verify_on_start: bool = True, prebuilt: Any = None) -> None:
         import panel as pn
 
         from .jobs import JobRunner
 
-        self.runner = JobRunner()
+        self.runner = prebuilt.runner if prebuilt is not None else JobRunner()
         self.doc = pn.state.curdoc if pn.state.curdoc is not None and pn.state.curdoc.session_context else None
         self.verify_on_start = verify_on_start
         self.studio: Any = None
         self.container = pn.Column(sizing_mode="stretch_width")
-        prob, G, F = resolve_problem(problem)
-        if prob is None:
-            self.container.objects = [self._chooser()]
+        if prebuilt is not None:
+            self._adopt(prebuilt)
         else:
-            self.open(prob, controller if controller is not None else G, prefilter if prefilter is not None else F)
+            prob, G, F = resolve_problem(problem)
+            if prob is None:
+                self.container.objects = [self._chooser()]
+            else:
+                self.open(prob, controller if controller is not None else G,
+                          prefilter if prefilter is not None else F)
         if self.doc is not None:
             pn.state.on_session_destroyed(lambda ctx: self.close())
 
@@ -111,6 +115,37 @@ class Session:
         self.studio = studio
         self.container.objects = [studio.view()]
         return studio
+
+    @staticmethod
+    def prebuild(problem: Any, *, controller: Any = None, prefilter: Any = None) -> Any:
+        """A studio page for ``problem`` built before any tab asks for it (its own runner, no
+        document, not yet verified), for :func:`serve` to hand to the first tab; None for the
+        chooser (no problem)."""
+        from .app import Studio
+        from .jobs import JobRunner
+
+        prob, G, F = resolve_problem(problem)
+        if prob is None:
+            return None
+        studio = Studio(prob, controller=controller if controller is not None else G,
+                        prefilter=prefilter if prefilter is not None else F, runner=JobRunner(),
+                        verify_on_start=False)
+        studio.view()
+        return studio
+
+    def _adopt(self, studio: Any) -> None:
+        """Show the prebuilt ``studio`` in this tab: attached to the session's document, verified
+        once its page is being drawn."""
+        if self.doc is not None:
+            studio.attach(self.doc)
+        if self.verify_on_start:
+            if self.doc is not None:
+                self.doc.add_timeout_callback(lambda: studio.schedule_verification(immediate=True), 1000)
+            else:
+                studio.schedule_verification(immediate=True)
+        studio.on_open = self.open
+        self.studio = studio
+        self.container.objects = [studio.view()]
 
     def close(self) -> None:
         """Stop this tab's background work (its results are no longer applied, its processes killed)."""
@@ -167,14 +202,17 @@ def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_b
 
     from . import keys  # noqa: F401 - its component's model must exist before the first page is served
 
-    resolve_problem(problem)            # a wrong file or name fails here, before the server starts
+    # a wrong file or name fails here, before the server starts; the first tab's page is built now
+    # (the page on screen 2.5 -> ... s after the URL line, measured: docs/studio.md)
+    ready = [Session.prebuild(problem, controller=controller, prefilter=prefilter)]
     if host not in LOOPBACK:
         warnings.warn(f"qftopt studio: serving on {host}: anyone who can reach this address can use the "
                       "studio (and run the optimizer on this machine)", UserWarning, stacklevel=2)
     port = int(port) or _free_port(host)
 
     def make() -> Any:
-        return Session(problem, controller=controller, prefilter=prefilter).container
+        first = ready.pop() if ready else None
+        return Session(problem, controller=controller, prefilter=prefilter, prebuilt=first).container
 
     server = pn.serve(make, port=port, address=host, websocket_origin=origins_for(host, port), show=False,
                       start=False, title="qftopt studio", verbose=False,
@@ -193,4 +231,7 @@ def serve(problem: Any = None, *, port: int = 0, host: str = "127.0.0.1", open_b
             pass
         finally:
             server.stop()
+            for unused in ready:         # no tab came: the prebuilt page's worker
+                if unused is not None:
+                    unused.runner.shutdown()
     return server
