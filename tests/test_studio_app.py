@@ -532,3 +532,44 @@ def test_the_first_tab_gets_the_prebuilt_page():
     finally:
         first.close()
         second.close()
+
+
+def test_prefilter_bode_marker_drag(studio, problem):
+    """A marker of the prefilter's Bode view dragged up by 4 dB: in the browser (node) F's gain, the
+    |F T| band and every marker move by 4 dB; the release gives that F on the server, and max |F T|
+    at the dragged frequency is then where the pointer was (computed here from the templates)."""
+    from qftopt.studio import nichols_js
+
+    studio.commit(prefilter=Shape((Gain(1.0), RealPole(3.0), RealPole(8.0))))
+    src = {k: studio.sources[k].data for k in ("prefilter", "fmarkers", "ft")}
+    j, up = 2, 4.0
+    y0 = list(src["fmarkers"]["y"])
+    js = nichols_js.ELEMENT_JS + f"""
+globalThis.window = {{}};
+const mk = (d) => ({{data: d, selected: {{indices: []}}, change: {{emit: () => null}}}});
+const el = mk({json.dumps(dict(src["prefilter"]), allow_nan=True).replace("NaN", "null")});
+const markers = mk({json.dumps(src["fmarkers"])}), ft = mk({json.dumps(src["ft"], allow_nan=True).replace("NaN", "null")});
+markers.selected.indices = [{j}];
+markers.data.y[{j}] += {up / 2}; markers.data.x[{j}] *= 1.1;      // two moves of the tool
+(function () {{ {nichols_js._FMARKER_DRAG} }})();
+markers.data.y[{j}] += {up / 2};
+(function () {{ {nichols_js._FMARKER_DRAG} }})();
+console.log(JSON.stringify({{k: el.data.p1[0], y: markers.data.y, x: markers.data.x, drag: markers.data.drag,
+                             ty: markers.data.ty, max: ft.data.max}}));
+"""
+    out = json.loads(_node(js))
+    assert out["k"] == pytest.approx(10 ** (up / 20), rel=1e-12)
+    assert np.allclose(out["y"], np.asarray(y0) + up, atol=1e-9) and out["x"] == src["fmarkers"]["omega"]
+    assert out["drag"] == [int(q == j) for q in range(len(y0))] and out["ty"][j] == pytest.approx(y0[j] + up)
+    assert np.allclose(out["max"], np.asarray(src["ft"]["max"]) + up, atol=1e-9)
+    fm = {k: list(v) for k, v in src["fmarkers"].items()}
+    fm["y"], fm["ty"], fm["drag"] = out["y"], out["ty"], out["drag"]
+    studio.sources["fmarkers"].data = fm                       # the release
+    F = studio.state.prefilter
+    assert F.gain == pytest.approx(10 ** (up / 20), rel=1e-9) and F[1] == RealPole(3.0) and F[2] == RealPole(8.0)
+    w = np.asarray(problem.omega, float)
+    s = 1j * w
+    T = (studio.state.controller.value(s)[:, None] * problem.templates.response(w))
+    FT = np.abs(F.value(s)[:, None] * T / (1 + T))
+    assert 20 * np.log10(FT[j].max()) == pytest.approx(y0[j] + up, abs=1e-9)
+    assert studio.sources["fmarkers"].data["y"][j] == pytest.approx(y0[j] + up, abs=1e-9)

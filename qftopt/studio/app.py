@@ -299,6 +299,7 @@ class Studio:
         st = self.history.edit(controller=controller, prefilter=prefilter, label=label)
         self._push_views()
         if st is not before:
+            _log.info("v%d: %s", st.version, label or "edited")
             if label:
                 self.message(f"v{st.version}: {label}")
             self.schedule_verification()
@@ -438,6 +439,7 @@ class Studio:
             "bound-lower": ColumnDataSource(), "bound-upper": ColumnDataSource(), "bound-closure": ColumnDataSource(),
             "mcontours": views.mcontour_data(window),
             "ft": ColumnDataSource({"omega": [], "max": [], "min": [], "tl": [], "tu": []}),
+            "fmarkers": ColumnDataSource({"omega": [], "x": [], "y": [], "drag": [], "ty": []}),
             "T": ColumnDataSource({"omega": [], "max": [], "min": []}),
             "S": ColumnDataSource({"omega": [], "max": [], "min": []}),
             "step": ColumnDataSource({"xs": [], "ys": []}),
@@ -453,6 +455,7 @@ class Studio:
         self.sources["markers"].on_change("data", self._on_marker_data)
         self.sources["pz"].on_change("data", self._on_pz_data)
         self.sources["fpz"].on_change("data", self._on_fpz_data)
+        self.sources["fmarkers"].on_change("data", self._on_fmarker_data)
         self.sources["elements"].on_change("data", self._on_elements_data)
         self.sources["prefilter"].on_change("data", self._on_prefilter_data)
 
@@ -547,6 +550,14 @@ class Studio:
             ft["tl"] = [math.nan] * grid.size
             ft["tu"] = [math.nan] * grid.size
         self._set("ft", ft)
+        top = self._ft_max_db(st)
+        self._set("fmarkers", {"omega": self.omega.tolist(), "x": self.omega.tolist(), "y": top.tolist(),
+                               "drag": [0] * self.omega.size, "ty": top.tolist()})
+
+    def _ft_max_db(self, st: DesignState) -> np.ndarray:
+        """max over the plants of ``|F T|`` (dB) at the design frequencies, for the state ``st``."""
+        Fv = None if st.prefilter is None else st.prefilter.value
+        return np.asarray(views.closed_loop_data(self.templates, st.controller.value, Fv, self.omega)["FT"]["max"])
 
     # ------------------------------------------------------------------ browser edits (Python side)
     def _on_marker_data(self, attr: str, old: Any, new: Any) -> None:
@@ -607,6 +618,32 @@ class Studio:
         j = drag.index(1)
         i, what, s = int(new["element"][j]), str(new["what"][j]), complex(float(new["x"][j]), float(new["y"][j]))
         self.later(lambda: self.release_root(i, what, s, prefilter=True))
+
+    def _on_fmarker_data(self, attr: str, old: Any, new: Any) -> None:
+        if self._pushing:
+            return
+        drag = list(new.get("drag", []))
+        if 1 not in drag:
+            self.later(self._push_views)
+            return
+        j = drag.index(1)
+        ty = float(new["ty"][j])
+        self.later(lambda: self.release_prefilter_marker(j, ty))
+
+    def release_prefilter_marker(self, j: int, mag_db: float) -> DesignState:
+        """A marker of the prefilter's Bode view (on max ``|F T|`` at design frequency ``j``) released
+        at ``mag_db``: F's gain moves the whole ``|F T|`` band by the difference (F is common to the
+        plants); no prefilter yet: F becomes that gain."""
+        w = float(self.omega[j])
+        now = float(self._ft_max_db(self.state)[j])
+        F = self.state.prefilter if self.state.prefilter is not None else Shape((Gain(1.0),))
+        if not (math.isfinite(mag_db) and math.isfinite(now)):
+            self.message(f"prefilter: max |F T| at {w:g} rad/s is {now} dB, the pointer at {mag_db} dB: "
+                         "not moved", error=True)
+            self._push_views()
+            return self.state
+        new = F.with_gain(F.gain * 10.0 ** ((mag_db - now) / 20.0))
+        return self.commit(prefilter=new, label=f"prefilter gain: max |F T| = {mag_db:.2f} dB at {w:g} rad/s")
 
     def release_root(self, index: int, what: str, s: complex, *, prefilter: bool = False) -> DesignState:
         """A pole or zero of element ``index`` (of G, or of F with ``prefilter``) released at ``s``

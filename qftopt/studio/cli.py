@@ -60,7 +60,15 @@ def run(args: argparse.Namespace) -> int:
                        "pip install 'qftopt[studio]'") from None
     from . import serve
 
+    import logging
     import warnings
+
+    log = logging.getLogger("qftopt.studio")      # the session's states and failures, on stderr
+    if not log.handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("qftopt studio: %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
 
     with warnings.catch_warnings():
         warnings.simplefilter("always")

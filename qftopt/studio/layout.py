@@ -15,7 +15,7 @@ import io
 import logging
 from typing import Any
 
-from .nichols_js import marker_drag_callback, prefilter_pz_callback, pz_drag_callback
+from .nichols_js import marker_drag_callback, prefilter_marker_callback, prefilter_pz_callback, pz_drag_callback
 
 _log = logging.getLogger(__name__)
 
@@ -234,6 +234,7 @@ def _prefilter_pzmap(st: Any) -> Any:
 
 def _prefilter_view(st: Any) -> Any:
     import panel as pn
+    from bokeh.models import PointDrawTool
 
     from . import views
 
@@ -245,6 +246,12 @@ def _prefilter_view(st: Any) -> Any:
     fig.line("omega", "tu", source=src, line_color="black", line_dash="dashed", line_width=1.5,
              legend_label="|Tu|, |Tl|")
     fig.line("omega", "tl", source=src, line_color="black", line_dash="dashed", line_width=1.5)
+    r = fig.scatter("x", "y", source=st.sources["fmarkers"], size=10, fill_color="white", line_color="#1f77b4",
+                    line_width=2, legend_label="drag: F's gain")
+    tool = PointDrawTool(renderers=[r], add=False, description="drag a marker: the prefilter's gain")
+    fig.add_tools(tool)
+    fig.toolbar.active_drag = tool
+    st.sources["fmarkers"].js_on_change("change", prefilter_marker_callback(st.sources, st.tables.get("prefilter")))
     fig.legend.location = "bottom_left"
     return pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-prefilter-view"])
 

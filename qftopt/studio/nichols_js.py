@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["PARAMS", "ELEMENT_JS", "marker_drag_callback", "pz_drag_callback", "prefilter_pz_callback"]
+__all__ = ["PARAMS", "ELEMENT_JS", "marker_drag_callback", "pz_drag_callback", "prefilter_pz_callback",
+           "prefilter_marker_callback"]
 
 #: Parameter names of each element kind, in the order of the ``p1, p2, p3`` columns.
 PARAMS: dict[str, tuple[str, ...]] = {
@@ -275,6 +276,32 @@ qs_table(el, typeof table === 'undefined' ? null : table); pz.change.emit();
 """
 
 
+_FMARKER_DRAG = r"""
+// a marker of the prefilter's Bode view rides on max |F T| at its design frequency: a vertical drag is
+// F's gain, which shifts the whole |F T| band (F is common to the plants) and every marker with it
+const sel = markers.selected.indices;
+if (sel.length === 0) { window.qs_fmdrag = null; return; }
+const j = sel[0];
+let st = window.qs_fmdrag;
+if (st != null && st.j === j && markers.data.x[j] === st.sx && markers.data.y[j] === st.sy) return;
+if (st == null || st.j !== j) st = {j: j, sx: markers.data.omega[j], sy: markers.data.ty[j]};
+const d = markers.data.y[j] - st.sy;           // this move, in dB
+const gi = el.data.kind.indexOf("gain");
+if (gi >= 0) el.data.p1[gi] = el.data.p1[gi] * Math.pow(10, d / 20);
+for (let i = 0; i < ft.data.max.length; i++) { ft.data.max[i] += d; ft.data.min[i] += d; }
+for (let q = 0; q < markers.data.y.length; q++) {
+  if (q !== j) markers.data.y[q] += d;
+  markers.data.x[q] = markers.data.omega[q];
+  markers.data.ty[q] = markers.data.y[q];
+  markers.data.drag[q] = (q === j) ? 1 : 0;
+}
+st.sx = markers.data.x[j]; st.sy = markers.data.y[j];
+window.qs_fmdrag = st;
+ft.change.emit();
+qs_table(el, typeof table === 'undefined' ? null : table); markers.change.emit();
+"""
+
+
 def _args(sources: dict[str, Any], table: Any = None) -> dict[str, Any]:
     return {"p0": sources["p0"], "el": sources["elements"], "loop": sources["loop"], "markers": sources["markers"],
             "pz": sources["pz"], "table": table}
@@ -306,3 +333,13 @@ def prefilter_pz_callback(sources: dict[str, Any], table: Any = None, hover: Any
     return CustomJS(args={"el": sources["prefilter"], "pz": sources["fpz"], "T": sources["T"], "ft": sources["ft"],
                           "table": table, "hover": hover},
                     code=ELEMENT_JS + _FPZ_DRAG)
+
+
+def prefilter_marker_callback(sources: dict[str, Any], table: Any = None) -> Any:
+    """The ``CustomJS`` run on every move of a marker of the prefilter's Bode view (connect to the
+    ``fmarkers`` source's ``change``): F's gain, the ``|F T|`` band and the markers follow."""
+    from bokeh.models import CustomJS
+
+    return CustomJS(args={"el": sources["prefilter"], "markers": sources["fmarkers"], "ft": sources["ft"],
+                          "table": table},
+                    code=ELEMENT_JS + _FMARKER_DRAG)

@@ -312,8 +312,14 @@ class StudioPage:
             self.page.wait_for_timeout(100)
 
     def wait_badge(self, v: int, *, timeout: float = VERIFY_S) -> str:
-        """Wait for the verification badge of version ``v``; its text."""
-        return self.wait_text("qs-badge", rf"^\s*(PASS|FAIL) v{v}:", timeout=timeout).strip()
+        """Wait for the verification badge of version ``v``; its text (the error names the state and
+        the last message when it does not come)."""
+        try:
+            return self.wait_text("qs-badge", rf"^\s*(PASS|FAIL) v{v}:", timeout=timeout).strip()
+        except AssertionError as exc:
+            log = self.server.stderr()[-3000:] if self.server is not None else ""
+            raise AssertionError(f"{exc}; qs-state {self.text('qs-state')[:300]}; qs-message "
+                                 f"{self.message()[:300]!r}; the server's log:\n{log}") from None
 
     def data(self, name: str) -> dict[str, list]:
         """A Bokeh source of the loop redraw as the browser has it: ``p0``, ``el``, ``loop``, ``markers``, ``pz``."""
