@@ -573,3 +573,50 @@ console.log(JSON.stringify({{k: el.data.p1[0], y: markers.data.y, x: markers.dat
     FT = np.abs(F.value(s)[:, None] * T / (1 + T))
     assert 20 * np.log10(FT[j].max()) == pytest.approx(y0[j] + up, abs=1e-9)
     assert studio.sources["fmarkers"].data["y"][j] == pytest.approx(y0[j] + up, abs=1e-9)
+
+
+def test_the_pole_zero_map_shows_every_root(problem):
+    """A pole pair at 800 rad/s (beyond the map's default 1.5 x 100 rad/s): the map widens to show it;
+    a view that shows every root is kept (the user's zoom)."""
+    from qftopt.studio.elements import ComplexPole
+
+    G = Shape((Gain(10.0), RealZero(3.0), ComplexPole(800.0, 0.7))).tf()
+    st = Studio(problem, controller=G, verify_on_start=False)
+    try:
+        st.view()
+        xr, yr = st.pz_ranges["pz"]
+        d = st.sources["pz"].data
+        assert all(xr.start <= x <= xr.end and yr.start <= y <= yr.end for x, y in zip(d["x"], d["y"]))
+        assert xr.start == pytest.approx(-1.3 * 800.0)
+        xr.start, xr.end = -900.0, 50.0                     # a zoom that still shows every root
+        st.commit(controller=st.state.controller.with_gain(20.0))
+        assert (xr.start, xr.end) == (-900.0, 50.0)
+    finally:
+        st.close()
+
+
+def test_a_plant_typed_in_the_page(problem):
+    """The plant editor: a new expression opens the problem with that plant (the controller kept),
+    through the problem files' reader; code, bad TOML and unknown parameters are refused with a
+    message naming what is wrong, and nothing is opened."""
+    st = Studio(problem, verify_on_start=False)
+    opened = []
+    st.on_open = lambda p, G, F: opened.append((p, G, F))
+    try:
+        text = st.plant_text()
+        assert 'expression = "k*a/(s*(s+a))"' in text
+        new = st.apply_plant(text.replace("k*a/(s*(s+a))", "k*a/(s*(s+a)*(s/50+1))"))
+        assert new is not None and len(opened) == 1 and opened[0][0] is new
+        w = np.array([1.0, 10.0])
+        P = np.asarray(new.templates.nominal_response(w)[0])
+        s = 1j * w
+        assert np.allclose(P, 1 * 1 / (s * (s + 1) * (s / 50 + 1)), rtol=1e-12)    # nominal k = a = 1
+        assert np.allclose(opened[0][1](1j), st.state.controller.tf()(1j))
+        for bad, why in (('expression = "__import__(\'os\').system(\'true\')"\nparameters = {}', "__import__"),
+                         ("expression = \"k/(s+1)\"\nparameters = { k = [1.0, ", "not TOML"),
+                         ('expression = "k/(s+b)"\nparameters = { k = [1.0, 2.0] }', "b")):
+            assert st.apply_plant(bad) is None, bad
+            assert st.messages[-1].startswith("plant: ") and why in st.messages[-1], st.messages[-1]
+        assert len(opened) == 1
+    finally:
+        st.close()

@@ -261,6 +261,8 @@ class Studio:
         self._closed = False
         #: the element tables' DataTable models (set by the layout)
         self.tables: dict[str, Any] = {}
+        #: the pole-zero maps' (x_range, y_range), by source name (set by the layout)
+        self.pz_ranges: dict[str, tuple[Any, Any]] = {}
         self._table_tick = 0
         self._timer: Any = None
         self._results: dict[int, tuple[str, str, str]] = {}   # version -> (badge, table, warnings)
@@ -512,6 +514,7 @@ class Studio:
             table.tags = [self._table_tick]
         self._markers_sent = markers
         self._pz_sent = pz
+        self.fit_pz_ranges()
         self._push_frequency_views()
         w = self.w
         self._text("version", f"v{st.version}")
@@ -522,6 +525,23 @@ class Studio:
             self._text("badge", f"verifying v{st.version} ...", "#555555")
             w["table"].object = ""
             w["warnings"].object = ""
+
+    def fit_pz_ranges(self) -> None:
+        """Widen a pole-zero map whose view leaves out one of its roots (a root beyond 1.5 times the
+        highest design frequency, from the optimizer or a loaded file): the view then spans 1.3 times
+        the farthest root; a view that shows every root (the user's zoom included) is kept."""
+        for name, (xr, yr) in self.pz_ranges.items():
+            d = self.sources[name].data
+            xs, ys = np.asarray(d["x"], float), np.asarray(d["y"], float)
+            if xs.size == 0:
+                continue
+            inside = (xs >= xr.start) & (xs <= xr.end) & (ys >= yr.start) & (ys <= yr.end)
+            if inside.all():
+                continue
+            top = max(1.5 * float(self.omega.max()), 1.3 * float(np.max(np.hypot(xs, ys))))
+            xr.start, xr.end = -top, 0.1 * top + max(0.0, 1.3 * float(xs.max()))
+            half = max(0.6 * top, 1.3 * float(np.max(np.abs(ys))))
+            yr.start, yr.end = -half, half
 
     def state_json(self) -> dict[str, Any]:
         """``{"version", "controller": {"num", "den"}, "prefilter": {"num", "den"} | None}`` (``qs-state``)."""
@@ -976,6 +996,44 @@ class Studio:
                          prefilter=shape_from_tf(F) if F is not None else "keep", label=f"loaded {path}")
         self.message(f"loaded {path} as v{st.version}")
         return st
+
+    def plant_text(self) -> str:
+        """The problem's ``[plant]`` table as problem-file TOML (what the plant editor shows first)."""
+        from ..io import dumps_problem
+
+        return dumps_problem({"plant": self.problem.to_dict()["plant"]})
+
+    def apply_plant(self, text: str) -> Any:
+        """Open the problem with its ``[plant]`` table replaced by ``text`` (TOML: a ``[plant]`` table,
+        or its keys alone), the current controller and prefilter kept: the text goes through the
+        problem-file reader, so an expression through its safe parser (:mod:`ast` whitelist, never
+        evaluated as Python).  In a served session the page is rebuilt for the new problem
+        (:attr:`on_open`); returns the new :class:`qftopt.Problem`, or None when refused (the
+        message says why)."""
+        import tomllib
+
+        from ..io import load_problem
+
+        try:
+            table = tomllib.loads(str(text))
+        except tomllib.TOMLDecodeError as exc:
+            self.message(f"plant: not TOML ({exc})", error=True)
+            return None
+        table = table.get("plant", table)
+        doc = self.problem.to_dict()
+        doc["plant"] = table
+        try:
+            problem = load_problem(doc)
+        except QFTError as exc:
+            self.message(f"plant: {exc}", error=True)
+            return None
+        if self.on_open is None:
+            self.message("plant: a new plant opens a new page, which needs a served session (qftopt studio)",
+                         error=True)
+            return problem
+        st = self.state
+        self.on_open(problem, st.controller.tf(), None if st.prefilter is None else st.prefilter.tf())
+        return problem
 
     def load_bytes(self, data: bytes | None, filename: str | None) -> DesignState | None:
         """Load an uploaded file (kept in a temporary directory only while it is read)."""

@@ -49,7 +49,7 @@ class KeyShortcuts(pn.reactive.ReactiveHTML):
           return null;
         };
         const focusEditor = (e) => {
-          if (e.type === 'keydown' && e.key !== 'Enter' && e.key !== 'F2') return;
+          if (e.type === 'keydown' && e.key !== 'Enter') return;
           const path = e.composedPath ? e.composedPath() : [e.target];
           const t = path[0];
           if (t && (t.tagName === 'INPUT' || t.tagName === 'TEXTAREA')) return;

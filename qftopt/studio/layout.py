@@ -122,6 +122,10 @@ def widgets(st: Any) -> dict[str, Any]:
     w["load_path"] = pn.widgets.TextInput(label="load (path)", placeholder="design.toml",
                                           css_classes=["qs-load-path"], width=260)
     w["load"] = _button(st, "Load", "qs-load", lambda: st.load(w["load_path"].value))
+    w["plant_text"] = pn.widgets.TextAreaInput(label="[plant] (problem-file TOML)", value=st.plant_text(),
+                                               css_classes=["qs-plant-toml"], height=150, width=640)
+    w["plant_apply"] = _button(st, "Apply plant (opens a new page)", "qs-plant-apply",
+                               lambda: st.apply_plant(w["plant_text"].value))
     w["load_file"] = pn.widgets.FileInput(accept=".toml,.json", css_classes=["qs-load-file"], width=260)
     w["load_file"].param.watch(lambda e: _guard(st, lambda: st.load_bytes(e.new, w["load_file"].filename)),
                                "value")
@@ -207,6 +211,8 @@ def _pzmap(st: Any) -> Any:
     from . import views
 
     fig, r = views.pzmap_figure(st.sources["pz"], st.omega)
+    st.pz_ranges["pz"] = (fig.x_range, fig.y_range)
+    st.fit_pz_ranges()
     tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero")
     fig.add_tools(tool)
     fig.toolbar.active_drag = tool
@@ -222,6 +228,8 @@ def _prefilter_pzmap(st: Any) -> Any:
     from . import views
 
     fig, r = views.pzmap_figure(st.sources["fpz"], st.omega)
+    st.pz_ranges["fpz"] = (fig.x_range, fig.y_range)
+    st.fit_pz_ranges()
     fig.height, fig.width = 300, 360
     fig.title.text = "Prefilter poles and zeros (drag them)"
     tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero of F")
@@ -324,6 +332,10 @@ def page(st: Any) -> Any:
     # the views below the editor are tabs, each drawn when first shown (Panel's dynamic tabs): a page of
     # 8 figures took 2.9 s from the URL to the loop drawn, on 2 cores (browser tests, 2026-12-22)
     views_below = pn.Tabs(("Analysis: |T|, |S|, steps", _analysis(st)), ("Prefilter F", prefilter),
-                          ("Order sweep", _sweep_chart(st)), dynamic=True, css_classes=["qs-views"])
+                          ("Order sweep", _sweep_chart(st)),
+                          ("Plant", pn.Column("The plant as in a problem file: the expression in s and the "
+                                              "parameters, read by the problem files' safe parser.",
+                                              w["plant_text"], w["plant_apply"])),
+                          dynamic=True, css_classes=["qs-views"])
     return pn.Column(header, pn.Row(left, pn.Column(elements, optimize, files)), verification, views_below,
                      css_classes=["qs-page"])

@@ -31,11 +31,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-#: Out of the default run (``-m "not slow"``, .ci/run) while issue 18 is open: on 2026-12-22 these tests
-#: took 6 min with 5 of 7 failing (typed values in the element table make no state or message; a lost
-#: "Add" click; knock-ons in the tests after them). Run them with ``-m slow``.
-pytestmark = pytest.mark.slow
-
 CHROMIUM = Path("/usr/bin/chromium")
 if not CHROMIUM.exists():
     pytest.skip(f"{CHROMIUM} is absent (Debian's chromium package; .ci/run installs it with apt-get)",
@@ -101,7 +96,8 @@ def check_badge(tab: StudioPage, problem: Any, version: int) -> tuple[str, Any]:
     """The badge of ``version`` against ``qft.verify`` of the controller in ``qs-state``."""
     text = tab.wait_badge(version)
     state = tab.state()
-    assert state["version"] == version, f"qs-state moved to v{state['version']} while checking v{version}"
+    assert state["version"] == version, (f"qs-state moved to v{state['version']} while checking v{version}; the "
+                                         f"server's log:\n{tab.server.stderr()[-3000:] if tab.server else ''}")
     v = verify_state(problem, state)
     assert text.startswith("PASS" if v.success else "FAIL"), \
         f"badge {text!r}, qft.verify: success={v.success} ({v.message})"
@@ -241,16 +237,22 @@ def test_undo_redo_buttons_and_keys(tab: StudioPage, problem: Any) -> None:
     check_badge(tab, problem, v2)
 
 
-def _edit_cell(tab: StudioPage, row_text: str, column: int, value: str, expect: str) -> str:
+def _edit_cell(tab: StudioPage, row_text: str, column: int, value: str, expect: str, *, open_with: str = "dblclick"
+               ) -> str:
     """Type ``value`` into column ``column`` (0: #, 1: element, 2: names, 3..5: parameters) of the row
     of the element list whose text contains ``row_text``; wait for ``expect`` (a pattern) in
-    ``qs-message`` and return the message.  The cell editor is typed into with the keyboard; a
+    ``qs-message`` and return the message.  The cell's editor is opened as a user does
+    (``open_with``: a double click, or a click then Enter) and typed into with the keyboard; a
     redraw of the table that closes the editor before Enter (right after the row was added) is
     retried, twice at most."""
     last: AssertionError | None = None
     for _ in range(3):
         cell = tab.page.locator(".qs-elements .slick-row", has_text=row_text).first.locator(f".slick-cell.l{column}")
-        cell.dblclick()
+        if open_with == "dblclick":
+            cell.dblclick()
+        else:
+            cell.click()
+            tab.page.keyboard.press("Enter")
         tab.page.keyboard.press("Control+a")
         tab.page.keyboard.type(value)
         tab.page.keyboard.press("Enter")
@@ -272,7 +274,7 @@ def test_bad_value_refused_with_message(tab: StudioPage) -> None:
     assert tab.state()["version"] == v, "a refused value made a new state"
     assert same_tf(tab.state()["controller"], state["controller"]), "a refused value changed the controller"
     tab.page.wait_for_function("([i, z]) => qs_t.data('el').p2[i] === z", arg=[i, zeta])
-    msg = _edit_cell(tab, "complex pole", 3, "-2", r"-2\b")
+    msg = _edit_cell(tab, "complex pole", 3, "-2", r"-2\b", open_with="enter")
     assert "must be > 0" in msg, f"qs-message: {msg!r}"
     assert tab.state()["version"] == v, "a refused value made a new state"
     tab.screenshot("refused", "qs-message")
@@ -355,27 +357,21 @@ def test_save_and_load(tab: StudioPage, problem: Any, tmp_path: Path) -> None:
     # load the saved TOML back: the same design, verified the same
     tab.fill("qs-load-path", str(saved["toml"]))
     tab.click("qs-load")
-    loaded = _wait_for_design(tab, state["controller"])
+    loaded = _wait_for_design(tab, state["controller"], saved["toml"])
     _, v_loaded = check_badge(tab, problem, loaded["version"])
     assert same_tf(tab.state()["controller"], state["controller"])
     assert abs(v_loaded.worst_margin_db - v.worst_margin_db) <= MARGIN_TOL_DB
 
 
-def _wait_for_design(tab: StudioPage, controller: dict[str, Any], timeout_s: float = 120.0) -> dict[str, Any]:
-    """Wait until ``qs-state`` holds ``controller`` (a loaded file rebuilds the page, or adds states)
-    and the badge shows that state's version; the state."""
-    import time
-
-    stop = time.monotonic() + timeout_s
-    last: Any = None
-    while time.monotonic() < stop:
-        try:
-            last = tab.state()
-            if (same_tf(last["controller"], controller, rtol=1e-9) and tab.page.evaluate("qs_t.ready()")
-                    and re.match(rf"^\s*(PASS|FAIL) v{last['version']}:", tab.text("qs-badge"))):
-                return last
-        except AssertionError:
-            pass
-        tab.page.wait_for_timeout(250)
-    raise AssertionError(f"after loading, qs-state does not hold the saved controller {controller} with its badge: "
-                         f"{last}; badge {tab.text('qs-badge')!r}")
+def _wait_for_design(tab: StudioPage, controller: dict[str, Any], path: Path, timeout_s: float = 120.0
+                     ) -> dict[str, Any]:
+    """Wait until the page says it loaded ``path`` (``loaded PATH as vN`` in ``qs-message``: the state
+    shown before the load may already hold the same controller, so it cannot be the signal), then for
+    the badge of vN; the state, which holds ``controller``."""
+    msg = tab.wait_text("qs-message", rf"loaded {re.escape(str(path))} as v\d+", timeout=timeout_s)
+    v = int(re.search(r" as v(\d+)", msg).group(1))
+    state = tab.wait_version(v, timeout=timeout_s)
+    tab.wait_badge(v, timeout=timeout_s)
+    assert same_tf(state["controller"], controller, rtol=1e-9), \
+        f"after loading {path}, v{v} holds {state['controller']}, not the saved {controller}"
+    return state
