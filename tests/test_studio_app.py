@@ -620,3 +620,35 @@ def test_a_plant_typed_in_the_page(problem):
         assert len(opened) == 1
     finally:
         st.close()
+
+
+def test_two_tabs_optimize_at_the_same_time_and_a_closed_tab_stops_its_worker():
+    """Two sessions (two tabs) run "Optimize from here" at once, each in its own worker process: both
+    end with the same verified design as a new state of their own history; a third session closed
+    while its optimizer runs has no worker process left and no new state."""
+    import time
+
+    from qftopt.studio.server import Session
+
+    a, b, c = (Session("benchmark_ex2", verify_on_start=False) for _ in range(3))
+    try:
+        assert a.studio.optimize("1/2") is not None and b.studio.optimize("1/2") is not None
+        assert c.studio.optimize("2/3") is not None
+        time.sleep(0.5)
+        assert c.runner.live_processes() == 1
+        c.close()
+        assert a.studio.wait_idle(300) and b.studio.wait_idle(300)
+        for s in (a, b):
+            assert s.studio.state.version == 1 and s.studio.state.label.startswith("optimized"), s.studio.messages
+        Ga, Gb = a.studio.state.controller.tf(), b.studio.state.controller.tf()
+        assert np.allclose(Ga.num[0][0], Gb.num[0][0], rtol=1e-9) and np.allclose(Ga.den[0][0], Gb.den[0][0], rtol=1e-9)
+        p = qft.examples.load("benchmark_ex2")
+        v = qft.verify(p.plant, p.specs, Ga, design_omega=p.omega, extra_omega=p.verify_omega)
+        assert v.success
+        stop = time.monotonic() + 30
+        while c.runner.live_processes() and time.monotonic() < stop:
+            time.sleep(0.1)
+        assert c.runner.live_processes() == 0 and c.studio.state.version == 0
+    finally:
+        for s in (a, b, c):
+            s.close()
