@@ -50,6 +50,7 @@ from .sweep import SweepPoint, SweepResult, order_sweep
 from .prefilter import PrefilterResult, PrefilterStructure, synthesize_prefilter
 from .prefilter.reference import ReferencePrefilterResult, reference_prefilter
 from .prefilter.time_domain import ReferenceSignal
+from .discretize import discretize_controller
 
 __version__ = "0.1.0"
 
@@ -80,6 +81,7 @@ __all__ = [
     "SynthesisResult",
     "synthesize",
     "hf_gain_limit",
+    "discretize_controller",
     "order_sweep",
     "SweepResult",
     "SweepPoint",

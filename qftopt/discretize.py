@@ -1,0 +1,224 @@
+"""Discretizing a continuous controller (c2d), issue 19 point 4.
+
+:func:`discretize_controller` turns a continuous SISO transfer function
+``G(s)`` into a discrete one ``G_d(z)`` with sample time ``dt = T``:
+
+``"zoh"``
+    The exact zero-order-hold equivalent ``G_d(z) = (1 - z^-1) Z{G(s)/s}``
+    (step invariance). The numerator comes from :func:`control.c2d` (the
+    matrix exponential of the controllable realization); the denominator is
+    ``prod_j (z - exp(p_j T))``, which is what the ZOH does to every pole, so
+    that an integrator is the factor ``(z - 1)`` itself.
+``"tustin"``
+    The bilinear map ``s = (2/T) (z - 1)/(z + 1)``.
+``"tustin_prewarp"``
+    The bilinear map ``s = c (z - 1)/(z + 1)`` with ``c = w / tan(w T / 2)``,
+    ``w = prewarp_omega`` in ``(0, pi/T)``: ``G_d(exp(j w T)) = G(j w)``
+    exactly.
+``"matched"``
+    The matched pole-zero method: every finite pole and zero ``s_i`` is
+    mapped to ``exp(s_i T)``. Of the ``r = n - m`` zeros at infinity of a
+    strictly proper ``G`` (n poles, m finite zeros), ``r - 1`` are mapped to
+    ``z = -1`` and one stays at infinity, so that ``G_d`` is strictly proper
+    (one sample of computation time; Franklin, Powell & Workman, *Digital
+    Control of Dynamic Systems*, section 6.3.2). A biproper ``G`` gives a
+    biproper ``G_d``. The gain is matched at low frequency:
+    ``G_d(exp(j w T)) / G(j w) -> 1`` as ``w -> 0``. Without a pole or zero
+    at ``s = 0`` this is the DC match ``G_d(1) = G(0)``; with ``q``
+    integrators (or ``-q`` zeros at the origin), ``G = s^-q G_0(s)`` and
+    ``G_d = (z - 1)^-q G_d0(z)`` with ``G_d0(1) = T^q G_0(0)``: an integrator
+    ``k/s`` becomes ``k T/(z - 1)``.
+
+For the bilinear methods every finite pole and zero ``a`` goes to
+``(c + a)/(c - a)`` and every zero at infinity to ``z = -1``; a pole at
+``s = c`` itself would go to infinity (an improper ``G_d``) and is refused.
+For every method the poles and zeros are mapped one by one (from the roots
+of ``G``'s numerator and denominator), so that a pole at ``s = 0`` (an exact
+trailing zero coefficient of the denominator) becomes the factor ``z - 1``
+exactly. The returned denominator is monic.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import control
+import numpy as np
+
+from .exceptions import InputError
+
+__all__ = ["discretize_controller", "METHODS"]
+
+#: The methods accepted by :func:`discretize_controller`.
+METHODS = ("zoh", "tustin", "tustin_prewarp", "matched")
+
+
+def _check_controller(G: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Return the trimmed real (num, den) of a continuous, proper SISO ``G``."""
+    if not isinstance(G, control.TransferFunction):
+        raise InputError(
+            f"G must be a control.TransferFunction, got {type(G).__name__}")
+    if not G.issiso():
+        raise InputError(
+            f"G must be SISO, got {G.noutputs} outputs x {G.ninputs} inputs")
+    if G.dt not in (0, None):
+        raise InputError(f"G is already discrete (dt = {G.dt!r}); give a continuous G (dt = 0)")
+    num = np.atleast_1d(np.asarray(G.num[0][0], dtype=float))
+    den = np.trim_zeros(np.atleast_1d(np.asarray(G.den[0][0], dtype=float)), "f")
+    num = np.trim_zeros(num, "f")
+    if num.size == 0:
+        num = np.zeros(1)
+    if num.size > den.size:
+        raise InputError(
+            f"G is improper (numerator degree {num.size - 1} > denominator degree "
+            f"{den.size - 1}); only proper controllers can be discretized")
+    return num, den
+
+
+def _check_sample_time(T: Any) -> float:
+    if isinstance(T, bool) or not isinstance(T, (int, float, np.integer, np.floating)):
+        raise InputError(f"sample time T must be a real number, got {T!r}")
+    if not math.isfinite(T) or T <= 0:
+        raise InputError(f"sample time T must be finite and > 0, got {T!r}")
+    return float(T)
+
+
+def _check_method(method: Any, prewarp_omega: Any, T: float) -> float | None:
+    """Validate ``method`` and return the prewarp frequency (or None)."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; known methods: {', '.join(METHODS)}")
+    if method != "tustin_prewarp":
+        if prewarp_omega is not None:
+            raise InputError(
+                f"prewarp_omega = {prewarp_omega!r} is only used by method='tustin_prewarp' "
+                f"(method is {method!r})")
+        return None
+    if prewarp_omega is None:
+        raise InputError("method='tustin_prewarp' needs prewarp_omega (rad/s) in (0, pi/T)")
+    if isinstance(prewarp_omega, bool) or not isinstance(
+            prewarp_omega, (int, float, np.integer, np.floating)):
+        raise InputError(f"prewarp_omega must be a real number, got {prewarp_omega!r}")
+    w = float(prewarp_omega)
+    if not math.isfinite(w) or not 0.0 < w < math.pi / T:
+        raise InputError(
+            f"prewarp_omega = {prewarp_omega!r} rad/s must be in (0, pi/T) = "
+            f"(0, {math.pi / T:.6g}) for T = {T:g}")
+    return w
+
+
+def _roots(poly: np.ndarray) -> tuple[int, np.ndarray]:
+    """Split a polynomial's roots into (number of exact roots at 0, the other roots)."""
+    nonzero = np.flatnonzero(poly)
+    n_origin = poly.size - 1 - nonzero[-1]
+    return int(n_origin), np.roots(poly[: nonzero[-1] + 1])
+
+
+def _real_poly(roots: np.ndarray) -> np.ndarray:
+    """Monic real polynomial with the given (conjugate-closed) roots."""
+    return np.real(np.poly(roots)) if roots.size else np.ones(1)
+
+
+def _make_tf(gain: float, zeros: np.ndarray, poles: np.ndarray, T: float) -> control.TransferFunction:
+    num = gain * _real_poly(zeros)
+    return control.tf(num, _real_poly(poles), T)
+
+
+def _bilinear(num: np.ndarray, den: np.ndarray, c: float, T: float) -> control.TransferFunction:
+    """``G(s)`` at ``s = c (z - 1)/(z + 1)``, root by root."""
+    k = num[0] / den[0]
+    zs = np.concatenate([np.zeros(_roots(num)[0]), _roots(num)[1]]) if num[0] else np.zeros(0)
+    ps = np.concatenate([np.zeros(_roots(den)[0]), _roots(den)[1]])
+    if np.any(ps == c):
+        raise InputError(
+            f"G has a pole at s = {c:g}, which the bilinear map with T sends to z = infinity; "
+            "choose another sample time or prewarp frequency")
+    if num[0] == 0:
+        return control.tf([0.0], [1.0], T)
+    finite_zeros = zs[zs != c]      # a zero at s = c goes to z = infinity
+    gain = k * np.prod(c - finite_zeros) * np.prod(-2.0 * c * np.ones(zs.size - finite_zeros.size))
+    gain = np.real(gain / np.prod(c - ps))
+    zd = np.concatenate([(c + finite_zeros) / (c - finite_zeros), -np.ones(ps.size - zs.size)])
+    return _make_tf(float(gain), zd, (c + ps) / (c - ps), T)
+
+
+def _matched(num: np.ndarray, den: np.ndarray, T: float) -> control.TransferFunction:
+    """Matched pole-zero method, gain matched as w -> 0 (see the module docstring)."""
+    if num[0] == 0:
+        return control.tf([0.0], [1.0], T)
+    nz0, zs = _roots(num)
+    np0, ps = _roots(den)
+    q = np0 - nz0                     # G = s^-q G0(s), G0(0) finite and nonzero
+    n_inf = (den.size - 1) - (num.size - 1)
+    zd = np.concatenate([np.ones(nz0), np.exp(zs * T), -np.ones(max(n_inf - 1, 0))])
+    pd = np.concatenate([np.ones(np0), np.exp(ps * T)])
+    g0 = (num[0] / den[0]) * np.prod(-zs) / np.prod(-ps)
+    gd0 = np.prod(1.0 - np.exp(zs * T)) * 2.0 ** max(n_inf - 1, 0) / np.prod(1.0 - np.exp(ps * T))
+    gain = np.real(g0 * T ** q / gd0)
+    return _make_tf(float(gain), zd, pd, T)
+
+
+def _zoh(G: control.TransferFunction, den: np.ndarray, T: float) -> control.TransferFunction:
+    """Exact ZOH: control.c2d's numerator over the exactly mapped poles."""
+    sampled = control.c2d(G, T, method="zoh")
+    num_d = np.asarray(sampled.num[0][0], dtype=float)
+    den_d = np.asarray(sampled.den[0][0], dtype=float)
+    np0, ps = _roots(den)
+    pd = np.concatenate([np.ones(np0), np.exp(ps * T)])
+    return control.tf(num_d / den_d[0], _real_poly(pd), T)
+
+
+def discretize_controller(G: control.TransferFunction, T: float, method: str = "tustin", *,
+                          prewarp_omega: float | None = None) -> control.TransferFunction:
+    """Discretize a continuous SISO controller with sample time ``T``.
+
+    Parameters
+    ----------
+    G : control.TransferFunction
+        Continuous (``dt = 0``), proper, SISO controller.
+    T : float
+        Sample time in seconds, finite and > 0.
+    method : {"tustin", "tustin_prewarp", "matched", "zoh"}
+        ``"zoh"``: exact zero-order hold; ``"tustin"``: bilinear;
+        ``"tustin_prewarp"``: bilinear exact at ``prewarp_omega``;
+        ``"matched"``: matched pole-zero, one zero at infinity kept, the
+        others at ``z = -1``, gain matched as ``omega -> 0`` (``G_d(1) = G(0)``
+        without poles or zeros at ``s = 0``). Details in
+        :mod:`qftopt.discretize`.
+    prewarp_omega : float, optional
+        Frequency in rad/s, in ``(0, pi/T)``, at which ``"tustin_prewarp"``
+        matches ``G`` exactly; required by that method, refused by the others.
+
+    Returns
+    -------
+    control.TransferFunction
+        ``G_d(z)`` with ``dt = T`` and a monic denominator.
+
+    Raises
+    ------
+    InputError
+        ``G`` not a continuous proper SISO ``control.TransferFunction``, ``T``
+        not finite and > 0, an unknown method, a bad or missing
+        ``prewarp_omega``, or (bilinear methods) a pole of ``G`` at
+        ``s = 2/T`` (resp. ``omega/tan(omega T/2)``).
+
+    Examples
+    --------
+    >>> import control
+    >>> import qftopt as qft
+    >>> G = control.tf([2.0, 2.0], [1.0, 0.0])          # PI: 2 (s + 1)/s
+    >>> Gd = qft.discretize_controller(G, 0.1, "tustin")
+    >>> Gd.dt
+    0.1
+    >>> [round(float(c), 6) for c in Gd.num[0][0]], [float(c) for c in Gd.den[0][0]]
+    ([2.1, -1.9], [1.0, -1.0])
+    """
+    num, den = _check_controller(G)
+    T = _check_sample_time(T)
+    w = _check_method(method, prewarp_omega, T)
+    if method == "tustin":
+        return _bilinear(num, den, 2.0 / T, T)
+    if method == "tustin_prewarp":
+        return _bilinear(num, den, w / math.tan(w * T / 2.0), T)
+    if method == "matched":
+        return _matched(num, den, T)
+    return _zoh(control.tf(num, den), den, T)
