@@ -159,6 +159,8 @@ def _matched(num: np.ndarray, den: np.ndarray, T: float) -> control.TransferFunc
 
 def _zoh(G: control.TransferFunction, den: np.ndarray, T: float) -> control.TransferFunction:
     """Exact ZOH: control.c2d's numerator over the exactly mapped poles."""
+    if den.size == 1:                 # a static gain is its own ZOH equivalent
+        return control.tf(G.num[0][0] / den[0], [1.0], T)
     sampled = control.c2d(G, T, method="zoh")
     num_d = np.asarray(sampled.num[0][0], dtype=float)
     den_d = np.asarray(sampled.den[0][0], dtype=float)
