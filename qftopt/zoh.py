@@ -265,7 +265,7 @@ class SampledModels:
         nyq = np.pi / self.dt
         bad = ~((w >= 0) & (w <= nyq * (1 + 4 * np.finfo(float).eps)))
         if np.any(bad):
-            raise InputError(f"SampledModels.freqresp: omega = {w[bad][0]!r} rad/s is outside "
+            raise InputError(f"SampledModels.freqresp: omega = {float(w[bad][0])!r} rad/s is outside "
                              f"[0, pi/dt] = [0, {nyq!r}] (dt = {self.dt!r} s)")
         z = np.exp(1j * np.minimum(w, nyq) * self.dt)[:, None]
         with np.errstate(all="ignore"):
@@ -273,7 +273,7 @@ class SampledModels:
         if check_finite and not np.all(np.isfinite(resp)):
             k, i = np.argwhere(~np.isfinite(resp))[0]
             raise InputError(f"SampledModels.freqresp: sample {i} has a pole on the unit "
-                             f"circle at omega = {w[k]!r} rad/s")
+                             f"circle at omega = {float(w[k])!r} rad/s")
         return resp
 
     def subset(self, indices: ArrayLike) -> SampledModels:
