@@ -62,9 +62,12 @@ def _check_controller(G: Any) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(
             f"G must be SISO, got {G.noutputs} outputs x {G.ninputs} inputs")
     if G.dt not in (0, None):
-        raise InputError(f"G is already discrete (dt = {G.dt!r}); give a continuous G (dt = 0)")
+        raise InputError(
+            f"G is already discrete (dt = {G.dt!r}); give a continuous G (dt = 0)")
     num = np.atleast_1d(np.asarray(G.num[0][0], dtype=float))
     den = np.trim_zeros(np.atleast_1d(np.asarray(G.den[0][0], dtype=float)), "f")
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise InputError(f"G has non-finite coefficients: num = {num}, den = {den}")
     num = np.trim_zeros(num, "f")
     if num.size == 0:
         num = np.zeros(1)
@@ -76,6 +79,7 @@ def _check_controller(G: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _check_sample_time(T: Any) -> float:
+    """Return ``T`` as a float after checking it is real, finite and > 0."""
     if isinstance(T, bool) or not isinstance(T, (int, float, np.integer, np.floating)):
         raise InputError(f"sample time T must be a real number, got {T!r}")
     if not math.isfinite(T) or T <= 0:
@@ -118,27 +122,39 @@ def _real_poly(roots: np.ndarray) -> np.ndarray:
     return np.real(np.poly(roots)) if roots.size else np.ones(1)
 
 
-def _make_tf(gain: float, zeros: np.ndarray, poles: np.ndarray, T: float) -> control.TransferFunction:
+def _make_tf(gain: float, zeros: np.ndarray, poles: np.ndarray,
+             T: float) -> control.TransferFunction:
     num = gain * _real_poly(zeros)
     return control.tf(num, _real_poly(poles), T)
 
 
-def _bilinear(num: np.ndarray, den: np.ndarray, c: float, T: float) -> control.TransferFunction:
-    """``G(s)`` at ``s = c (z - 1)/(z + 1)``, root by root."""
-    k = num[0] / den[0]
-    zs = np.concatenate([np.zeros(_roots(num)[0]), _roots(num)[1]]) if num[0] else np.zeros(0)
-    ps = np.concatenate([np.zeros(_roots(den)[0]), _roots(den)[1]])
+def _all_roots(poly: np.ndarray) -> np.ndarray:
+    """Every root, those at the origin exactly 0."""
+    n_origin, others = _roots(poly)
+    return np.concatenate([np.zeros(n_origin), others])
+
+
+def _bilinear(num: np.ndarray, den: np.ndarray, c: float,
+              T: float) -> control.TransferFunction:
+    """``G(s)`` at ``s = c (z - 1)/(z + 1)``, root by root.
+
+    ``s - a = ((c - a) z - (c + a))/(z + 1)``: a root ``a`` goes to
+    ``(c + a)/(c - a)`` with the factor ``c - a``; ``a = c`` leaves the
+    constant ``-2c``; the ``n - m`` surplus ``(z + 1)`` factors are zeros at -1.
+    """
+    ps = _all_roots(den)
     if np.any(ps == c):
         raise InputError(
-            f"G has a pole at s = {c:g}, which the bilinear map with T sends to z = infinity; "
-            "choose another sample time or prewarp frequency")
+            f"G has a pole at s = {c:g}, which the bilinear map with T = {T:g} sends to "
+            "z = infinity; choose another sample time or prewarp frequency")
     if num[0] == 0:
         return control.tf([0.0], [1.0], T)
-    finite_zeros = zs[zs != c]      # a zero at s = c goes to z = infinity
-    gain = k * np.prod(c - finite_zeros) * np.prod(-2.0 * c * np.ones(zs.size - finite_zeros.size))
-    gain = np.real(gain / np.prod(c - ps))
-    zd = np.concatenate([(c + finite_zeros) / (c - finite_zeros), -np.ones(ps.size - zs.size)])
-    return _make_tf(float(gain), zd, (c + ps) / (c - ps), T)
+    zs = _all_roots(num)
+    finite = zs[zs != c]                       # a zero at s = c goes to z = infinity
+    gain = (num[0] / den[0]) * np.prod(c - finite) * (-2.0 * c) ** (zs.size - finite.size)
+    gain = float(np.real(gain / np.prod(c - ps)))
+    zd = np.concatenate([(c + finite) / (c - finite), -np.ones(ps.size - zs.size)])
+    return _make_tf(gain, zd, (c + ps) / (c - ps), T)
 
 
 def _matched(num: np.ndarray, den: np.ndarray, T: float) -> control.TransferFunction:

@@ -147,7 +147,8 @@ def test_matched_dc_gain_equals_G0(name):
     Gd = qft.discretize_controller(G, T, "matched")
     num, den = CONTROLLERS[name]
     g0 = num[-1] / den[-1]
-    assert abs(np.polyval(Gd.num[0][0], 1.0) / np.polyval(Gd.den[0][0], 1.0) - g0) <= 1e-12 * abs(g0)
+    gd1 = np.polyval(Gd.num[0][0], 1.0) / np.polyval(Gd.den[0][0], 1.0)
+    assert abs(gd1 - g0) <= 1e-12 * abs(g0)
 
 
 def test_matched_with_an_integrator_matches_the_low_frequency_asymptote():
@@ -254,7 +255,9 @@ def test_static_gain_and_zero():
     (control.tf([[[1.0], [1.0]]], [[[1.0, 1.0], [1.0, 2.0]]]), "SISO, got 1 outputs x 2 inputs"),
     (control.tf([1.0], [1.0, 0.5], 0.1), r"already discrete \(dt = 0.1\)"),
     (control.tf([1.0], [1.0, 0.5], True), r"already discrete \(dt = True\)"),
-    (control.tf([1.0, 0.0, 0.0], [1.0, 1.0]), r"improper \(numerator degree 2 > denominator degree 1\)"),
+    (control.tf([1.0, 0.0, 0.0], [1.0, 1.0]),
+     r"improper \(numerator degree 2 > denominator degree 1\)"),
+    (control.tf([1.0, np.nan], [1.0, 1.0]), "non-finite coefficients"),
 ])
 def test_bad_controller(G, match):
     with pytest.raises(InputError, match=match):
@@ -276,7 +279,8 @@ def test_unknown_method_lists_the_known_ones():
 
 @pytest.mark.parametrize("w", [0.0, -1.0, math.pi / T, 200.0, float("nan"), float("inf")])
 def test_prewarp_out_of_range(w):
-    with pytest.raises(InputError, match=r"prewarp_omega = .* must be in \(0, pi/T\) = \(0, 157.08\)") as info:
+    msg = r"prewarp_omega = .* must be in \(0, pi/T\) = \(0, 157.08\)"
+    with pytest.raises(InputError, match=msg) as info:
         qft.discretize_controller(_tf("lead_lag"), T, "tustin_prewarp", prewarp_omega=w)
     assert repr(w) in str(info.value)
 
@@ -286,14 +290,14 @@ def test_prewarp_missing_or_misused():
         qft.discretize_controller(_tf("lead_lag"), T, "tustin_prewarp")
     with pytest.raises(InputError, match="must be a real number, got '10'"):
         qft.discretize_controller(_tf("lead_lag"), T, "tustin_prewarp", prewarp_omega="10")
-    with pytest.raises(InputError, match=r"prewarp_omega = 10.0 is only used by method='tustin_prewarp' "
-                                         r"\(method is 'tustin'\)"):
+    msg = r"prewarp_omega = 10.0 is only used by method='tustin_prewarp' \(method is 'tustin'\)"
+    with pytest.raises(InputError, match=msg):
         qft.discretize_controller(_tf("lead_lag"), T, "tustin", prewarp_omega=10.0)
 
 
 def test_pole_on_the_bilinear_singularity_is_refused():
     G = control.tf([1.0], [1.0, -2.0 / T])          # pole at s = 2/T = 100
-    with pytest.raises(InputError, match=r"pole at s = 100"):
+    with pytest.raises(InputError, match=r"pole at s = 100, .* with T = 0.02"):
         qft.discretize_controller(G, T, "tustin")
     # the other methods handle it (an unstable pole maps to exp(100 T) = e^2)
     Gd = qft.discretize_controller(G, T, "matched")
