@@ -17,9 +17,10 @@ dimension; no Python loop runs over plants):
   ``theta`` inside the period, ``x[k+1] = Phi x[k] + Gamma0 u[k] + Gamma1 u[k-1]``
   where ``Phi = e^{A T}``, ``Gamma0 = int_0^{T-theta} e^{A s} ds B`` and
   ``Gamma1 = e^{A (T-theta)} int_0^{theta} e^{A s} ds B``, both integrals read off the
-  matrix exponential of the augmented matrix ``[[A, B], [0, 0]]`` (``scipy.linalg.expm``
-  on stacked arrays); the output is ``y[k] = C x[k] + D u[k-1]`` if ``theta > 0`` (the
-  input seen at ``t = kT`` is the previous sample), ``C x[k] + D u[k]`` otherwise;
+  matrix exponential of the augmented matrix ``[[A, B], [0, 0]]`` (Pade scaling and
+  squaring, the method of ``scipy.linalg.expm``, as stacked numpy operations); the
+  output is ``y[k] = C x[k] + D u[k-1]`` if ``theta > 0`` (the input seen at
+  ``t = kT`` is the previous sample), ``C x[k] + D u[k]`` otherwise;
 * the pulse transfer function is then ``C (zI - Phi)^-1 (Gamma0 + Gamma1 / z) + D / z``
   (``theta > 0``) or ``C (zI - Phi)^-1 Gamma0 + D`` (``theta = 0``), times ``z^-k``.
 
@@ -37,7 +38,6 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike
 
 from qftopt.exceptions import InputError
@@ -265,8 +265,8 @@ class SampledModels:
         nyq = np.pi / self.dt
         bad = ~((w >= 0) & (w <= nyq * (1 + 4 * np.finfo(float).eps)))
         if np.any(bad):
-            raise InputError(f"SampledModels.freqresp: omega = {float(w[bad][0])!r} rad/s is outside "
-                             f"[0, pi/dt] = [0, {nyq!r}] (dt = {self.dt!r} s)")
+            raise InputError(f"SampledModels.freqresp: omega = {float(w[bad][0])!r} rad/s "
+                             f"is outside [0, pi/dt] = [0, {nyq!r}] (dt = {self.dt!r} s)")
         z = np.exp(1j * np.minimum(w, nyq) * self.dt)[:, None]
         with np.errstate(all="ignore"):
             resp = _polyval_rows(self.num, z) / _polyval_rows(self.den, z)
@@ -449,6 +449,43 @@ def _group_pulse(num: np.ndarray, den: np.ndarray, theta: np.ndarray, T: float
     return ext_num, ext_den
 
 
+# Pade(13) scaling and squaring (Higham, SIAM J. Matrix Anal. Appl. 26 (2005) 1179-1193)
+_PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0,
+           1187353796428800.0, 129060195264000.0, 10559470521600.0, 670442572800.0,
+           33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0, 1.0)
+_THETA13 = 5.371920351148152
+
+
+def _expm_batched(a: np.ndarray) -> np.ndarray:
+    """Matrix exponentials of stacked matrices (m, p, p), vectorized over the stack.
+
+    ``scipy.linalg.expm`` accepts a stack but runs its Pade step matrix by matrix in
+    Python; this is the same scaling-and-squaring method (degree 13, each matrix scaled
+    by its own power of 2) with every step a stacked numpy operation. The only loop is
+    over the squarings (at most ``log2(max norm / 5.37)``).
+    """
+    m, p = a.shape[0], a.shape[1]
+    norm = np.max(np.sum(np.abs(a), axis=1), axis=1)          # 1-norm of every matrix
+    with np.errstate(divide="ignore"):
+        squarings = np.maximum(0, np.ceil(np.log2(norm / _THETA13))).astype(np.int64)
+    squarings[norm == 0] = 0
+    a = a / np.exp2(squarings)[:, None, None]
+    b = _PADE13
+    eye = np.broadcast_to(np.eye(p), (m, p, p))
+    a2 = a @ a
+    a4 = a2 @ a2
+    a6 = a4 @ a2
+    u = a @ (a6 @ (b[13] * a6 + b[11] * a4 + b[9] * a2)
+             + b[7] * a6 + b[5] * a4 + b[3] * a2 + b[1] * eye)
+    v = a6 @ (b[12] * a6 + b[10] * a4 + b[8] * a2) + b[6] * a6 + b[4] * a4 + b[2] * a2 \
+        + b[0] * eye
+    r = np.linalg.solve(v - u, v + u)
+    for j in range(int(squarings.max(initial=0))):
+        more = squarings > j
+        r[more] = r[more] @ r[more]
+    return r
+
+
 def _sampled_state(a_mat: np.ndarray, theta: np.ndarray, T: float
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``Phi``, ``Gamma0``, ``Gamma1`` of (m, n, n) companion matrices (``B = e1``)."""
@@ -456,8 +493,8 @@ def _sampled_state(a_mat: np.ndarray, theta: np.ndarray, T: float
     aug = np.zeros((m, n + 1, n + 1))
     aug[:, :n, :n] = a_mat
     aug[:, 0, n] = 1.0
-    e_main = scipy.linalg.expm(aug * (T - theta)[:, None, None])
-    e_frac = scipy.linalg.expm(aug * theta[:, None, None])
+    e_main = _expm_batched(aug * (T - theta)[:, None, None])
+    e_frac = _expm_batched(aug * theta[:, None, None])
     e_frac[theta == 0] = np.eye(n + 1)              # exactly: no fraction of a period
     phi_main = e_main[:, :n, :n]
     phi = phi_main @ e_frac[:, :n, :n]

@@ -150,7 +150,10 @@ def test_pure_gain_with_and_without_delay():
 @pytest.mark.parametrize("a,T,frac", [(2.0, 0.1, 0.4), (1.0, 0.5, 0.01), (10.0, 0.05, 0.93),
                                       (0.3, 1.0, 0.5)])
 def test_fractional_delay_first_order_closed_form(a, T, frac):
-    """a/(s+a) e^{-theta s}: ((1-e^{-a(T-theta)}) z + e^{-a(T-theta)} - e^{-aT}) / (z(z-e^{-aT}))."""
+    """a/(s+a) e^{-theta s}.
+
+    H(z) = ((1 - e^{-a(T-theta)}) z + e^{-a(T-theta)} - e^{-aT}) / (z (z - e^{-aT})).
+    """
     theta = frac * T
     h = zoh_equivalent(models_of([([a], [1.0, a])], delays=[theta]), T)
     ea, eb = np.exp(-a * (T - theta)), np.exp(-a * T)
@@ -252,17 +255,17 @@ def test_batched_equals_one_plant_at_a_time():
 
 
 def test_500_plants_without_a_loop_over_plants(monkeypatch):
-    """500 plants of 4 orders: expm runs twice per order (main and fractional part)."""
+    """500 plants of 4 orders: the stacked expm runs twice per order (main, fractional)."""
     T = 0.01
     models = random_box(500, np.random.default_rng(7), T)
     calls = []
-    real_expm = scipy.linalg.expm
+    real_expm = zoh._expm_batched
 
     def counting_expm(a):
         calls.append(a.shape)
         return real_expm(a)
 
-    monkeypatch.setattr(zoh.scipy.linalg, "expm", counting_expm)
+    monkeypatch.setattr(zoh, "_expm_batched", counting_expm)
     t0 = time.perf_counter()
     h = zoh_equivalent(models, T)
     elapsed = time.perf_counter() - t0
@@ -274,6 +277,29 @@ def test_500_plants_without_a_loop_over_plants(monkeypatch):
     for i in np.random.default_rng(8).choice(500, 25, replace=False):
         if models.delay[i] == 0 and np.any(models.den[i, :-1]):   # c2d: gain -> k(z-1)/(z-1)
             assert_matches_c2d(h.subset([i]), models.subset([i]), T)
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-3, 0.1, 1.0, 5.0, 40.0])
+def test_batched_expm_against_scipy(scale):
+    """The stacked Pade(13) exponential against scipy.linalg.expm matrix by matrix."""
+    rng = np.random.default_rng(11)
+    n = 40
+    a = np.zeros((n, 4, 4))
+    a[:, 0, :3] = -np.array([np.poly(-rng.uniform(0.1, 3, 3))[1:] for _ in range(n)])
+    a[:, 1, 0] = a[:, 2, 1] = 1.0
+    a[:, 0, 3] = 1.0                                  # augmented [[A, B], [0, 0]]
+    a[:5] = rng.standard_normal((5, 4, 4))            # and a few general matrices
+    a = a * scale * rng.uniform(0.5, 1.0, n)[:, None, None]
+    got = zoh._expm_batched(a)
+    for i in range(n):
+        ref = scipy.linalg.expm(a[i])
+        # general matrices of norm 40 have exponentials of e^47 and non-normal rounding
+        tol = 1e-13 if i >= 5 else 1e-11
+        assert np.max(np.abs(got[i] - ref)) <= tol * max(1.0, np.max(np.abs(ref)))
+    nil = np.zeros((1, 3, 3))
+    nil[0, 0, 1] = nil[0, 1, 2] = 0.3                 # nilpotent: exact series
+    np.testing.assert_allclose(zoh._expm_batched(nil)[0],
+                               [[1, 0.3, 0.045], [0, 1, 0.3], [0, 0, 1]], rtol=1e-15, atol=0)
 
 
 # ---------------------------------------------------------------------------------------
