@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.signal
+import scipy.special
 
 from qftopt import zoh
 from qftopt.exceptions import InputError
@@ -108,6 +109,24 @@ def test_box_integrator_plant_closed_form(T):
     err = np.max(np.abs(h.num[:, 1:] - num), axis=1) / np.max(np.abs(num), axis=1)
     assert np.max(err) <= 1e-12
     np.testing.assert_allclose(h.den, den, rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("T", [0.001, 0.01, 0.1, 1.0])
+@pytest.mark.parametrize("order,a", [(3, 1.0), (3, 3.0), (5, 1.0), (5, 3.0)])
+def test_repeated_poles_against_step_response(order, a, T):
+    """a^n/(s+a)^n: the Markov parameters are differences of the step response.
+
+    The step response is the regularized incomplete gamma function P(n, a t) (accurate
+    for small t), so N(z) = sum_i a_i h_{j-i} with h_j = y(jT) - y((j-1)T) and
+    D(z) = (z - e^{-aT})^n. control.c2d is not a reference here: its numerator is a
+    difference of characteristic polynomials, 3e1 relative off for n = 5, T = 1e-3.
+    """
+    h = zoh_equivalent(models_of([([a**order], np.poly([-a] * order))]), T)
+    markov = np.diff(scipy.special.gammainc(order, a * T * np.arange(order + 1)))
+    den = np.poly([np.exp(-a * T)] * order)
+    num = np.array([np.dot(den[j::-1], markov[:j + 1]) for j in range(order)])
+    assert np.max(np.abs(h.num[0, -order:] - num)) <= 1e-12 * np.max(np.abs(num))
+    np.testing.assert_allclose(h.den[0], den, rtol=0, atol=1e-14)
 
 
 def test_mixed_orders_and_vanishing_leading_coefficient():
