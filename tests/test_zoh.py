@@ -180,6 +180,30 @@ def test_fractional_delay_first_order_closed_form(a, T, frac):
     np.testing.assert_allclose(h.den[0], [1.0, -eb, 0.0], rtol=1e-12, atol=1e-15)
 
 
+def test_box_with_uncertain_delay_closed_form():
+    """k/(s+a) e^{-tau s}, tau in [0, 3T] (whole and fractional), from an UncertainPlant."""
+    T = 0.01
+    plant = UncertainPlant.from_expression("k/(s+a)", {"k": (1, 2), "a": (1, 5)},
+                                           delay=(0.0, 3 * T))
+    tau = np.array([0.0, 0.004, T, 0.013, 2 * T, 0.0299])
+    k_, a_ = np.linspace(1, 2, tau.size), np.linspace(1, 5, tau.size)
+    models = plant.rational_models({"k": k_, "a": a_, "delay": tau})
+    np.testing.assert_array_equal(models.delay, tau)
+    h = zoh_equivalent(models, T)
+    whole, theta = split_delay(tau, T)
+    for i in range(tau.size):
+        gain = models.num[i, -1] / models.den[i, -1]          # k / a
+        pole = models.den[i, -1]
+        ea, eb = np.exp(-pole * (T - theta[i])), np.exp(-pole * T)
+        if theta[i] > 0:
+            num, den = gain * np.array([1 - ea, ea - eb]), [1.0, -eb, 0.0]
+        else:
+            num, den = gain * np.array([1 - eb]), [1.0, -eb]
+        den = np.concatenate([den, np.zeros(whole[i])])
+        np.testing.assert_allclose(trimmed(h.den[i]), den, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(trimmed(h.num[i]), num, rtol=1e-12)
+
+
 def test_whole_period_delay_is_z_power_times_c2d():
     """tau = 3 T exactly, and 0.3 with T = 0.1 (3 periods up to rounding): z^-3 c2d."""
     num, den = [1.0, 2.0], [1.0, 3.0, 5.0]
