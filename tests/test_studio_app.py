@@ -652,3 +652,29 @@ def test_two_tabs_optimize_at_the_same_time_and_a_closed_tab_stops_its_worker():
     finally:
         for s in (a, b, c):
             s.close()
+
+
+@pytest.mark.slow          # two order sweeps of Example 2 (the page's and the reference): 89 s on the loaded machine
+def test_the_order_sweep_in_the_page_and_loading_a_point(problem):
+    """"Order sweep" on 1/2 (0/1 costs a minute): the Pareto chart's source holds the verified point
+    (that of qft.order_sweep on the same problem, computed here), the chooser lists it, and "Load
+    point" puts that controller into the editor as a new state, which verifies."""
+    st = Studio(problem, verify_on_start=False)
+    try:
+        assert st.sweep("1/2") is not None
+        assert st.wait_idle(600)
+        ref = qft.order_sweep(problem.templates, problem.specs, "1/2")
+        ok = [p for p in ref.points if p.success]
+        src = st.sources["sweep"].data
+        assert src["label"] == [p.label for p in ok] and ok, (src, [p.status for p in ref.points])
+        assert np.allclose(src["hf_gain_db"], [p.hf_gain_db for p in ok], rtol=1e-9)
+        assert "sweep done" in st.w["progress"].object
+        index = src["index"][0]
+        assert list(st.w["sweep_select"].options.values()) == src["index"]
+        state = st.load_sweep_point(index)
+        G = control.tf(ok[0].controller["num"], ok[0].controller["den"])
+        assert state.version == 1 and np.allclose(state.controller.tf()(1j * np.array([0.1, 1.0, 10.0])),
+                                                  G(1j * np.array([0.1, 1.0, 10.0])), rtol=1e-9)
+        assert st.wait_idle(120) and st.last_verification.success
+    finally:
+        st.close()
