@@ -42,7 +42,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import control
 import numpy as np
 
 from .exceptions import InputError
@@ -55,6 +54,7 @@ METHODS = ("zoh", "tustin", "tustin_prewarp", "matched")
 
 def _check_controller(G: Any) -> tuple[np.ndarray, np.ndarray]:
     """Return the trimmed real (num, den) of a continuous, proper SISO ``G``."""
+    import control   # here, not at import: python-control imports matplotlib
     if not isinstance(G, control.TransferFunction):
         raise InputError(
             f"G must be a control.TransferFunction, got {type(G).__name__}")
@@ -124,6 +124,7 @@ def _real_poly(roots: np.ndarray) -> np.ndarray:
 
 def _make_tf(gain: float, zeros: np.ndarray, poles: np.ndarray,
              T: float) -> control.TransferFunction:
+    import control   # here, not at import: python-control imports matplotlib
     num = gain * _real_poly(zeros)
     return control.tf(num, _real_poly(poles), T)
 
@@ -142,6 +143,7 @@ def _bilinear(num: np.ndarray, den: np.ndarray, c: float,
     ``(c + a)/(c - a)`` with the factor ``c - a``; ``a = c`` leaves the
     constant ``-2c``; the ``n - m`` surplus ``(z + 1)`` factors are zeros at -1.
     """
+    import control   # here, not at import: python-control imports matplotlib
     ps = _all_roots(den)
     if np.any(ps == c):
         raise InputError(
@@ -159,6 +161,7 @@ def _bilinear(num: np.ndarray, den: np.ndarray, c: float,
 
 def _matched(num: np.ndarray, den: np.ndarray, T: float) -> control.TransferFunction:
     """Matched pole-zero method, gain matched as w -> 0 (see the module docstring)."""
+    import control   # here, not at import: python-control imports matplotlib
     if num[0] == 0:
         return control.tf([0.0], [1.0], T)
     nz0, zs = _roots(num)
@@ -175,6 +178,7 @@ def _matched(num: np.ndarray, den: np.ndarray, T: float) -> control.TransferFunc
 
 def _zoh(G: control.TransferFunction, den: np.ndarray, T: float) -> control.TransferFunction:
     """Exact ZOH: control.c2d's numerator over the exactly mapped poles."""
+    import control   # here, not at import: python-control imports matplotlib
     if den.size == 1:                 # a static gain is its own ZOH equivalent
         return control.tf(G.num[0][0] / den[0], [1.0], T)
     sampled = control.c2d(G, T, method="zoh")
@@ -230,6 +234,7 @@ def discretize_controller(G: control.TransferFunction, T: float, method: str = "
     >>> [round(float(c), 6) for c in Gd.num[0][0]], [float(c) for c in Gd.den[0][0]]
     ([2.1, -1.9], [1.0, -1.0])
     """
+    import control   # here, not at import: python-control imports matplotlib
     num, den = _check_controller(G)
     T = _check_sample_time(T)
     w = _check_method(method, prewarp_omega, T)
