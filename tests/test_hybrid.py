@@ -126,7 +126,7 @@ def test_first_order_closed_form_under_held_input():
 def test_vectorized_equals_each_plant_alone():
     nums = [c[0] for c in CASES.values()] + [[5.0]]
     dens = [c[1] for c in CASES.values()] + [[1.0]]
-    delays = [0.0, 0.0, 0.0, 1.4 * T, 0.0, 0.23]
+    delays = [c[2] for c in CASES.values()] + [0.23]
     models = _models(nums, dens, delays)
     G = control.tf([0.4, -0.3], [1.0, -0.9], T)
     r = hybrid_step(models, G, t_end=3.0, points_per_sample=5)
