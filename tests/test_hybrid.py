@@ -59,6 +59,7 @@ def test_instants_equal_sampled_closed_loop(name):
     ref = _sampled_reference(models, 0, G)
     assert r.status == "ok" and r.y_samples.shape == (1, 61)
     assert np.max(np.abs(ref)) < 1e3            # the loop is stable for these designs
+    print(f"{name}: max |y(kT) - sampled loop| = {np.max(np.abs(r.y_samples[0] - ref)):.3g}")
     np.testing.assert_allclose(r.y_samples[0], ref, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(r.y[:, ::7], r.y_samples)
     np.testing.assert_allclose(r.t[::7], np.arange(61) * T, rtol=0, atol=0)
@@ -162,8 +163,8 @@ def test_ripple_zero_for_pure_gain():
 
 
 def test_unstable_loop_reports_nonfinite_or_grows():
-    models = _models([[1.0]], [[1.0, -1.0]])
-    r = hybrid_step(models, control.tf([0.1], [1.0], T), t_end=2000.0,
+    models = _models([[1.0]], [[1.0, -10.0]])     # sampled pole e^1; 0.01 cannot hold it
+    r = hybrid_step(models, control.tf([0.01], [1.0], T), t_end=100.0,
                     points_per_sample=1)
     assert r.status == "nonfinite" and not r.success and "unstable" in r.message
 
