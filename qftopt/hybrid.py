@@ -91,6 +91,11 @@ class HybridResponse:
     message: str
     dt: float
 
+    def __repr__(self) -> str:
+        return (f"HybridResponse(status={self.status!r}, {self.y.shape[0]} plants, "
+                f"{self.y_samples.shape[1] - 1} periods of T={self.dt:g} s, "
+                f"{self.t.size} points, max ripple={np.max(self.ripple, initial=0.0):.3g})")
+
     @property
     def success(self) -> bool:
         """``True`` if ``status == "ok"``."""
