@@ -207,3 +207,9 @@ def test_ill_posed_algebraic_loop():
 def test_matching_dt_is_accepted():
     r = hybrid_step(GOOD, GD, control.tf([1.0], [1.0, 0.0], T), t_end=1.0, dt=T)
     assert r.dt == T and r.t[-1] == pytest.approx(1.0)
+
+
+def test_repr_is_compact():
+    r = hybrid_step(GOOD, GD, t_end=20.0, points_per_sample=50)
+    text = repr(r)
+    assert len(text) < 200 and "1 plants" in text and "200 periods" in text
