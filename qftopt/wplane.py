@@ -117,21 +117,15 @@ def _pad(a: np.ndarray, width: int) -> np.ndarray:
     return np.concatenate([np.zeros((a.shape[0], width - a.shape[1])), a], axis=1) if a.shape[1] < width else a
 
 
-def _normalize(num: np.ndarray, den: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
-    scale = np.max(np.abs(den), axis=1, keepdims=True)
-    tiny = np.abs(den) <= 1e-14 * scale
-    den = np.where(tiny, 0.0, den)
-    if np.any(scale == 0):
-        raise InputError(f"{what}: a denominator is zero")
-    lead_idx = np.argmax(den != 0, axis=1)
-    lead = den[np.arange(den.shape[0]), lead_idx][:, None]
-    num_scale = np.max(np.abs(num), axis=1, keepdims=True)
-    num = np.where(np.abs(num) <= 1e-14 * np.where(num_scale == 0, 1.0, num_scale), 0.0, num)
-    num_lead = np.where(np.any(num != 0, axis=1), np.argmax(num != 0, axis=1), num.shape[1] - 1)
-    if np.any(num_lead < lead_idx):
-        i = int(np.flatnonzero(num_lead < lead_idx)[0])
-        raise InputError(f"{what}: row {i} has a pole at z = -1 (w = infinity): its w' form is improper")
-    return num / lead, den / lead
+def _zero_small(c: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Zero the coefficients of ``c`` below ``1e-13`` of ``ref`` (per row): cancellation noise."""
+    scale = np.max(np.abs(ref), axis=1, keepdims=True)
+    return np.where(np.abs(c) <= 1e-13 * np.where(scale == 0, 1.0, scale), 0.0, c)
+
+
+def _powers(deg: int, factor: float) -> np.ndarray:
+    """``factor ** j`` for the coefficient of ``x ** j``, highest power first."""
+    return factor ** np.arange(deg, -1, -1, dtype=float)
 
 
 def z_to_w(num: ArrayLike, den: ArrayLike, T: float) -> tuple[np.ndarray, np.ndarray]:
@@ -172,10 +166,23 @@ def z_to_w(num: ArrayLike, den: ArrayLike, T: float) -> tuple[np.ndarray, np.nda
     if n_arr.shape[0] != d_arr.shape[0]:
         raise InputError(f"num has {n_arr.shape[0]} rows, den {d_arr.shape[0]}")
     deg = width - 1
-    basis = _binomial_products(deg, (t / 2.0, 1.0), (-t / 2.0, 1.0))    # row k: z^k
-    nw = n_arr[:, ::-1] @ basis
-    dw = d_arr[:, ::-1] @ basis
-    return _normalize(nw, dw, "z_to_w")
+    # in the dimensionless u = w T/2 (z = (1 + u)/(1 - u)) the cancellation noise is relative to the
+    # z coefficients; only then scale to w
+    basis = _binomial_products(deg, (1.0, 1.0), (-1.0, 1.0))    # row k: z^k
+    ref = np.abs(n_arr[:, ::-1]) @ np.abs(basis) + np.abs(d_arr[:, ::-1]) @ np.abs(basis)
+    nu_ = _zero_small(n_arr[:, ::-1] @ basis, ref)
+    du_ = _zero_small(d_arr[:, ::-1] @ basis, ref)
+    if np.any(np.all(du_ == 0, axis=1)):
+        raise InputError("z_to_w: a denominator is zero")
+    lead_d = np.argmax(du_ != 0, axis=1)
+    lead_n = np.where(np.any(nu_ != 0, axis=1), np.argmax(nu_ != 0, axis=1), deg)
+    if np.any(lead_n < lead_d):
+        i = int(np.flatnonzero(lead_n < lead_d)[0])
+        raise InputError(f"z_to_w: row {i} has a pole at z = -1 (w = infinity): its w' form is improper")
+    scale = _powers(deg, t / 2.0)
+    nw, dw = nu_ * scale, du_ * scale
+    lead = dw[np.arange(dw.shape[0]), lead_d][:, None]
+    return nw / lead + 0.0, dw / lead + 0.0
 
 
 def w_to_z(num: ArrayLike, den: ArrayLike, T: float) -> tuple[np.ndarray, np.ndarray]:
@@ -197,13 +204,12 @@ def w_to_z(num: ArrayLike, den: ArrayLike, T: float) -> tuple[np.ndarray, np.nda
     width = max(n_arr.shape[1], d_arr.shape[1])
     n_arr, d_arr = _pad(n_arr, width), _pad(d_arr, width)
     deg = width - 1
-    basis = _binomial_products(deg, (2.0 / t, -2.0 / t), (1.0, 1.0))   # row k: w^k
-    nz = n_arr[:, ::-1] @ basis + 0.0
-    dz = d_arr[:, ::-1] @ basis
-    scale = np.max(np.abs(dz), axis=1, keepdims=True)
-    dz = np.where(np.abs(dz) <= 1e-14 * scale, 0.0, dz)
-    nscale = np.max(np.abs(nz), axis=1, keepdims=True)
-    nz = np.where(np.abs(nz) <= 1e-14 * np.where(nscale == 0, 1.0, nscale), 0.0, nz)
+    scale = _powers(deg, 2.0 / t)              # w = (2/T) u, u = (z - 1)/(z + 1)
+    nu_, du_ = n_arr * scale, d_arr * scale
+    basis = _binomial_products(deg, (1.0, -1.0), (1.0, 1.0))   # row k: u^k
+    ref = np.abs(nu_[:, ::-1]) @ np.abs(basis) + np.abs(du_[:, ::-1]) @ np.abs(basis)
+    nz = _zero_small(nu_[:, ::-1] @ basis, ref)
+    dz = _zero_small(du_[:, ::-1] @ basis, ref)
     lead = dz[:, :1]
     if np.any(lead == 0):
         raise InputError("w_to_z: an improper w' transfer function (more zeros than poles) is not causal in z")
