@@ -21,7 +21,33 @@ poles, pole pairs).
 
 The same formulas serve numpy (verification, starting points) and CasADi
 (symbolic constraints): functions taking ``ops`` accept either the numpy
-module or an object with ``log``, ``exp``, ``atan2``, ``cos``, ``sin``.
+module or an object with ``log``, ``exp``, ``atan2``, ``cos``, ``sin`` (and
+``tan`` for a discrete structure evaluated at symbolic frequencies).
+
+Discrete controllers (``dt = T``)
+---------------------------------
+With ``dt = T`` the same parameters describe ``G_w(w)``, the controller in the
+w' plane ``w = (2/T)(z - 1)/(z + 1)`` (:mod:`qftopt.wplane`, an exact change
+of variable): real roots ``-exp(theta)`` and pairs ``(omega_n, zeta)`` of
+``G_w`` in the open left half w'-plane, integrators at ``w = 0``. In z that is
+a controller with every pole and zero inside the unit circle (stable and
+minimum phase by construction, real and complex roots) and integrators at
+``z = 1``. Frequencies stay physical: :meth:`ControllerStructure.log_response`
+takes ``omega`` in rad/s and evaluates ``G_w(j nu)`` at ``nu = warp(omega, T) =
+(2/T) tan(omega T/2)``, which *is* ``G(exp(j omega T))``; :meth:`to_tf` returns
+the discrete transfer function in z; :meth:`polynomials` and
+:meth:`polynomial_coefficients` stay in w' (what the stability machinery, written
+for s-polynomials, needs: a closed loop is stable in z if and only if its w'
+image is Hurwitz). Root magnitudes (``factors``, ``bounds``) are in w' units
+(rad/s of ``nu``), equal to rad/s of ``omega`` to first order at low frequency.
+
+The high-frequency cost of a discrete controller is its gain at the Nyquist
+frequency, ``|G(-1)|`` (``z = -1`` is ``w = inf``): ``G(-1) = k`` when the w'
+relative degree is 0. For a w' relative degree ``r >= 1``, ``G`` has ``r`` zeros
+at ``z = -1`` (``G(-1) = 0``) and :meth:`hf_gain` is the w' high-frequency gain
+``k = lim nu^r |G_w(j nu)|``, the factor that multiplies sensor noise just
+below Nyquist. In both cases it is the leading coefficient ratio ``exp(x[0])``,
+so the synthesis objective stays linear.
 """
 from __future__ import annotations
 
@@ -33,7 +59,14 @@ import numpy as np
 
 from .exceptions import InputError
 
-__all__ = ["ControllerStructure", "lead_lag", "pid"]
+__all__ = ["ControllerStructure", "lead_lag", "pid", "ROOT_CAP_FACTOR", "ROOT_CAP_OMEGA"]
+
+#: A discrete structure's root magnitudes (in w', nu units) are at most ``ROOT_CAP_FACTOR`` times
+#: ``warp(ROOT_CAP_OMEGA * pi/T)``: ``4 warp(0.9 pi/T) = 50.5/T``, a real root at ``z = -0.924``. The
+#: synthesis' frequency grid reaches ``nu = warp(0.999 pi/T) = 1273/T``, 25 times further: no root is
+#: parked beyond what the grid sees (in z every root stays inside the unit circle anyway).
+ROOT_CAP_FACTOR = 4.0
+ROOT_CAP_OMEGA = 0.9
 
 
 def _nonneg_int(value: Any, name: str) -> int:
@@ -60,6 +93,9 @@ class ControllerStructure:
         Explicit number of complex-pair factors among the zeros / poles.
     damping : (float, float), default (0.05, 1.0)
         Bounds on the damping ratio of the pair factors.
+    dt : float, optional
+        Sample time (s) of a discrete controller: the parameters are then those of
+        its w'-plane form ``G_w(w)`` (see the module docstring); ``None``: continuous.
 
     Examples
     --------
@@ -71,6 +107,13 @@ class ControllerStructure:
     >>> x = real.from_tf(control.tf([10, 30, 20], [1, 110, 1000]))
     >>> round(real.hf_gain(x), 6), np.exp(x[1:]).round(6).tolist()
     (10.0, [1.0, 2.0, 10.0, 100.0])
+
+    A discrete 1/1 controller at ``T = 0.1`` s: its pole and zero lie inside the unit circle.
+
+    >>> d = ControllerStructure(1, 1, dt=0.1)
+    >>> Gd = d.to_tf(np.log([2.0, 1.0, 5.0]))
+    >>> Gd.dt, bool(np.all(np.abs(np.r_[Gd.poles(), Gd.zeros()]) < 1))
+    (0.1, True)
     """
 
     zeros: int
@@ -80,6 +123,7 @@ class ControllerStructure:
     zero_pairs: int | None = None
     pole_pairs: int | None = None
     damping: tuple[float, float] = (0.05, 1.0)
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         z = _nonneg_int(self.zeros, "zeros")
@@ -100,6 +144,86 @@ class ControllerStructure:
         object.__setattr__(self, "zero_pairs", zp)
         object.__setattr__(self, "pole_pairs", pp)
         object.__setattr__(self, "damping", (lo, hi))
+        if self.dt is not None:
+            from .zoh import check_sample_time
+
+            object.__setattr__(self, "dt", check_sample_time(self.dt, "ControllerStructure: dt"))
+
+    # ------------------------------------------------------------ time base
+    @property
+    def discrete(self) -> bool:
+        """True for a discrete structure (``dt`` set)."""
+        return self.dt is not None
+
+    @property
+    def nyquist(self) -> float:
+        """``pi / dt`` (rad/s) of a discrete structure, ``inf`` for a continuous one."""
+        return math.inf if self.dt is None else math.pi / self.dt
+
+    def plane_frequency(self, omega: Any) -> np.ndarray:
+        """The frequency at which the structure's rational is evaluated: ``omega`` itself (s plane) or,
+        for a discrete structure, ``nu = warp(omega, dt) = (2/dt) tan(omega dt/2)`` (w' plane; ``inf``
+        at ``omega = pi/dt``).
+
+        Examples
+        --------
+        >>> ControllerStructure(0, 1, dt=0.1).plane_frequency([0.0, 5 * np.pi]).round(6).tolist()
+        [0.0, 20.0]
+        """
+        om = np.asarray(omega, dtype=float)
+        if self.dt is None:
+            return om
+        from .wplane import warp
+
+        return warp(om, self.dt)
+
+    def _plane(self, omega: Any, ops: Any) -> Any:
+        """``plane_frequency`` for numeric ``omega``; for a symbolic one, ``(2/T) tan(omega T/2)``."""
+        if ops is np or isinstance(omega, (np.ndarray, list, tuple, float, int, np.floating, np.integer)):
+            return self.plane_frequency(omega)
+        if self.dt is None:
+            return omega
+        return (2.0 / self.dt) * ops.tan(omega * (self.dt / 2.0))
+
+    def root_cap(self) -> float:
+        """Largest root magnitude a discrete structure allows (w', nu units):
+        ``ROOT_CAP_FACTOR * warp(ROOT_CAP_OMEGA * pi/dt)``; ``inf`` for a continuous structure.
+
+        Examples
+        --------
+        >>> round(ControllerStructure(1, 1, dt=0.01).root_cap(), 1)
+        5051.0
+        """
+        if self.dt is None:
+            return math.inf
+        return ROOT_CAP_FACTOR * (2.0 / self.dt) * math.tan(ROOT_CAP_OMEGA * math.pi / 2.0)
+
+    def root_range(self, omega_min: float, omega_max: float) -> tuple[float, float]:
+        """Root magnitudes (the structure's own units) for the physical band ``[omega_min, omega_max]``
+        (rad/s): the band itself (continuous) or, for a discrete structure, its w' image
+        ``[warp(omega_min), warp(omega_max)]`` with the upper end at most :meth:`root_cap` (an
+        ``omega_max`` at or above ``pi/dt`` gives the cap).
+
+        Examples
+        --------
+        >>> ControllerStructure(1, 1).root_range(0.1, 1e3)
+        (0.1, 1000.0)
+        >>> lo, hi = ControllerStructure(1, 1, dt=0.01).root_range(0.1, 1e3)
+        >>> round(lo, 6), round(hi, 1)
+        (0.1, 5051.0)
+        """
+        lo, hi = float(omega_min), float(omega_max)
+        if not (0 < lo < hi):
+            raise InputError(f"ControllerStructure: need 0 < omega_min < omega_max, got [{omega_min}, {omega_max}]")
+        if self.dt is None:
+            return lo, hi
+        cap = self.root_cap()
+        nyq = self.nyquist
+        nlo = float(self.plane_frequency(min(lo, 0.5 * nyq)))
+        nhi = cap if hi >= nyq else min(float(self.plane_frequency(hi)), cap)
+        if not nhi > nlo:
+            nhi = max(nlo * 10.0, cap)
+        return nlo, nhi
 
     # ------------------------------------------------------------ layout
     @property
@@ -122,8 +246,10 @@ class ControllerStructure:
 
     @property
     def label(self) -> str:
-        """``"zeros/poles"`` (with ``+Ni`` for integrators), e.g. ``"2/2"``."""
-        return f"{self.zeros}/{self.poles}" + (f"+{self.integrators}i" if self.integrators else "")
+        """``"zeros/poles"`` (with ``+Ni`` for integrators), e.g. ``"2/2"``; a discrete structure adds
+        its sample time, ``"2/2 (dt = 0.01 s)"``."""
+        out = f"{self.zeros}/{self.poles}" + (f"+{self.integrators}i" if self.integrators else "")
+        return out if self.dt is None else f"{out} (dt = {self.dt:g} s)"
 
     def _slices(self) -> dict[str, slice]:
         o = 1
@@ -145,18 +271,25 @@ class ControllerStructure:
         """Lower and upper bounds of the parameter vector.
 
         Root magnitudes within ``[omega_min, omega_max]`` (rad/s), the gain
-        within ``gain``, dampings within ``damping``.
+        within ``gain``, dampings within ``damping``. For a discrete structure
+        the band is physical and the roots (in w') lie within its image
+        :meth:`root_range`: ``[warp(omega_min), warp(omega_max)]``, the upper
+        end at most :meth:`root_cap` (``4 warp(0.9 pi/T)``).
 
         Examples
         --------
         >>> lo, hi = ControllerStructure(0, 1).bounds(1.0, 100.0)
         >>> np.exp(lo[1]).round(6), np.exp(hi[1]).round(6)
         (np.float64(1.0), np.float64(100.0))
+        >>> lo, hi = ControllerStructure(0, 1, dt=0.01).bounds(1.0, 1000.0)   # 1000 > pi/T: the cap
+        >>> np.exp(hi[1]).round(1)
+        np.float64(5051.0)
         """
         if not (0 < omega_min < omega_max) or not (0 < gain[0] < gain[1]):
             raise InputError("ControllerStructure.bounds: need 0 < omega_min < omega_max and 0 < gain")
-        lo = np.full(self.n_params, math.log(omega_min))
-        hi = np.full(self.n_params, math.log(omega_max))
+        rlo, rhi = self.root_range(omega_min, omega_max)
+        lo = np.full(self.n_params, math.log(rlo))
+        hi = np.full(self.n_params, math.log(rhi))
         lo[0], hi[0] = math.log(gain[0]), math.log(gain[1])
         d = self.damping_indices()
         lo[d], hi[d] = self.damping
@@ -189,7 +322,8 @@ class ControllerStructure:
                 "pole_pairs": [(float(np.exp(pc[i])), float(pc[i + 1])) for i in range(0, pc.size, 2)]}
 
     def polynomials(self, x: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Numerator and denominator coefficients (highest power first)."""
+        """Numerator and denominator coefficients (highest power first), in ``s`` or, for a discrete
+        structure, in ``w'`` (the coefficients in z are those of :meth:`to_tf`)."""
         f = self.factors(x)
         num = np.array([f["gain"]])
         den = np.array([1.0])
@@ -205,39 +339,98 @@ class ControllerStructure:
         return num, den
 
     def to_tf(self, x: Any) -> "control.TransferFunction":
-        """The controller as a ``control.TransferFunction``.
+        """The controller as a ``control.TransferFunction`` (continuous, or discrete with ``dt`` and
+        coefficients in z: :func:`qftopt.wplane.tf_from_w` of the w' form).
 
         Examples
         --------
         >>> G = ControllerStructure(0, 1, integrators=1).to_tf([np.log(5.0), np.log(2.0)])
         >>> G.den[0][0].tolist()
         [1.0, 2.0, 0.0]
+        >>> Gd = ControllerStructure(0, 0, integrators=1, dt=0.1).to_tf([np.log(5.0)])   # 5/w
+        >>> [round(float(c), 6) for c in Gd.num[0][0]], Gd.den[0][0].tolist()      # 0.25 (z + 1)/(z - 1)
+        ([0.25, 0.25], [1.0, -1.0])
         """
         import control
 
         num, den = self.polynomials(x)
-        return control.tf(num, den)
+        if self.dt is None:
+            return control.tf(num, den)
+        from .wplane import tf_from_w
+
+        return tf_from_w(control.tf(num, den), self.dt)
 
     def hf_gain(self, x: Any) -> float:
-        """``k_hf = lim s^r G(s)`` (the gain parameter, since all factors are monic)."""
+        """``k_hf = lim s^r G(s)`` (the gain parameter, since all factors are monic).
+
+        For a discrete structure the same parameter is the w' high-frequency gain
+        ``lim nu^r |G_w(j nu)|``: the gain at the Nyquist frequency ``|G(-1)|`` when the w' relative
+        degree is 0 (for ``r >= 1`` ``G(-1) = 0``; see the module docstring).
+
+        Examples
+        --------
+        >>> d = ControllerStructure(1, 1, dt=0.05)
+        >>> x = np.log([3.0, 2.0, 40.0])
+        >>> round(d.hf_gain(x), 12), round(abs(complex(d.to_tf(x)(-1.0))), 12)
+        (3.0, 3.0)
+        """
         return float(np.exp(self._check(x)[0]))
+
+    def _tf_polynomials(self, G: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``(num, den)`` of ``G`` in the structure's plane (``s``, or ``w'`` via :func:`tf_to_w`)."""
+        import control
+
+        from .timebase import check_timebase
+
+        if isinstance(G, (int, float, np.floating, np.integer)) and not isinstance(G, bool):
+            return np.array([float(G)]), np.array([1.0])
+        if not isinstance(G, control.TransferFunction) and not (hasattr(G, "num") and hasattr(G, "den")):
+            raise InputError(f"from_tf: expected a control.TransferFunction or a number, got {type(G).__name__}")
+        check_timebase(G, self.dt, "from_tf: the transfer function", f"the structure {self.label}")
+        if self.dt is not None:
+            from .wplane import tf_to_w
+
+            G = tf_to_w(G)
+        return np.asarray(G.num[0][0], float), np.asarray(G.den[0][0], float)
 
     def from_tf(self, G: Any, *, tol: float = 1e-6) -> np.ndarray:
         """Parameters of a transfer function that fits this structure.
+
+        A discrete structure takes a discrete ``G`` of the same sample time (its
+        w' form is fitted, :func:`qftopt.wplane.tf_to_w`); a plain number is a
+        gain for either.
 
         Raises
         ------
         InputError
             If ``G`` has right-half-plane or imaginary-axis roots (other than
             the structure's integrators), the wrong numbers of roots, a
-            negative gain, or complex roots where the structure has none.
-        """
-        if isinstance(G, (int, float, np.floating, np.integer)):
-            import control
+            negative gain, or complex roots where the structure has none; a
+            continuous ``G`` for a discrete structure and the reverse.
 
-            G = control.tf([float(G)], [1.0])
-        num = np.trim_zeros(np.asarray(G.num[0][0], float), "f")
-        den = np.trim_zeros(np.asarray(G.den[0][0], float), "f")
+        Examples
+        --------
+        >>> d = ControllerStructure(1, 1, dt=0.05)
+        >>> x = np.log([3.0, 2.0, 40.0])
+        >>> bool(np.allclose(d.from_tf(d.to_tf(x)), x, atol=1e-9))
+        True
+        """
+        num, den = self._tf_polynomials(G)
+        return self.from_polynomials(num, den, tol=tol)
+
+    def from_polynomials(self, num: Any, den: Any, *, tol: float = 1e-6) -> np.ndarray:
+        """Parameters of ``num / den`` given in the structure's own plane (``s``, or ``w'`` for a
+        discrete structure; highest power first): :meth:`from_tf` without the conversion.
+
+        Examples
+        --------
+        >>> ControllerStructure(0, 1, dt=0.1).from_polynomials([2.0], [1.0, 4.0]).round(6).tolist()
+        [0.693147, 1.386294]
+        """
+        num = np.trim_zeros(np.asarray(num, float).ravel(), "f")
+        den = np.trim_zeros(np.asarray(den, float).ravel(), "f")
+        if den.size == 0:
+            raise InputError("from_tf: the denominator is zero")
         if num.size == 0:
             raise InputError("from_tf: the controller is zero")
         k = num[0] / den[0]
@@ -247,8 +440,10 @@ class ControllerStructure:
         pr = np.roots(den) if den.size > 1 else np.zeros(0, complex)
         scale = max(1.0, *np.abs(pr)) if pr.size else 1.0
         at0 = np.abs(pr) <= tol * scale
+        origin, half = ("s = 0", "the open left half plane") if self.dt is None else \
+            ("z = 1 (w' = 0)", "the open unit disc (the open left half w'-plane)")
         if int(at0.sum()) != self.integrators:
-            raise InputError(f"from_tf: {int(at0.sum())} poles at s = 0, the structure has {self.integrators}")
+            raise InputError(f"from_tf: {int(at0.sum())} poles at {origin}, the structure has {self.integrators}")
         pr = pr[~at0]
         out = [math.log(k)]
         for what, roots, n_pairs, n in (("zeros", zr, self.zero_pairs, self.zeros),
@@ -256,7 +451,8 @@ class ControllerStructure:
             if roots.size != n:
                 raise InputError(f"from_tf: {roots.size} {what}, the structure has {n}")
             if np.any(roots.real >= 0):
-                raise InputError(f"from_tf: {what} must be in the open left half plane, got {roots}")
+                raise InputError(f"from_tf: {what} must be in {half}, got {roots}"
+                                 + (" (w' roots)" if self.dt is not None else ""))
             real = sorted(float(-r.real) for r in roots if abs(r.imag) <= tol * abs(r))
             cplx = sorted((r for r in roots if r.imag > tol * abs(r)), key=abs)
             pairs = [(abs(r), -r.real / abs(r)) for r in cplx]
@@ -280,7 +476,12 @@ class ControllerStructure:
         """``(ln|G(j omega)|, arg G(j omega))`` with a continuous phase (radians).
 
         ``x`` may be a numpy vector (``ops=np``) or a CasADi symbol
-        (``ops=casadi``); ``omega`` is a numpy vector.
+        (``ops=casadi``); ``omega`` is a numpy vector (or, with CasADi, a
+        symbol). For a discrete structure ``omega`` is physical (rad/s, in
+        ``[0, pi/dt]``) and the value is ``G(exp(j omega dt)) = G_w(j nu)``,
+        ``nu = warp(omega, dt)``; at ``omega = pi/dt`` (``nu = inf``) the exact
+        limit: ``ln k`` and phase 0 for a w' relative degree 0, ``-inf`` and
+        ``-r pi/2`` otherwise.
 
         Examples
         --------
@@ -290,8 +491,30 @@ class ControllerStructure:
         >>> G = st.to_tf(x)(1j * np.array([1.0, 20.0]))
         >>> bool(np.allclose(np.exp(lm + 1j * ph), G))
         True
+        >>> d = ControllerStructure(1, 2, dt=0.01)
+        >>> w = np.array([1.0, 200.0, 100 * np.pi])
+        >>> lm, ph = d.log_response(x, w)
+        >>> bool(np.allclose(np.exp(lm + 1j * ph), d.to_tf(x)(np.exp(1j * w * 0.01)), rtol=1e-10, atol=1e-14))
+        True
         """
-        om = np.asarray(omega, dtype=float) if ops is np else omega
+        if self.dt is None:
+            om = np.asarray(omega, dtype=float) if ops is np else omega
+            return self._plane_log_response(x, om, ops)
+        nu = self._plane(omega, ops)
+        if not isinstance(nu, np.ndarray):
+            return self._plane_log_response(x, nu, ops)           # a symbolic frequency: finite by construction
+        inf = np.isinf(nu)
+        if not inf.any():
+            return self._plane_log_response(x, nu, ops)
+        fin = (~inf).astype(float)
+        lm, ph = self._plane_log_response(x, np.where(inf, 1.0, nu), ops)
+        r = self.relative_degree
+        lm = lm * fin + (x[0] * (1.0 - fin) if r == 0 else np.where(inf, -np.inf, 0.0))
+        ph = ph * fin + (1.0 - fin) * (-r * math.pi / 2)
+        return lm, ph
+
+    def _plane_log_response(self, x: Any, om: Any, ops: Any) -> tuple[Any, Any]:
+        """``(ln|G_p(j om)|, arg G_p(j om))`` of the rational in the structure's plane at ``om``."""
         s = self._slices()
         w2 = om * om
         lm = x[0] + 0 * om
@@ -329,7 +552,19 @@ class ControllerStructure:
         True
         """
         x = np.asarray(x, dtype=float)
-        om = np.asarray(omega, dtype=float)
+        om = self.plane_frequency(omega)
+        inf = np.isinf(om)
+        if inf.any():
+            om = np.where(inf, 1.0, om)
+        Jm, Jp = self._plane_jacobian(x, om)
+        if inf.any():      # omega = pi/dt: the limit depends on the gain alone
+            Jm[inf], Jp[inf] = 0.0, 0.0
+            Jm[inf, 0] = 1.0
+        return Jm, Jp
+
+    def _plane_jacobian(self, x: np.ndarray, om: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`log_response_jacobian` at the plane frequencies ``om`` (finite)."""
+        om = np.atleast_1d(om)
         s = self._slices()
         w2 = om * om
         Jm = np.zeros((om.size, self.n_params))
@@ -358,7 +593,7 @@ class ControllerStructure:
     def polynomial_coefficients(self, x: Any, ops: Any = np) -> tuple[list, list]:
         """Numerator and denominator coefficients as lists (highest power
         first) of numpy floats or CasADi expressions (for in-solve stability
-        conditions)."""
+        conditions); in ``w'`` for a discrete structure (as :meth:`polynomials`)."""
         s = self._slices()
 
         def mul(a: list, b: list) -> list:
@@ -396,7 +631,9 @@ class ControllerStructure:
         ``position`` in (0, 1) places the split between zeros and poles within
         the log band ``[omega_low, omega_high]``; ``width`` in (0, 1] is the
         fraction of the band on each side that the roots spread over; pairs
-        start at damping 0.7 (clipped to the bounds).
+        start at damping 0.7 (clipped to the bounds). For a discrete structure
+        the band is physical and the roots are spread over its w' image
+        (:meth:`root_range`, at most :meth:`root_cap`).
 
         Examples
         --------
@@ -404,7 +641,8 @@ class ControllerStructure:
         >>> np.exp(st.spread_start(1.0, 100.0)[1:]).round(3).tolist()
         [3.162, 31.623]
         """
-        a, b = math.log(omega_low), math.log(omega_high)
+        lo, hi = self.root_range(omega_low, omega_high) if omega_low < omega_high else (omega_low, omega_high)
+        a, b = math.log(lo), math.log(hi)
         mid = a + position * (b - a)
         zeta = float(np.clip(0.7, *self.damping))
         zr = np.linspace(mid - width * (mid - a), mid, self.real_zeros + self.zero_pairs + 2)[1:-1]
@@ -429,27 +667,34 @@ class ControllerStructure:
         >>> [(v.zero_pairs, v.pole_pairs) for v in ControllerStructure(2, 3).variants()]
         [(1, 1), (1, 0), (0, 1), (0, 0)]
         """
-        return [ControllerStructure(self.zeros, self.poles, self.integrators, True, zp, pp, self.damping)
+        return [ControllerStructure(self.zeros, self.poles, self.integrators, True, zp, pp, self.damping, self.dt)
                 for zp in range(self.zero_pairs, -1, -1) for pp in range(self.pole_pairs, -1, -1)]
 
     def to_dict(self) -> dict:
+        """JSON-ready description (``dt``: ``None`` for a continuous structure).
+
+        Examples
+        --------
+        >>> ControllerStructure(1, 2, dt=0.01).to_dict()["dt"]
+        0.01
+        """
         return {"zeros": self.zeros, "poles": self.poles, "integrators": self.integrators,
                 "complex_pairs": self.complex_pairs, "zero_pairs": self.zero_pairs,
-                "pole_pairs": self.pole_pairs, "damping": list(self.damping)}
+                "pole_pairs": self.pole_pairs, "damping": list(self.damping), "dt": self.dt}
 
 
-def lead_lag(*, integrators: int = 0) -> ControllerStructure:
+def lead_lag(*, integrators: int = 0, dt: float | None = None) -> ControllerStructure:
     """Lead or lag compensator ``k (s + z)/(s + p)`` (which one is decided by the solver).
 
     Examples
     --------
-    >>> lead_lag().label
-    '1/1'
+    >>> lead_lag().label, lead_lag(dt=0.01).label
+    ('1/1', '1/1 (dt = 0.01 s)')
     """
-    return ControllerStructure(1, 1, integrators=integrators)
+    return ControllerStructure(1, 1, integrators=integrators, dt=dt)
 
 
-def pid(*, filtered: bool = True) -> ControllerStructure:
+def pid(*, filtered: bool = True, dt: float | None = None) -> ControllerStructure:
     """PID ``k (s^2 + 2 zeta w s + w^2) / (s (s + p))`` (derivative filter pole ``p``).
 
     With ``filtered=False`` the improper ideal PID is not representable; a
@@ -461,7 +706,7 @@ def pid(*, filtered: bool = True) -> ControllerStructure:
     ('2/1+1i', '1/0+1i')
     """
     if filtered:
-        return ControllerStructure(2, 1, integrators=1, damping=(0.05, 10.0))
-    return ControllerStructure(1, 0, integrators=1)
+        return ControllerStructure(2, 1, integrators=1, damping=(0.05, 10.0), dt=dt)
+    return ControllerStructure(1, 0, integrators=1, dt=dt)
 
 

@@ -46,7 +46,7 @@ import numpy as np
 
 from .exceptions import InputError
 
-__all__ = ["discretize_controller", "METHODS"]
+__all__ = ["discretize_controller", "noise_rms_gain", "METHODS"]
 
 #: The methods accepted by :func:`discretize_controller`.
 METHODS = ("zoh", "tustin", "tustin_prewarp", "matched")
@@ -245,3 +245,80 @@ def discretize_controller(G: control.TransferFunction, T: float, method: str = "
     if method == "matched":
         return _matched(num, den, T)
     return _zoh(control.tf(num, den), den, T)
+
+
+def noise_rms_gain(G: Any) -> float:
+    """Sensor-noise RMS gain of a discrete transfer function: its H2 norm in discrete time.
+
+    .. math::
+
+        \\|G\\|_2 = \\sqrt{\\frac{1}{\\pi} \\int_0^\\pi |G(e^{j\\theta})|^2 \\, d\\theta},
+
+    the RMS of the output when the input is unit-variance white noise at the sample rate (e.g. the
+    controller's output, or the plant input through ``G S``, from sensor noise). Computed exactly:
+    ``D^2 + C P C^T`` of a state-space realization ``(A, B, C, D)`` with ``P`` the solution of the
+    discrete Lyapunov equation ``P = A P A^T + B B^T`` (Parseval: the sum of the squared impulse
+    response). A pole outside the unit circle is first reflected to ``1 / conj(p)`` (the factor
+    ``z - p`` has the magnitude of ``1 - conj(p) z`` on the unit circle), so the value is the
+    integral above for any ``G`` without a pole on the unit circle; a pole on it (an integrator)
+    gives ``inf``.
+
+    Parameters
+    ----------
+    G : control.TransferFunction or float
+        Discrete (``dt > 0``), causal, SISO; a number is a constant gain.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InputError
+        ``G`` continuous, non-causal or not SISO.
+
+    Examples
+    --------
+    >>> import control
+    >>> round(noise_rms_gain(control.tf([1.0], [1.0, -0.5], 0.1)), 6)     # sqrt(1 + 0.25 + ...) = sqrt(4/3)
+    1.154701
+    >>> noise_rms_gain(control.tf([1.0], [1.0, -1.0], 0.1))                 # an integrator
+    inf
+    """
+    import control
+    import scipy.linalg
+    import scipy.signal
+
+    if isinstance(G, (int, float, np.integer, np.floating)) and not isinstance(G, bool):
+        return abs(float(G))
+    if not isinstance(G, control.TransferFunction) or G.ninputs != 1 or G.noutputs != 1:
+        raise InputError(f"noise_rms_gain: G must be a SISO control.TransferFunction, got {type(G).__name__}")
+    dt = G.dt
+    if dt is None or dt is True or not dt:
+        raise InputError("noise_rms_gain: G is continuous; the noise RMS gain is defined for a discrete G "
+                         "(discretize it first: qft.discretize_controller)")
+    num = np.trim_zeros(np.asarray(G.num[0][0], float), "f")
+    den = np.trim_zeros(np.asarray(G.den[0][0], float), "f")
+    if num.size == 0:
+        return 0.0
+    if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))) or den.size == 0:
+        raise InputError("noise_rms_gain: G has non-finite or zero coefficients")
+    if num.size > den.size:
+        raise InputError(f"noise_rms_gain: G is not causal (numerator degree {num.size - 1} > denominator "
+                         f"degree {den.size - 1})")
+    if den.size == 1:
+        return abs(float(num[0] / den[0]))
+    poles = np.roots(den)
+    mag = np.abs(poles)
+    if np.any(np.abs(mag - 1.0) <= 1e-10):
+        return math.inf
+    out = mag > 1.0
+    if np.any(out):
+        # |z - p| = |1 - conj(p) z| = |conj(p)| |z - 1/conj(p)| on |z| = 1
+        lead = den[0] * float(np.prod(np.abs(poles[out])))
+        refl = np.where(out, 1.0 / np.conj(np.where(out, poles, 1.0)), poles)
+        den = lead * np.real(np.poly(refl))
+    A, B, C, D = scipy.signal.tf2ss(num, den)
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    h2 = float((C @ P @ C.T).item() + D.item() ** 2)
+    return math.sqrt(max(h2, 0.0))
