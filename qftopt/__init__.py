@@ -28,6 +28,7 @@ from .exceptions import (
 )
 from .plant import PlantSamples, RationalModels, UncertainPlant
 from .templates import TemplateSet
+from .sampled import SampledPlant
 from .specs import (
     ControlEffort,
     InputDisturbance,
@@ -96,6 +97,7 @@ __all__ = [
     "UncertainPlant",
     "PlantSamples",
     "RationalModels",
+    "SampledPlant",
     "TemplateSet",
     "Spec",
     "Weight",

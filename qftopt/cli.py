@@ -5,6 +5,13 @@ non-zero with an error whose first line (``qftopt: error: ...``, under 200
 characters) says what is wrong on bad input or when a computation fails; the
 details, if any, follow on their own lines, indented. ``design`` and ``sweep``
 run under a default time limit (``--time-limit``).
+
+A problem file with ``[design] sample_time = T`` is a digital design: the
+templates are the sampled plant's, ``design`` builds the discrete structure
+``ControllerStructure(..., dt=T)``, ``verify`` verifies on the sampled box, and
+every controller or prefilter given (``--num/--den``, ``--fnum/--fden``, the
+file's ``num``/``den``) is in z. A continuous design given to a sampled problem,
+or the reverse, is bad input (exit 2).
 """
 
 from __future__ import annotations
@@ -64,7 +71,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     t1 = time.perf_counter()
     bounds = compute_bounds(templates, problem.specs, phases_deg=problem.phases_deg, raise_on_infeasible=False)
     t2 = time.perf_counter()
-    print(f"{problem.source or 'problem'}: {templates.n_plants} plants x {templates.n_omega} design frequencies, "
+    sampled = f" (sampled plants, T = {problem.sample_time:g} s)" if problem.sample_time is not None else ""
+    print(f"{problem.source or 'problem'}: {templates.n_plants} plants x {templates.n_omega} design frequencies{sampled}, "
           f"{len(problem.specs)} specs, bounds in {t2 - t1:.3f} s (templates {t1 - t0:.3f} s)")
     for fb in bounds.bounds:
         lo = fb.lower_bound_db()
@@ -122,8 +130,9 @@ def _structure_from(problem: Any, args: argparse.Namespace) -> Any:
     poles = args.poles if args.poles is not None else (table.poles if table else None)
     if zeros is None or poles is None:
         raise QFTError("no controller structure: give --zeros and --poles or a [controller] table")
+    kwargs = {} if problem.sample_time is None else {"dt": problem.sample_time}   # discrete: in the w' plane
     return ControllerStructure(zeros, poles, integrators=table.integrators if table else 0,
-                               complex_pairs=table.complex_pairs if table else True)
+                               complex_pairs=table.complex_pairs if table else True, **kwargs)
 
 
 def _split_message(message: str) -> tuple[str, list[str]]:
@@ -137,7 +146,9 @@ _was_cut = time_limit_reached   # whether the run's time limit stopped the searc
 
 def _print_controller(res: Any, title: str) -> None:
     G = res.controller
-    print(f"{title} {res.structure.label}: num {np.asarray(G.num[0][0]).tolist()}")
+    dt = getattr(G, "dt", None)
+    where = f" (in z, T = {dt:g} s)" if dt not in (None, 0) else ""
+    print(f"{title} {res.structure.label}{where}: num {np.asarray(G.num[0][0]).tolist()}")
     print(f"{'':>{len(title) + 1}}den {np.asarray(G.den[0][0]).tolist()}")
 
 
@@ -176,6 +187,9 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
     problem = load_problem(args.problem)
     structure = _structure_from(problem, args)
+    if problem.sample_time is not None:
+        print(f"sampled design: T = {problem.sample_time:g} s, templates of the ZOH-equivalent plants on "
+              f"(0, pi/T = {np.pi / problem.sample_time:.4g} rad/s)")
     syn = dict(problem.synthesis or {})
     backend = args.backend or syn.get("backend", "ipopt")
     objective = args.objective or syn.get("objective", "hf_gain")
@@ -258,6 +272,9 @@ def _reference_prefilter(problem: Any, res: Any) -> Any:
     tab = problem.reference
     if tab is None:
         return None
+    if problem.sample_time is not None:
+        print("reference prefilter: not designed: it is continuous-time only, and this problem is sampled")
+        return None
     kind = "a step" if tab.omega == 0 else f"{tab.amplitude:g} sin({tab.omega:g} t)"
     print(f"reference prefilter: {kind}, |r - y| <= {tab.e_max:g} from t = {tab.from_time:g} s, least peak input ...")
     rres = reference_prefilter(problem.templates, res.controller, tab.e_max,
@@ -274,6 +291,10 @@ def _design_prefilter(problem: Any, res: Any) -> Any:
     table = problem.prefilter
     tracking = problem.tracking
     if table is None:
+        return None
+    if problem.sample_time is not None:
+        print("prefilter: not designed: the prefilter synthesis is continuous-time only, and this problem is "
+              "sampled (sample_time); give a prefilter in z ([prefilter] num/den) to qftopt verify")
         return None
     if not tracking:
         raise QFTError("[prefilter] needs a tracking spec: there is no tolerance for the prefilter to meet")
@@ -316,12 +337,17 @@ def _verify_designs(problem: Any, args: argparse.Namespace) -> tuple[Any, Any, s
         raise QFTError("--fnum and --fden go together (the prefilter's numerator and denominator)")
     if args.design is not None and args.num is not None:
         raise QFTError("--design and --num/--den both give a controller: give one of them")
+    from .design_file import check_design_timebase
+
+    # coefficients given here are in z (dt = T) for a sampled problem
+    dt = () if problem.sample_time is None else (problem.sample_time,)
     if args.num is not None:
-        G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"))
+        G = control.tf(_parse_coefficients(args.num, "num"), _parse_coefficients(args.den, "den"), *dt)
         F, where = None, "--num/--den"
     elif args.design is not None:
         saved = read_design(args.design, candidate=True)
         G, F, where = saved.controller, saved.prefilter, f"the design {args.design}"
+        check_design_timebase(problem, G, F, where=where)
         if saved.candidate:
             where = f"the best infeasible candidate of the failed design {args.design} (status {saved.status})"
     elif problem.controller is not None and problem.controller.tf is not None:
@@ -332,7 +358,7 @@ def _verify_designs(problem: Any, args: argparse.Namespace) -> tuple[Any, Any, s
         raise QFTError(f"no controller to verify: give --num and --den, --design DESIGN.json, or "
                        f"[controller] num/den in {args.problem}")
     if args.fnum is not None:
-        F = control.tf(_parse_coefficients(args.fnum, "fnum"), _parse_coefficients(args.fden, "fden"))
+        F = control.tf(_parse_coefficients(args.fnum, "fnum"), _parse_coefficients(args.fden, "fden"), *dt)
     return G, F, where
 
 
@@ -565,8 +591,9 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("verify", help="verify a controller against a problem file on a dense grid",
                        formatter_class=raw, description=_EXAMPLES["verify"])
     v.add_argument("problem", help=_PROBLEM_HELP)
-    v.add_argument("--num", default=None, help='numerator coefficients, highest power first ("c0 c1 ..."); '
-                                               "default: --design, else the file's [controller] num/den")
+    v.add_argument("--num", default=None, help='numerator coefficients, highest power first ("c0 c1 ..."; in z '
+                                               "for a problem with [design] sample_time); default: --design, else "
+                                               "the file's [controller] num/den")
     v.add_argument("--den", default=None, help='denominator coefficients, highest power first ("d0 d1 ...")')
     v.add_argument("--design", metavar="DESIGN.json", default=None,
                    help="verify the controller and prefilter of a qftopt design --json document")

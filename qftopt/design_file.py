@@ -6,6 +6,12 @@ document back into its controller and prefilter (``qftopt verify FILE --design d
 :func:`verify_design` is the verification ``qftopt verify`` runs on a problem, so that a design saved
 anywhere re-verifies identically from the command line.
 
+Time base: a discrete controller (or prefilter) is ``{"num", "den", "dt"}``, the coefficients in z
+(highest power first) and ``dt`` the sample time in seconds; a continuous one has no ``dt`` key
+(``"dt": null`` and ``"dt": 0`` are read as continuous too). :func:`check_design_timebase` is the
+check that a design read back fits its problem (a continuous design for a sampled problem, or the
+reverse, is an :class:`~qftopt.exceptions.InputError`).
+
 Examples
 --------
 >>> import control
@@ -29,7 +35,7 @@ import numpy as np
 from .exceptions import InputError
 
 __all__ = ["design_document", "read_design", "verify_design", "SavedDesign", "worst_violation",
-           "time_limit_reached"]
+           "time_limit_reached", "check_design_timebase"]
 
 
 def time_limit_reached(res: Any) -> bool:
@@ -74,6 +80,7 @@ def design_document(res: Any) -> dict:
     ``res.to_dict()`` plus ``time_limit_reached``; a failed run has ``controller: null`` and, when there
     is one, its least-violating candidate under ``best_infeasible_candidate`` (with its worst
     violation). The CLI then sets ``prefilter`` (and ``reference_prefilter``) from their results.
+    A discrete controller (and candidate) carries ``dt``, the sample time: its ``num``, ``den`` are in z.
 
     Parameters
     ----------
@@ -94,6 +101,9 @@ def design_document(res: Any) -> dict:
     (True, False, ['den', 'gain', 'num', 'poles', 'zeros'])
     """
     out = res.to_dict()
+    dt = _dt_of(res.controller)
+    if dt is not None and isinstance(out.get("controller"), Mapping):
+        out["controller"] = {**out["controller"], "dt": dt}
     out["time_limit_reached"] = time_limit_reached(res)
     if not res.success:
         cand = out.get("controller")
@@ -132,6 +142,12 @@ class SavedDesign:
     candidate: bool = False
 
 
+def _dt_of(system: Any) -> float | None:
+    """The sample time of a discrete transfer function (None: continuous or None)."""
+    dt = getattr(system, "dt", None)
+    return None if dt in (None, 0) or isinstance(dt, bool) else float(dt)
+
+
 def _where(source: Path | None) -> str:
     return f"design file '{source}'" if source is not None else "design document"
 
@@ -155,7 +171,17 @@ def _tf(block: Mapping[str, Any], where: str, what: str) -> Any:
 
     num, den = _coefs(block, "num", where, what), _coefs(block, "den", where, what)
     dt = block.get("dt")
-    return control.tf(num, den) if dt in (None, 0) else control.tf(num, den, float(dt))
+    if dt is None or (not isinstance(dt, bool) and isinstance(dt, (int, float)) and dt == 0):
+        return control.tf(num, den)
+    if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(float(dt)) or dt < 0:
+        raise InputError(f"{where}: {what}.dt = {dt!r} is not a sample time (a finite number of seconds > 0; "
+                         "absent or null for a continuous controller)")
+    while len(num) > 1 and num[0] == 0.0:
+        num = num[1:]
+    if len(num) > len(den):
+        raise InputError(f"{where}: the discrete {what} is not causal (numerator degree {len(num) - 1} > "
+                         f"denominator degree {len(den) - 1} in z)")
+    return control.tf(num, den, float(dt))
 
 
 def _load_document(path_or_doc: Any) -> tuple[dict, Path | None]:
@@ -233,10 +259,52 @@ def read_design(path_or_doc: str | os.PathLike[str] | Mapping[str, Any], *, cand
                        is_candidate)
 
 
+def check_design_timebase(problem: Any, controller: Any, prefilter: Any = None, *, where: str = "the design"
+                          ) -> None:
+    """Raise unless the controller (and prefilter) have the problem's time base.
+
+    A sampled problem (``[design] sample_time = T``) needs discrete ones with ``dt = T``, a continuous
+    problem continuous ones (a plain gain fits both).
+
+    Parameters
+    ----------
+    problem : qftopt.Problem
+    controller, prefilter : control.TransferFunction (prefilter optional)
+    where : str
+        Names the design in the message (e.g. ``"the design d.json"``).
+
+    Raises
+    ------
+    InputError
+        ``"the controller of the design d.json is continuous but the problem is discrete (dt = 0.01 s)"``
+        and the like.
+
+    Examples
+    --------
+    >>> import control, qftopt as qft
+    >>> p = qft.load_problem({"plant": {"expression": "1/(s+1)"},
+    ...                       "design": {"frequencies": [1.0], "sample_time": 0.1},
+    ...                       "specs": [{"kind": "sensitivity", "bound": 2}]})
+    >>> try:
+    ...     check_design_timebase(p, control.tf([1.0], [1.0, 1.0]))
+    ... except qft.InputError as e:
+    ...     print(str(e).split(":")[0])
+    the controller of the design is continuous but the problem is discrete (dt = 0.1 s)
+    """
+    from .timebase import check_timebase
+
+    dt = getattr(problem, "sample_time", None)
+    check_timebase(controller, dt, f"the controller of {where}", "the problem")
+    if prefilter is not None:
+        check_timebase(prefilter, dt, f"the prefilter of {where}", "the problem")
+
+
 def verify_design(problem: Any, controller: Any, prefilter: Any = None) -> Any:
     """:func:`qftopt.verify` of a controller (and prefilter) on a problem, as ``qftopt verify`` runs it.
 
-    The plant's box, every spec, the problem's design frequencies and its ``verify_frequencies``.
+    The plant's box, every spec, the problem's design frequencies and its ``verify_frequencies``; for a
+    sampled problem the box of the sampled plant (``problem.design_plant``), with a discrete controller
+    (:func:`check_design_timebase` first).
 
     Parameters
     ----------
@@ -265,5 +333,7 @@ def verify_design(problem: Any, controller: Any, prefilter: Any = None) -> Any:
     """
     from .verify import verify
 
-    return verify(problem.plant, problem.specs, controller, prefilter=prefilter, design_omega=problem.omega,
+    check_design_timebase(problem, controller, prefilter, where="the design verified")
+    plant = getattr(problem, "design_plant", problem.plant)
+    return verify(plant, problem.specs, controller, prefilter=prefilter, design_omega=problem.omega,
                   extra_omega=problem.verify_omega)

@@ -40,6 +40,10 @@ Problem file reference
                                               # it): a list, or log-spaced {min, max, points}
     reduce_templates = false                  # optional; keep only the template points
                                               # that can matter (TemplateSet.reduced)
+    sample_time = 0.01                        # optional: a digital controller at T seconds;
+                                              # the templates are the sampled plant's (exact
+                                              # ZOH), every frequency < pi/T, and [controller]
+                                              # / [prefilter] num, den are in z
 
     [[specs]]                                 # at least one
     kind = "robust_stability"                 # robust_stability | sensitivity |
@@ -148,7 +152,7 @@ SYNTHESIS_OBJECTIVES: tuple[str, ...] = ("hf_gain", "crossover", "noise")
 _TABLES = ("plant", "design", "specs", "controller", "prefilter", "reference", "synthesis")
 _PLANT_KEYS = ("expression", "parameters", "nominal", "delay", "sampling", "name")
 _DESIGN_KEYS = ("frequencies", "phase_step_deg", "name", "description", "verify_frequencies",
-                "reduce_templates")
+                "reduce_templates", "sample_time")
 _CONTROLLER_KEYS = ("zeros", "poles", "integrators", "complex_pairs", "num", "den")
 _PREFILTER_KEYS = ("zeros", "poles", "objective", "bandwidth", "num", "den")
 _REFERENCE_KEYS = ("e_max", "t_final", "omega", "amplitude", "from_time", "poles", "relative_degree")
@@ -351,12 +355,31 @@ def _trailing_zeros(c: Sequence[float]) -> int:
     return n
 
 
-def _tf_of(num: tuple[float, ...] | None, den: tuple[float, ...] | None) -> Any:
+def _tf_of(num: tuple[float, ...] | None, den: tuple[float, ...] | None, dt: float | None = None) -> Any:
     if num is None or den is None:
         return None
     import control
 
-    return control.tf(list(num), list(den))
+    return control.tf(list(num), list(den)) if dt is None else control.tf(list(num), list(den), dt)
+
+
+def _root_multiplicity(c: Sequence[float], root: float) -> int:
+    """How many times ``root`` (1 or -1) is a root of the polynomial ``c`` (highest power first), by
+    deflation with a relative tolerance of 1e-9."""
+    poly = np.asarray(c, dtype=float)
+    n = 0
+    while poly.size > 1:
+        q, r = np.polydiv(poly, np.array([1.0, -root]))
+        if abs(float(r[-1])) > 1e-9 * float(np.sum(np.abs(poly))):
+            break
+        poly, n = q, n + 1
+    return n
+
+
+def _check_table_dt(ctx: "_Ctx", dt: Any) -> float | None:
+    if dt is None:
+        return None
+    return _parse_sample_time(ctx, dt, key="dt")
 
 
 @dataclass(frozen=True)
@@ -376,6 +399,12 @@ class ControllerTable:
     num, den : sequence of float, optional
         A given controller ``G = num/den`` (coefficients highest power first, proper), which
         ``qftopt verify`` verifies; :attr:`tf` is it as a ``control.TransferFunction``.
+    dt : float, optional
+        Not a file key: the ``[design] sample_time`` of a sampled problem, whose given ``num``,
+        ``den`` are in z (:attr:`tf` is then discrete). Counted from a discrete ``num``/``den``
+        (without ``zeros``/``poles``) the structure is that of the w' plane of
+        ``ControllerStructure(..., dt=T)``: the integrators are the roots at z = 1, and the roots of
+        ``num`` at z = -1 (w' zeros at infinity) are not counted as zeros.
 
     Raises
     ------
@@ -398,9 +427,11 @@ class ControllerTable:
     complex_pairs: bool = True
     num: tuple[float, ...] | None = None
     den: tuple[float, ...] | None = None
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         ctx = _Ctx("controller")
+        object.__setattr__(self, "dt", _check_table_dt(ctx, self.dt))
         given = _given_tf(ctx, "controller", self.num, self.den)
         object.__setattr__(self, "num", None if given is None else given[0])
         object.__setattr__(self, "den", None if given is None else given[1])
@@ -415,13 +446,16 @@ class ControllerTable:
                             "(need zeros <= poles + integrators)")
 
     @classmethod
-    def from_table(cls, table: Any) -> ControllerTable:
-        """Validate a parsed ``[controller]`` table.
+    def from_table(cls, table: Any, *, dt: float | None = None) -> ControllerTable:
+        """Validate a parsed ``[controller]`` table (``dt``: the sample time of a sampled problem).
 
         Examples
         --------
         >>> ControllerTable.from_table({"zeros": 0, "poles": 1, "integrators": 1}).integrators
         1
+        >>> t = ControllerTable.from_table({"num": [2.0, -1.8], "den": [1.0, -1.0]}, dt=0.1)
+        >>> (t.zeros, t.poles, t.integrators), t.tf.dt
+        ((1, 0, 1), 0.1)
         """
         ctx = _Ctx("controller")
         if not isinstance(table, Mapping):
@@ -431,23 +465,30 @@ class ControllerTable:
         given = _given_tf(ctx, "controller", table.get("num"), table.get("den"))
         if given is not None and "zeros" not in table and "poles" not in table:
             num, den = given
-            integ = _trailing_zeros(den)
-            return cls(len(num) - 1, len(den) - 1 - integ, table.get("integrators", integ),
-                       table.get("complex_pairs", True), num, den)
+            if dt is None:
+                integ = _trailing_zeros(den)
+                zeros = len(num) - 1
+            else:   # the w' structure: integrators at z = 1, no zeros at z = -1 (w = infinity)
+                integ = _root_multiplicity(den, 1.0)
+                zeros = len(num) - 1 - _root_multiplicity(num, -1.0)
+            return cls(zeros, len(den) - 1 - integ, table.get("integrators", integ),
+                       table.get("complex_pairs", True), num, den, dt)
         for key in ("zeros", "poles"):
             if key not in table:
                 raise ctx.missing(key)
         return cls(table["zeros"], table["poles"], table.get("integrators", 0),
-                   table.get("complex_pairs", True), *(given or (None, None)))
+                   table.get("complex_pairs", True), *(given or (None, None)), dt)
 
     @property
     def tf(self) -> Any:
-        """The given controller as a ``control.TransferFunction`` (None without ``num``/``den``)."""
-        return _tf_of(self.num, self.den)
+        """The given controller as a ``control.TransferFunction`` (None without ``num``/``den``;
+        discrete with ``dt`` when the problem is sampled)."""
+        return _tf_of(self.num, self.den, self.dt)
 
     def to_dict(self) -> dict[str, Any]:
         """The table as a dict (problem-file keys; ``num``/``den`` only when given)."""
         out = dataclasses.asdict(self)
+        del out["dt"]                 # [design] sample_time, not a key of this table
         for key in ("num", "den"):
             if out[key] is None:
                 del out[key]
@@ -472,11 +513,13 @@ class PrefilterTable:
     num, den : sequence of float, optional
         A given prefilter ``F = num/den`` (highest power first, proper), which ``qftopt verify``
         verifies; :attr:`tf` is it as a ``control.TransferFunction``.
+    dt : float, optional
+        Not a file key: the ``[design] sample_time`` of a sampled problem (``num``, ``den`` in z).
 
     Examples
     --------
     >>> PrefilterTable(0, 2)
-    PrefilterTable(zeros=0, poles=2, objective='margin', bandwidth=None, num=None, den=None)
+    PrefilterTable(zeros=0, poles=2, objective='margin', bandwidth=None, num=None, den=None, dt=None)
     >>> PrefilterTable.from_table({"num": [1.0], "den": [0.25, 1.0, 1.0]}).poles
     2
     """
@@ -487,9 +530,11 @@ class PrefilterTable:
     bandwidth: float | None = None
     num: tuple[float, ...] | None = None
     den: tuple[float, ...] | None = None
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         ctx = _Ctx("prefilter")
+        object.__setattr__(self, "dt", _check_table_dt(ctx, self.dt))
         given = _given_tf(ctx, "prefilter", self.num, self.den)
         object.__setattr__(self, "num", None if given is None else given[0])
         object.__setattr__(self, "den", None if given is None else given[1])
@@ -504,7 +549,7 @@ class PrefilterTable:
             object.__setattr__(self, "bandwidth", _number(ctx, "bandwidth", self.bandwidth, positive=True))
 
     @classmethod
-    def from_table(cls, table: Any) -> PrefilterTable:
+    def from_table(cls, table: Any, *, dt: float | None = None) -> PrefilterTable:
         """Validate a parsed ``[prefilter]`` table.
 
         Examples
@@ -520,22 +565,23 @@ class PrefilterTable:
         given = _given_tf(ctx, "prefilter", table.get("num"), table.get("den"))
         if given is not None and "zeros" not in table and "poles" not in table:
             return cls(len(given[0]) - 1, len(given[1]) - 1, table.get("objective", "margin"),
-                       table.get("bandwidth"), *given)
+                       table.get("bandwidth"), *given, dt)
         for key in ("zeros", "poles"):
             if key not in table:
                 raise ctx.missing(key)
         return cls(table["zeros"], table["poles"], table.get("objective", "margin"), table.get("bandwidth"),
-                   *(given or (None, None)))
+                   *(given or (None, None)), dt)
 
     @property
     def tf(self) -> Any:
-        """The given prefilter as a ``control.TransferFunction`` (None without ``num``/``den``)."""
-        return _tf_of(self.num, self.den)
+        """The given prefilter as a ``control.TransferFunction`` (None without ``num``/``den``;
+        discrete with ``dt`` when the problem is sampled)."""
+        return _tf_of(self.num, self.den, self.dt)
 
     def to_dict(self) -> dict[str, Any]:
         """The table as a dict (problem-file keys; unset options left out)."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()
-                if v is not None}
+                if v is not None and k != "dt"}
 
 
 @dataclass(frozen=True)
@@ -860,6 +906,39 @@ def _parse_verify_frequencies(ctx: _Ctx, value: Any) -> np.ndarray:
                     f"got {_show(value)}")
 
 
+def _parse_sample_time(ctx: _Ctx, value: Any, key: str = "sample_time") -> float:
+    """A sample time: a finite number of seconds > 0."""
+    if not _is_number(value):
+        raise ctx.error(key, f"expected a sample time in seconds (a number), got {_show(value)}")
+    x = float(value)
+    if not math.isfinite(x) or x <= 0:
+        raise ctx.error(key, f"the sample time must be a finite number of seconds > 0, got {_show(value)}")
+    return x
+
+
+def _check_nyquist(problem: "Problem") -> None:
+    """Every frequency of a sampled problem below pi/T: the specs' bands (naming the spec), the design
+    frequencies, the verification frequencies (at most pi/T)."""
+    T = problem.sample_time
+    nyq = math.pi / T
+    tail = f"the Nyquist frequency pi/T = {nyq:.6g} rad/s of sample_time = {T:g} s"
+    for i, spec in enumerate(problem.specs):
+        if spec.omega is not None and np.any(spec.omega >= nyq * (1 - 1e-12)):
+            w = float(spec.omega[np.flatnonzero(spec.omega >= nyq * (1 - 1e-12))[0]])
+            raise ProblemFileError(f"specs[{i}] ({spec.kind}): its band reaches {w:g} rad/s, at or above {tail}; "
+                                   "a sampled loop is defined on (0, pi/T)", key="frequencies", table=f"specs[{i}]")
+    design = _Ctx("design")
+    bad = np.flatnonzero(problem.omega >= nyq * (1 - 1e-12))
+    if bad.size:
+        raise design.error(f"frequencies[{int(bad[0])}]", f"{float(problem.omega[bad[0]]):g} rad/s is at or above "
+                           f"{tail}; the design frequencies of a sampled problem must be below pi/T")
+    if problem.verify_omega is not None:
+        bad = np.flatnonzero(problem.verify_omega > nyq * (1 + 1e-12))
+        if bad.size:
+            raise design.error("verify_frequencies", f"{float(problem.verify_omega[bad[0]]):g} rad/s is above "
+                               f"{tail}; the verification of a sampled loop covers (0, pi/T]")
+
+
 def _parse_design(table: Any) -> dict[str, Any]:
     if not isinstance(table, Mapping):
         raise ProblemFileError(f"[design] must be a table, got {_show(table)}", key="design",
@@ -877,6 +956,8 @@ def _parse_design(table: Any) -> dict[str, Any]:
                            if "verify_frequencies" in table else None)
     out["reduce_templates"] = _boolean(ctx, "reduce_templates",
                                        table.get("reduce_templates", False))
+    out["sample_time"] = (_parse_sample_time(ctx, table["sample_time"]) if "sample_time" in table
+                          else None)
     return out
 
 
@@ -1077,6 +1158,13 @@ class Problem:
     reduce_templates : bool, default False
         Whether :attr:`templates` keeps only the points that can matter
         (:meth:`TemplateSet.reduced`).
+    sample_time : float, optional
+        ``[design] sample_time``: the design is digital at this sample time
+        (s). The templates are then those of the sampled plant
+        (:attr:`sampled_plant`, the exact ZOH equivalent), every design and
+        spec frequency must be below ``pi/T`` (verification frequencies at
+        most ``pi/T``), and the given controller and prefilter are in z
+        (their tables get ``dt = T``). None: continuous.
 
     Examples
     --------
@@ -1102,6 +1190,7 @@ class Problem:
     description: str | None = None
     verify_omega: np.ndarray | None = None
     reduce_templates: bool = False
+    sample_time: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.plant, UncertainPlant):
@@ -1146,6 +1235,16 @@ class Problem:
             object.__setattr__(self, "verify_omega", vo)
         object.__setattr__(self, "reduce_templates",
                            _boolean(design, "reduce_templates", self.reduce_templates))
+        if self.sample_time is not None:
+            object.__setattr__(self, "sample_time", _parse_sample_time(design, self.sample_time))
+            _check_nyquist(self)
+            if not self.plant.is_rational:
+                raise design.error("sample_time", "the plant is not rational times a delay: its zero-order-hold "
+                                   "equivalent has no exact form, so a sampled design cannot be made from it")
+        for attr in ("controller", "prefilter"):
+            table = getattr(self, attr)
+            if table is not None and table.dt != self.sample_time:
+                object.__setattr__(self, attr, dataclasses.replace(table, dt=self.sample_time))
 
     def __repr__(self) -> str:
         what = self.plant.expression if self.plant.expression is not None else self.plant
@@ -1153,6 +1252,8 @@ class Problem:
                  f"specs=[{', '.join(s.kind for s in self.specs)}]", f"sampling={self.sampling}"]
         if self.controller is not None:
             parts.append(f"controller={self.controller.zeros}/{self.controller.poles}")
+        if self.sample_time is not None:
+            parts.append(f"sample_time={self.sample_time!r}")
         if self.name is not None:
             parts.insert(0, f"name={self.name!r}")
         if self.source is not None:
@@ -1226,9 +1327,10 @@ class Problem:
         plant, sampling = _parse_plant(document["plant"])
         design = _parse_design(document["design"])
         specs = _parse_specs(document.get("specs"), design["omega"])
-        controller = (ControllerTable.from_table(document["controller"])
+        dt = design["sample_time"]
+        controller = (ControllerTable.from_table(document["controller"], dt=dt)
                       if "controller" in document else None)
-        prefilter = (PrefilterTable.from_table(document["prefilter"])
+        prefilter = (PrefilterTable.from_table(document["prefilter"], dt=dt)
                      if "prefilter" in document else None)
         synthesis = _parse_synthesis(document.get("synthesis"))
         reference = ReferenceTable.from_table(document["reference"]) if "reference" in document else None
@@ -1237,12 +1339,44 @@ class Problem:
                    phase_step_deg=design["phase_step_deg"],
                    source=None if source is None else Path(source), name=design["name"],
                    description=design["description"], verify_omega=design["verify_omega"],
-                   reduce_templates=design["reduce_templates"])
+                   reduce_templates=design["reduce_templates"], sample_time=dt)
 
     # -- derived --------------------------------------------------------------------------
+    @property
+    def dt(self) -> float | None:
+        """The time base: :attr:`sample_time` (None: continuous)."""
+        return self.sample_time
+
+    @functools.cached_property
+    def sampled_plant(self) -> Any:
+        """The sampled plant family ``plant.discretize(sample_time)`` (None for a continuous problem).
+
+        Examples
+        --------
+        >>> p = load_problem({"plant": {"expression": "k/(s+1)", "parameters": {"k": [1, 2]}},
+        ...                   "design": {"frequencies": [1, 10], "sample_time": 0.1},
+        ...                   "specs": [{"kind": "sensitivity", "bound": 2}]})
+        >>> p.sampled_plant.dt, p.templates.dt
+        (0.1, 0.1)
+        """
+        if self.sample_time is None:
+            return None
+        try:
+            return self.plant.discretize(self.sample_time)
+        except InputError as exc:
+            raise ProblemFileError(f"[design] sample_time: cannot discretize the plant: {exc}", key="sample_time",
+                                   table="design") from exc
+
+    @property
+    def design_plant(self) -> Any:
+        """The plant family the design is made and verified against: :attr:`sampled_plant` for a
+        sampled problem, :attr:`plant` otherwise."""
+        return self.plant if self.sample_time is None else self.sampled_plant
+
     @functools.cached_property
     def templates(self) -> TemplateSet:
-        """The plant templates at :attr:`omega` (computed on first access, then cached).
+        """The plant templates at :attr:`omega` (computed on first access, then cached); those of
+        :attr:`sampled_plant` (``dt = sample_time``) for a sampled problem.
 
         Raises
         ------
@@ -1253,7 +1387,7 @@ class Problem:
         s = self.sampling
         method = s["method"]
         try:
-            ts = TemplateSet.from_plant(self.plant, self.omega, sampling=method,
+            ts = TemplateSet.from_plant(self.design_plant, self.omega, sampling=method,
                                         points=s.get("points"), samples=s.get("samples"),
                                         seed=s.get("seed") if method == "random" else None)
         except InputError as exc:
@@ -1351,6 +1485,8 @@ class Problem:
             design["verify_frequencies"] = self.verify_omega.tolist()
         if self.reduce_templates:
             design["reduce_templates"] = True
+        if self.sample_time is not None:
+            design["sample_time"] = self.sample_time
         out: dict[str, Any] = {"plant": plant_table, "design": design,
                                "specs": [_spec_to_dict(s) for s in self.specs]}
         if self.controller is not None:

@@ -651,8 +651,10 @@ class PlantSamples:
         One row per sample.
     nominal_index : int or None
         Row holding the nominal point (None if it is not among the samples).
-    models : RationalModels or None
-        Rational model of every sample, or None when the plant is not rational.
+    models : RationalModels, SampledModels or None
+        Rational model of every sample, or None when the plant is not rational; the pulse
+        transfer functions in z (:class:`qftopt.zoh.SampledModels`) for samples of a
+        :class:`qftopt.sampled.SampledPlant`.
     method : str
         How the samples were drawn (``"grid"``, ``"edges"``, ``"random"``, ``"list"``).
 
@@ -690,8 +692,11 @@ class PlantSamples:
                                  f"in [0, {n})")
             idx = int(idx)
         if self.models is not None:
-            if not isinstance(self.models, RationalModels) or len(self.models) != n:
-                raise InputError(f"PlantSamples: models must be RationalModels of {n} samples")
+            from qftopt.zoh import SampledModels  # zoh imports this module
+
+            if not isinstance(self.models, (RationalModels, SampledModels)) or len(self.models) != n:
+                raise InputError(f"PlantSamples: models must be RationalModels (or SampledModels) "
+                                 f"of {n} samples")
         object.__setattr__(self, "names", names)
         object.__setattr__(self, "values", _readonly(values))
         object.__setattr__(self, "nominal_index", idx)
@@ -841,8 +846,11 @@ class _ExpressionFunction:
 
 
 def _compile_expression(expression: Any, names: Collection[str], *,
-                        delay_name: str | None = None) -> _Program:
-    """Parse and validate ``expression`` against the whitelist; compile to postfix."""
+                        delay_name: str | None = None, variable: str = "s") -> _Program:
+    """Parse and validate ``expression`` against the whitelist; compile to postfix.
+
+    ``variable`` is the name of the transform variable (``"s"``; ``"z"`` for a plant given in z,
+    :class:`qftopt.sampled.SampledPlant`): it compiles to the ``"s"`` op of the program."""
     if not isinstance(expression, str):
         raise ExpressionError(f"plant expression must be a string, got "
                               f"{type(expression).__name__}")
@@ -904,7 +912,7 @@ def _compile_expression(expression: Any, names: Collection[str], *,
                 left_s = depends_on_s.pop()
                 if symbol == "**" and right_s:
                     raise fail(f"exponent {segment(node.right)!r} of '**' must not depend "
-                               "on s", segment(node.right), node.right)
+                               f"on {variable}", segment(node.right), node.right)
                 code.append((symbol, None))
                 depends_on_s.append(left_s or right_s)
             elif isinstance(node, ast.UnaryOp):
@@ -936,7 +944,7 @@ def _compile_expression(expression: Any, names: Collection[str], *,
             depends_on_s.append(False)
         elif isinstance(node, ast.Name):
             ident = node.id
-            if ident == "s":
+            if ident == variable:
                 code.append(("s", None))
                 depends_on_s.append(True)
             elif delay_name is not None and ident == delay_name:
@@ -949,7 +957,7 @@ def _compile_expression(expression: Any, names: Collection[str], *,
             elif ident == "exp":
                 raise fail("'exp' must be called with one argument, as exp(...)", ident, node)
             else:
-                raise fail(f"name {ident!r} is not s, a parameter or exp; declared "
+                raise fail(f"name {ident!r} is not {variable}, a parameter or exp; declared "
                            f"parameters: {declared}", ident, node)
         elif isinstance(node, ast.BinOp):
             op_type = type(node.op)
@@ -1651,6 +1659,40 @@ class UncertainPlant:
             raise InputError("rational_models: parameter arrays have different lengths") from None
         return self._build_models({k: np.broadcast_to(np.atleast_1d(v), (n,))
                                    for k, v in full.items()})
+
+    def discretize(self, T: float, method: str = "zoh") -> Any:
+        """The sampled plant family: the exact zero-order-hold equivalent of every plant of the box.
+
+        Parameters
+        ----------
+        T : float
+            Sample time in seconds (finite, > 0).
+        method : {"zoh"}
+            The discretization of the plant (a plant is driven through a zero-order hold, so
+            ``"zoh"`` is the only exact one).
+
+        Returns
+        -------
+        qftopt.sampled.SampledPlant
+            With the same parameter box and nominal; a delay (fixed or uncertain, a multiple of
+            ``T`` or not) is inside the pulse transfer functions (modified z-transform).
+
+        Raises
+        ------
+        InputError
+            ``T`` not a finite number > 0, an unknown ``method`` (the valid ones are listed), or a
+            plant that is not rational times a delay (its ZOH equivalent has no exact form).
+
+        Examples
+        --------
+        >>> plant = UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+        >>> sp = plant.discretize(0.1)
+        >>> sp.dt, sp.parameter_names
+        (0.1, ('k',))
+        """
+        from qftopt.sampled import SampledPlant
+
+        return SampledPlant.from_continuous(self, T, method=method)
 
     # -- sampling ---------------------------------------------------------------------------
     def _nominal_samples(self) -> PlantSamples:

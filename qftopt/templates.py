@@ -4,18 +4,35 @@ A :class:`TemplateSet` is the single currency between plant models and
 everything downstream: an ``omega`` vector (rad/s), a complex array
 ``values[n_omega, n_plants]``, the index of the nominal plant, continuous
 (unwrapped) phases, and, where known, the rational model of each plant.
+
+A template set has a time base :attr:`TemplateSet.dt`: ``None`` for continuous
+plants (``P(j omega)``), the sample time ``T`` for sampled plants (the pulse
+transfer functions ``H(exp(j omega T))`` of a :class:`~qftopt.sampled.SampledPlant`,
+``omega`` physical, in ``(0, pi/T)``); sets of different time bases never mix.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
 
 import numpy as np
 
 from .exceptions import InputError
+from .timebase import check_timebase, describe_timebase, timebase_of
 
 __all__ = ["TemplateSet", "unwrap_family_phase", "tf_phase_deg", "loop_response"]
+
+
+def _check_below_nyquist(omega: np.ndarray, dt: float, what: str) -> None:
+    """Raise unless every frequency is below ``pi/dt`` (naming the first that is not, and ``pi/T``)."""
+    nyq = np.pi / dt
+    bad = omega >= nyq * (1 - 1e-12)
+    if np.any(bad):
+        raise InputError(f"{what}: omega = {float(omega[bad][0]):g} rad/s is at or above the Nyquist frequency "
+                         f"pi/T = {nyq:.6g} rad/s of the sampled plants (T = {dt:g} s); sampled templates are taken "
+                         "on (0, pi/T)")
 
 
 def _as_design_omega(omega: Any) -> np.ndarray:
@@ -79,8 +96,9 @@ def _rational_phase_deg(models: Any, omega: np.ndarray) -> np.ndarray | None:
     return np.degrees(out)
 
 
-def _tf_coefficients(system: Any) -> tuple[np.ndarray, np.ndarray, float]:
-    """(num, den, delay) of a SISO transfer function or a plain gain."""
+def _tf_coefficients(system: Any, *, discrete: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
+    """(num, den, delay) of a SISO transfer function or a plain gain (``discrete``: a discrete one is
+    accepted too; its coefficients are in z)."""
     import control
 
     if isinstance(system, (int, float, np.floating, np.integer)):
@@ -91,9 +109,24 @@ def _tf_coefficients(system: Any) -> tuple[np.ndarray, np.ndarray, float]:
         raise InputError(f"expected a control.TransferFunction or a number, got {type(system).__name__}")
     if system.ninputs != 1 or system.noutputs != 1:
         raise InputError("expected a SISO transfer function")
-    if not system.isctime():
+    if not system.isctime() and not discrete:
         raise InputError("expected a continuous-time transfer function")
     return (np.asarray(system.num[0][0], dtype=float), np.asarray(system.den[0][0], dtype=float), 0.0)
+
+
+def _sampled_phase_deg(models: Any, omega: np.ndarray) -> np.ndarray | None:
+    """Continuous phase (deg) of sampled models (``num``, ``den`` in z, ``dt``) at ``omega`` in
+    ``[0, pi/T)``: the factor-angle sum of their exact w' images at ``nu = warp(omega, T)``
+    (``exp(j omega T)`` is ``w = j nu``; the map is monotone on ``[0, pi/T)``, so continuity in
+    ``nu`` is continuity in ``omega``)."""
+    from .wplane import warp, z_to_w
+
+    try:
+        nw, dw = z_to_w(models.num, models.den, models.dt)
+    except InputError:
+        return None
+    nu = warp(np.minimum(omega, np.nextafter(np.pi / models.dt, 0.0)), models.dt)
+    return _rational_phase_deg(_Models(nw, dw, np.zeros(nw.shape[0])), nu)
 
 
 class _Models:
@@ -101,6 +134,13 @@ class _Models:
 
     def __init__(self, num: np.ndarray, den: np.ndarray, delay: np.ndarray):
         self.num, self.den, self.delay = num, den, delay
+
+
+class _SampledStandIn:
+    """Minimal stand-in for SampledModels (num, den in z, dt)."""
+
+    def __init__(self, num: np.ndarray, den: np.ndarray, dt: float):
+        self.num, self.den, self.dt = num, den, dt
 
 
 def tf_phase_deg(system: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -130,9 +170,22 @@ def tf_phase_deg(system: Any, omega: Any) -> tuple[np.ndarray, np.ndarray]:
     [-0.08, -179.92]
     """
     om = np.atleast_1d(np.asarray(omega, dtype=float))
-    num, den, delay = _tf_coefficients(system)
-    vals = np.polyval(num, 1j * om) / np.polyval(den, 1j * om)
-    ph = _rational_phase_deg(_Models(num[None, :], den[None, :], np.array([delay])), om)
+    num, den, delay = _tf_coefficients(system, discrete=True)
+    dt = timebase_of(system)
+    if isinstance(dt, float):
+        nyq = np.pi / dt
+        bad = ~(np.isfinite(om) & (om >= 0) & (om <= nyq * (1 + 4 * np.finfo(float).eps)))
+        if np.any(bad):
+            raise InputError(f"omega = {float(om[bad][0])!r} rad/s is outside [0, pi/T] = [0, {nyq:.6g}] rad/s "
+                             f"of the discrete transfer function (T = {dt:g} s)")
+        z = np.exp(1j * om * dt)
+        vals = np.polyval(num, z) / np.polyval(den, z)
+        width = max(num.size, den.size)
+        pad = lambda c: np.concatenate([np.zeros(width - c.size), c])[None, :]  # noqa: E731
+        ph = _sampled_phase_deg(_SampledStandIn(pad(num), pad(den), dt), om)
+    else:
+        vals = np.polyval(num, 1j * om) / np.polyval(den, 1j * om)
+        ph = _rational_phase_deg(_Models(num[None, :], den[None, :], np.array([delay])), om)
     if ph is None:  # pragma: no cover - zero gain
         ph = np.degrees(np.unwrap(np.angle(vals)))[:, None]
     return vals, ph[:, 0]
@@ -144,6 +197,12 @@ def loop_response(templates: "TemplateSet", controller: Any, omega: Any) -> tupl
     The phase is consistent (modulo 360, and exactly at the design
     frequencies) with the template phases, so the loop can be drawn against
     the bounds.
+
+    For sampled templates (``templates.dt = T``) the controller must be
+    discrete with the same sample time (a number fits both) and the loop is
+    ``G(exp(j omega T)) P0(exp(j omega T))``; a sampled loop is defined on
+    ``[0, pi/T]`` only, so at frequencies above ``pi/T`` the values and phases
+    are NaN (a plot of the loop stops at the Nyquist frequency).
 
     Parameters
     ----------
@@ -159,6 +218,11 @@ def loop_response(templates: "TemplateSet", controller: Any, omega: Any) -> tupl
     values : ndarray, complex
     phase_deg : ndarray
 
+    Raises
+    ------
+    InputError
+        A controller whose time base is not the templates' (naming both).
+
     Examples
     --------
     >>> import qftopt as qft
@@ -169,10 +233,20 @@ def loop_response(templates: "TemplateSet", controller: Any, omega: Any) -> tupl
     -135.0
     """
     om = np.atleast_1d(np.asarray(omega, dtype=float))
-    p0, ph0 = templates.nominal_response(om)
-    g, phg = tf_phase_deg(controller, om)
-    L = g * p0
-    ph = phg + ph0
+    dt = templates.dt
+    if not isinstance(controller, (int, float, np.floating, np.integer)):
+        check_timebase(controller, dt, "the controller", "the templates")
+    if dt is None:
+        p0, ph0 = templates.nominal_response(om)
+        g, phg = tf_phase_deg(controller, om)
+        return g * p0, phg + ph0
+    inside = om <= (np.pi / dt) * (1 + 4 * np.finfo(float).eps)
+    L = np.full(om.shape, np.nan, dtype=complex)
+    ph = np.full(om.shape, np.nan)
+    if np.any(inside):
+        p0, ph0 = templates.nominal_response(om[inside])
+        g, phg = tf_phase_deg(controller, om[inside])
+        L[inside], ph[inside] = g * p0, phg + ph0
     return L, ph
 
 
@@ -264,6 +338,13 @@ class TemplateSet:
         the rational ``models`` give the responses (e.g. an LTI equivalent
         known accurately, or cheaply, only over its fit range).  ``None``:
         ``response_fn`` everywhere.
+    dt : float, optional
+        The time base: ``None`` for continuous plants, the sample time ``T``
+        (s) for sampled ones (``values`` are ``H(exp(j omega T))``, every
+        ``omega`` in ``(0, pi/T)``).  Taken from ``models`` (a
+        :class:`~qftopt.zoh.SampledModels`) or ``plant`` (a
+        :class:`~qftopt.sampled.SampledPlant`) when not given; given, it must
+        agree with them (an :class:`InputError` names both otherwise).
 
     Examples
     --------
@@ -287,9 +368,14 @@ class TemplateSet:
     samples: Any = field(default=None, repr=False)
     response_fn: Any = field(default=None, repr=False)
     response_band: tuple | None = None
+    dt: float | None = None
 
     def __post_init__(self) -> None:
         om = _as_design_omega(self.omega)
+        dt = self._resolve_timebase()
+        object.__setattr__(self, "dt", dt)
+        if dt is not None:
+            _check_below_nyquist(om, dt, "the design frequencies")
         vals = np.asarray(self.values, dtype=complex)
         if vals.ndim == 1:
             vals = vals[:, None]
@@ -339,6 +425,47 @@ class TemplateSet:
         if self.models is not None and len(self.models) != vals.shape[1]:
             raise InputError(f"models has {len(self.models)} entries for {vals.shape[1]} plants")
 
+    def _resolve_timebase(self) -> float | None:
+        """The time base of the set: ``dt`` if given, else that of ``models`` / ``plant``; all must agree."""
+        from .plant import RationalModels
+        from .zoh import SampledModels, check_sample_time
+
+        given = None if self.dt is None else check_sample_time(self.dt, "TemplateSet: dt")
+        sources = []
+        if isinstance(self.models, SampledModels):
+            sources.append((self.models.dt, "the templates' models"))
+        elif isinstance(self.models, RationalModels):
+            sources.append((None, "the templates' models"))
+        if self.plant is not None and not isinstance(timebase_of(self.plant), str):
+            sources.append((timebase_of(self.plant), "the templates' plant"))
+        ref, ref_what = (given, "dt") if given is not None else (sources[0] if sources else (None, "dt"))
+        for value, what in sources:
+            if (value is None) != (ref is None) or (value is not None and not np.isclose(value, ref, rtol=1e-9, atol=0.0)):
+                raise InputError(f"TemplateSet: {what} {'are' if what.endswith('s') else 'is'} "
+                                 f"{describe_timebase(value)} but {ref_what} is {describe_timebase(ref)}: continuous "
+                                 "and sampled plants do not mix in one template set")
+        return ref
+
+    @functools.cached_property
+    def w_models(self) -> Any:
+        """The plants' models in the w' plane for a sampled set (:func:`qftopt.wplane.sampled_to_w`:
+        continuous-looking :class:`~qftopt.plant.RationalModels`, exact, no delay), ``models`` itself for
+        a continuous set (None without models). What s-polynomial machinery (stability, limits) takes.
+
+        Examples
+        --------
+        >>> import qftopt as qft
+        >>> p = qft.UncertainPlant.from_expression("k/(s+1)", {"k": (1, 2)})
+        >>> ts = qft.TemplateSet.from_plant(p.discretize(0.1), [1.0], points=3)
+        >>> type(ts.w_models).__name__, ts.w_models.delay.tolist()
+        ('RationalModels', [0.0, 0.0, 0.0])
+        """
+        if self.dt is None or self.models is None:
+            return self.models
+        from .wplane import sampled_to_w
+
+        return sampled_to_w(self.models)
+
     # ---------------------------------------------------------------- constructors
     @classmethod
     def from_plant(cls, plant: Any, omega: Any, *, sampling: str = "grid", points: Any = None,
@@ -347,10 +474,13 @@ class TemplateSet:
 
         Parameters
         ----------
-        plant : UncertainPlant
-            The uncertain plant.
+        plant : UncertainPlant or SampledPlant
+            The uncertain plant; a :class:`~qftopt.sampled.SampledPlant`
+            gives sampled templates (``dt = T``, values ``H(exp(j omega T))``,
+            ``models`` its :class:`~qftopt.zoh.SampledModels`).
         omega : array_like
-            Design frequencies in rad/s (sorted, positive).
+            Design frequencies in rad/s (sorted, positive; below ``pi/T``
+            for a sampled plant).
         sampling : {"grid", "edges", "random", "list"}
             How the parameter box is sampled (see
             :meth:`UncertainPlant.sample`).
@@ -367,7 +497,15 @@ class TemplateSet:
         of the angles of the plant's poles, zeros, gain and delay when its
         rational model is known (exact for any damping), otherwise by
         unwrapping along a dense grid (400 points per decade, from two
-        decades below the first design frequency).
+        decades below the first design frequency).  For a sampled plant the
+        angles are those of the exact w' image at ``nu = warp(omega, T)``.
+
+        Raises
+        ------
+        InputError
+            A design frequency at or above ``pi/T`` of a sampled plant
+            (naming the frequency and ``pi/T``), and as
+            :meth:`UncertainPlant.sample`.
 
         Examples
         --------
@@ -379,20 +517,25 @@ class TemplateSet:
         (3, 25)
         """
         om = _as_design_omega(omega)
+        dt = timebase_of(plant)
+        dt = None if isinstance(dt, str) else dt
+        if dt is not None:
+            _check_below_nyquist(om, dt, "TemplateSet.from_plant")
         ps = plant.sample(sampling, points=points, samples=samples, seed=seed)
         values = plant.frequency_response(om, ps)
         ph = None
         if ps.models is not None:
-            ph = _rational_phase_deg(ps.models, om)
+            ph = _rational_phase_deg(ps.models, om) if dt is None else _sampled_phase_deg(ps.models, om)
         if ph is None:
             ph = _dense_unwrapped_phase(lambda w: plant.frequency_response(w, ps), om)
         ph = unwrap_family_phase(ph, ps.nominal_index)
         return cls(omega=om, values=values, nominal_index=ps.nominal_index, phase_deg=ph,
                    models=ps.models, parameters=ps.values, parameter_names=tuple(ps.names), plant=plant,
-                   samples=ps)
+                   samples=ps, dt=dt)
 
     @classmethod
-    def from_frd(cls, omega: Any, values: Any, nominal_index: int = 0, *, models: Any = None) -> "TemplateSet":
+    def from_frd(cls, omega: Any, values: Any, nominal_index: int = 0, *, models: Any = None,
+                 dt: float | None = None) -> "TemplateSet":
         """Templates from frequency-response data.
 
         Parameters
@@ -404,8 +547,10 @@ class TemplateSet:
             plant, so the frequencies must be dense enough for that.
         nominal_index : int
             Column of the nominal plant.
-        models : RationalModels, optional
+        models : RationalModels or SampledModels, optional
             Rational models of the plants, if known.
+        dt : float, optional
+            Sample time of sampled data (``values`` at ``z = exp(j omega T)``).
 
         Examples
         --------
@@ -413,14 +558,15 @@ class TemplateSet:
         >>> ts.nominal.tolist()
         [2j]
         """
-        return cls(omega=omega, values=values, nominal_index=nominal_index, models=models)
+        return cls(omega=omega, values=values, nominal_index=nominal_index, models=models, dt=dt)
 
     # ---------------------------------------------------------------- views
     def __repr__(self) -> str:
         w = ", ".join(f"{v:g}" for v in np.asarray(self.omega)[:8]) + (", ..." if len(self.omega) > 8 else "")
         params = f", parameters={list(self.parameter_names)}" if self.parameter_names else ""
+        sampled = f", dt={self.dt:g} s" if self.dt is not None else ""
         return (f"TemplateSet({self.n_plants} plants x {self.n_omega} frequencies, omega=[{w}] rad/s{params}, "
-                f"nominal={self.nominal_index}, models={'yes' if self.models is not None else 'no'})")
+                f"nominal={self.nominal_index}, models={'yes' if self.models is not None else 'no'}{sampled})")
 
     @property
     def n_omega(self) -> int:
@@ -517,14 +663,22 @@ class TemplateSet:
         """
         om = np.atleast_1d(np.asarray(omega, dtype=float))
         k = self.nominal_index
-        if self.models is not None:
+        if self.dt is not None and self.models is not None:
+            nm = self.models.subset([k])
+            vals = nm.freqresp(om, check_finite=False)[:, 0]
+            ph = _sampled_phase_deg(nm, om)[:, 0]
+            ref = _sampled_phase_deg(nm, self.omega[:1])[0, 0]
+        elif self.models is not None:
             nm = _Models(self.models.num[k:k + 1], self.models.den[k:k + 1], self.models.delay[k:k + 1])
             vals = (np.polyval(nm.num[0], 1j * om) / np.polyval(nm.den[0], 1j * om)
                     * np.exp(-1j * om * nm.delay[0]))
             ph = _rational_phase_deg(nm, om)[:, 0]
             ref = _rational_phase_deg(nm, self.omega[:1])[0, 0]
         elif self.plant is not None:
-            nominal_eval = lambda w: self.plant.evaluate(1j * np.asarray(w))  # noqa: E731
+            if self.dt is not None:
+                nominal_eval = lambda w: self.plant.frequency_response(np.asarray(w))[:, 0]  # noqa: E731
+            else:
+                nominal_eval = lambda w: self.plant.evaluate(1j * np.asarray(w))  # noqa: E731
             grid = np.union1d(om, self.omega)
             vals_g = nominal_eval(grid)
             ph_g = _dense_unwrapped_phase(nominal_eval, grid)
@@ -605,7 +759,11 @@ class TemplateSet:
         [[1j, 2j, 5j]]
         """
         from .plant import RationalModels
+        from .zoh import SampledModels
 
+        if not isinstance(other, TemplateSet):
+            raise InputError(f"with_plants_of needs a TemplateSet, got {type(other).__name__}")
+        check_timebase(other, self.dt, "the added templates", "these templates")
         idx = np.asarray(indices, dtype=int).ravel()
         same = other.omega.shape == self.omega.shape and np.allclose(other.omega, self.omega, rtol=1e-12, atol=0)
         vals = other.values[:, idx] if same else other.response(self.omega)[:, idx]
@@ -621,14 +779,19 @@ class TemplateSet:
             def pad(m: np.ndarray, w: int) -> np.ndarray:
                 return np.pad(m, ((0, 0), (w - m.shape[1], 0)))
 
-            models = RationalModels(np.vstack([pad(self.models.num, dn), pad(b.num, dn)]),
-                                    np.vstack([pad(self.models.den, dd), pad(b.den, dd)]),
-                                    np.concatenate([self.models.delay, b.delay]))
+            if isinstance(self.models, SampledModels) and isinstance(b, SampledModels):
+                w = max(dn, dd)
+                models = SampledModels(np.vstack([pad(self.models.num, w), pad(b.num, w)]),
+                                       np.vstack([pad(self.models.den, w), pad(b.den, w)]), self.dt)
+            elif isinstance(self.models, RationalModels) and isinstance(b, RationalModels):
+                models = RationalModels(np.vstack([pad(self.models.num, dn), pad(b.num, dn)]),
+                                        np.vstack([pad(self.models.den, dd), pad(b.den, dd)]),
+                                        np.concatenate([self.models.delay, b.delay]))
         fn = None
         if self.response_fn is not None or other.response_fn is not None:
             fn = lambda w: np.hstack([self.response(w), other.response(w)[:, idx]])  # noqa: E731
         return TemplateSet(omega=self.omega, values=np.hstack([self.values, vals]), nominal_index=self.nominal_index,
-                           phase_deg=np.hstack([self.phase_deg, ph]), models=models, response_fn=fn)
+                           phase_deg=np.hstack([self.phase_deg, ph]), models=models, response_fn=fn, dt=self.dt)
 
     # ---------------------------------------------------------------- reduction
     def reduced(self, *, factor: float = 1.0) -> "TemplateSet":
@@ -683,13 +846,16 @@ class TemplateSet:
 
     # ---------------------------------------------------------------- misc
     def to_dict(self) -> dict:
-        """JSON-ready summary (frequencies, magnitudes in dB, phases in degrees)."""
-        return {
+        """JSON-ready summary (frequencies, magnitudes in dB, phases in degrees; ``dt`` when sampled)."""
+        out = {
             "omega": self.omega.tolist(),
             "nominal_index": self.nominal_index,
             "mag_db": self.mag_db.tolist(),
             "phase_deg": self.phase_deg.tolist(),
         }
+        if self.dt is not None:
+            out["dt"] = self.dt
+        return out
 
     def plot(self, ax: Any = None, **kwargs: Any) -> Any:
         """Templates on the Nichols chart (see :func:`qftopt.plotting.plot_templates`)."""
