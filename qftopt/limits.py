@@ -202,9 +202,16 @@ def _stack(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return num, den, np.array([float(r[2]) for r in rows])
 
 
-def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: tuple | None = None
-                ) -> dict[str, np.ndarray]:
+def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: tuple | None = None, *,
+                nyquist_omega: float | None = None) -> dict[str, np.ndarray]:
     """Margins (dB) of a spec in the limits ``omega -> 0`` and ``omega -> inf``, per plant.
+
+    For a sampled loop the rows, controller and prefilter are the w' images
+    (:mod:`qftopt.wplane`) and ``nyquist_omega = pi/T``: the end ``"0"``
+    is ``z = 1`` (``nu -> 0``, where the physical ``omega`` and ``nu`` agree
+    to first order, so the tolerances' asymptotes are unchanged) and the end
+    ``"inf"`` is ``z = -1`` (``nu -> inf``, ``omega -> pi/T``), where the
+    tolerances are their values at ``pi/T``.
 
     Parameters
     ----------
@@ -214,6 +221,8 @@ def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: 
     controller : (num, den)
     prefilter : (num, den), optional
         For tracking: absolute tolerances ``|Tl| <= |F T| <= |Tu|``.
+    nyquist_omega : float, optional
+        ``pi/T`` of a sampled loop given by its w' images (see above).
 
     Returns
     -------
@@ -229,6 +238,16 @@ def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: 
     >>> lim = spec_limits(qft.Sensitivity(0.5), rows, (np.array([1.0]), np.array([1.0])))
     >>> round(float(lim["inf"][0]), 3), float(lim["0"][0])                # |S| -> 1 > 0.5; |S| -> 0
     (6.021, -inf)
+
+    A sampled loop: ``|T| -> 1`` at ``z = 1`` (an integrator), and ``|T| <= W(j omega)`` with
+    ``W = 2/(s/100 + 1)`` checked at ``pi/T`` (``T = 0.01``):
+
+    >>> import control
+    >>> spec = qft.RobustStability(control.tf([2.0], [0.01, 1.0]))
+    >>> w_rows = [(np.array([0.0, 1.0]), np.array([1.0, 0.0]), 0.0)]              # 1/w: an integrator at z = 1
+    >>> lim = spec_limits(spec, w_rows, (np.array([1.0]), np.array([1.0])), nyquist_omega=np.pi / 0.01)
+    >>> round(float(lim["0"][0]), 3), bool(lim["inf"][0] == -np.inf)         # -6.021 dB at z = 1; T -> 0 at z = -1
+    (-6.021, True)
     """
     from .specs import Tracking
 
@@ -239,17 +258,30 @@ def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: 
     out = {}
     for end in _ENDS:
         char = _char_asymptote(parts, delay, end)
+        at = nyquist_omega if end == "inf" else None
         if isinstance(spec, Tracking):
-            out[end] = _tracking_limit(spec, parts, char, delay, end, n, prefilter)
+            out[end] = _tracking_limit(spec, parts, char, delay, end, n, prefilter, at)
             continue
         f = poly_asymptote(parts[spec.numerator], end) / char
-        m = f / weight_asymptote(spec.bound, end, n)
+        m = f / (weight_asymptote(spec.bound, end, n) if at is None else _constant_asymptote(spec.bound, at, n))
         out[end] = end_value_db(m.log_a, m.q, end)
     return out
 
 
+def _constant_asymptote(tol: Any, omega: float, n: int) -> Asymptote:
+    """A tolerance (a Weight or a transfer function) frozen at its value at ``omega`` (rad/s)."""
+    from .specs import Weight
+
+    if isinstance(tol, Weight):
+        mag = float(tol.at(np.array([float(omega)]))[0])
+    else:
+        mag = float(np.abs(np.asarray(tol(1j * float(omega)), dtype=complex)).ravel()[0])
+    with np.errstate(divide="ignore"):
+        return Asymptote(np.full(n, math.log(mag) if mag > 0 else -math.inf), np.zeros(n, dtype=int))
+
+
 def _tracking_limit(spec: Any, parts: dict, char: Asymptote, delay: np.ndarray, end: str, n: int,
-                    prefilter: tuple | None) -> np.ndarray:
+                    prefilter: tuple | None, at_omega: float | None = None) -> np.ndarray:
     """Tracking margin at one end: spread of ``|T_k|`` against ``|Tu/Tl|``, or, with a prefilter,
     the larger excess of ``|F T_k|`` over the tolerances."""
     t_hi = poly_asymptote(parts["L"], end) / char
@@ -260,8 +292,12 @@ def _tracking_limit(spec: Any, parts: dict, char: Asymptote, delay: np.ndarray, 
         neutral = (delay > 0) & (a.q == b.q) & np.isfinite(b.log_a)
         best = np.log(np.exp(a.log_a) + np.exp(b.log_a))
         t_lo = Asymptote(np.where(neutral, b.log_a - best, t_hi.log_a), t_hi.q)
-    lo = _tolerance_asymptote(spec.lower, end, n)
-    up = _tolerance_asymptote(spec.upper, end, n)
+    if at_omega is None:
+        lo = _tolerance_asymptote(spec.lower, end, n)
+        up = _tolerance_asymptote(spec.upper, end, n)
+    else:   # a sampled loop at z = -1: the tolerances at pi/T
+        lo = _constant_asymptote(spec.lower, at_omega, n)
+        up = _constant_asymptote(spec.upper, at_omega, n)
     if prefilter is not None:
         f = poly_asymptote(np.asarray(prefilter[0], float), end) / poly_asymptote(np.asarray(prefilter[1], float), end)
         f = Asymptote(np.repeat(f.log_a, n), np.repeat(f.q, n))
@@ -296,17 +332,20 @@ class LimitViolation:
     margin_db: float    #: the margin the limit forces (dB, > 0)
     plant: int          #: the plant where it is largest
     reason: str
+    #: a sampled loop: the Nyquist frequency ``pi/T`` (rad/s) that the end ``"inf"`` stands for (w' rows)
+    nyquist: float | None = None
 
     def message(self) -> str:
         """One sentence naming the spec and the limit."""
-        where = "omega -> 0" if self.end == "0" else "omega -> inf"
+        where = "omega -> 0" if self.end == "0" else (
+            "omega -> inf" if self.nyquist is None else f"omega -> pi/T = {self.nyquist:.6g} rad/s (z = -1)")
         m = "by a margin that grows without bound" if math.isinf(self.margin_db) else f"by {self.margin_db:.3g} dB"
         return (f"{self.kind} cannot hold as {where}: {self.reason}, above its bound {m} "
                 f"(plant {self.plant}) for every controller of this structure")
 
 
 def structural_violations(specs: Sequence[Any], rows: Sequence[tuple], structure: Any,
-                          tol_db: float = 1e-6) -> list[LimitViolation]:
+                          tol_db: float = 1e-6, *, dt: float | None = None) -> list[LimitViolation]:
     """Band-less specs that every controller of ``structure`` violates in a limit.
 
     The controller's limits are known up to its (free, positive) gain: near
@@ -325,9 +364,14 @@ def structural_violations(specs: Sequence[Any], rows: Sequence[tuple], structure
     >>> bad = structural_violations([qft.RobustStability(0.9)], rows, qft.ControllerStructure(1, 1))
     >>> bad[0].end, round(bad[0].margin_db, 3)
     ('0', 0.915)
+
+    Sampled plants (``dt = T``): ``rows`` and ``structure`` are the w' images (``omega -> pi/T`` is
+    ``nu -> inf``, ``omega -> 0`` is ``nu -> 0``), and the end ``"inf"`` compares with the bound at
+    ``pi/T`` itself (the bounds are functions of the physical ``omega``).
     """
     if not rows:
         return []
+    nyquist = None if dt is None else math.pi / float(dt)
     num, den, delay = _stack(rows)
     n = num.shape[0]
     out: list[LimitViolation] = []
@@ -337,23 +381,29 @@ def structural_violations(specs: Sequence[Any], rows: Sequence[tuple], structure
         if getattr(spec, "omega", None) is not None or not hasattr(spec, "numerator"):
             continue
         for end in _ENDS:
-            m, why = _forced_limit(spec, num, den, delay, end, r_g, i_g, n)
+            m, why = _forced_limit(spec, num, den, delay, end, r_g, i_g, n, nyquist)
             if m is None:
                 continue
             j = int(np.nanargmax(m))
             if m[j] > tol_db:
-                out.append(LimitViolation(k, spec.kind, end, float(m[j]), j, why))
+                out.append(LimitViolation(k, spec.kind, end, float(m[j]), j, why,
+                                          nyquist if end == "inf" else None))
     return out
 
 
 def _forced_limit(spec: Any, num: np.ndarray, den: np.ndarray, delay: np.ndarray, end: str, r_g: int,
-                  i_g: int, n: int) -> tuple[np.ndarray | None, str]:
-    """The limit margin of a closed-loop spec when it does not depend on the controller's gains."""
+                  i_g: int, n: int, nyquist: float | None = None) -> tuple[np.ndarray | None, str]:
+    """The limit margin of a closed-loop spec when it does not depend on the controller's gains
+    (``nyquist``: w' rows of sampled plants, the end ``"inf"`` is ``omega = nyquist``)."""
     pn, pd = poly_asymptote(num, end), poly_asymptote(den, end)
     p = pn / pd                              # |P| ~ A omega^q
     g_q = -(r_g if end == "inf" else i_g)    # |G| ~ k omega^g_q, k free
     l_q = p.q + g_q
-    w = weight_asymptote(spec.bound, end, n)
+    if end == "inf" and nyquist is not None:   # the bound at pi/T, a constant of nu
+        w = Asymptote(np.full(n, math.log(float(np.asarray(spec.bound.at([nyquist]), float).ravel()[0]))),
+                      np.zeros(n, dtype=int))
+    else:
+        w = weight_asymptote(spec.bound, end, n)
     one = Asymptote(np.zeros(n), np.zeros(n, dtype=int))
     small = l_q < 0 if end == "inf" else l_q > 0      # |L| -> 0
     large = l_q > 0 if end == "inf" else l_q < 0      # |L| -> inf

@@ -132,6 +132,12 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
     failed verification).  ``roll_off`` adds the :class:`RollOff` rows at
     the highest pool frequency (for loops that are strictly proper).
 
+    A sampled template set (``dt = T``): the grids are laid out in ``nu = warp(omega, T)``
+    (as dense near the Nyquist frequency, in the variable of the controller's roots, as at
+    low frequency), end at ``POOL_TOP pi/T`` (:mod:`qftopt.synthesis.discrete`) and are mapped
+    back to ``omega``; ``extra_omega`` beyond that end is moved to it; no roll-off rows (the
+    pool reaches the Nyquist frequency).
+
     Examples
     --------
     >>> import qftopt as qft
@@ -141,21 +147,33 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
     >>> pool.n_plants, bool(pool.is_design.sum() == 3)
     (3, True)
     """
+    from .synthesis.discrete import from_plane, pool_top, templates_dt, to_plane
+
     design = np.asarray(templates.omega, dtype=float)
+    # a sampled set: the grids are laid out in nu = warp(omega, T) and end at POOL_TOP pi/T
+    dt = templates_dt(templates)
+    plane = to_plane(design, dt)
+    top_plane = np.inf if dt is None else float(to_plane(pool_top(dt), dt))
     try:
-        dense = log_grid(design, per_decade)
-        templates.response(dense[:1])
+        dense = log_grid(plane, per_decade)
+        dense = dense[dense < top_plane]
+        templates.response(from_plane(dense[:1], dt))
     except InputError:
         dense = np.zeros(0)  # frequency-response data: design frequencies only
     top = dense[-1] if dense.size else None
     if dense.size and any(spec.omega is None for spec in specs) and wide_decades > 1:
         wpd = per_decade if wide_per_decade is None else wide_per_decade
-        lo, hi = np.log10(design.min()) - wide_decades, np.log10(design.max()) + wide_decades
+        lo, hi = np.log10(plane.min()) - wide_decades, np.log10(plane.max()) + wide_decades
         wide = np.logspace(lo, hi, int(np.ceil(wpd * (hi - lo))) + 1)
+        if dt is not None:
+            wide = np.r_[wide[wide < top_plane], top_plane]
         dense = np.union1d(dense, wide[(wide < dense[0]) | (wide > dense[-1])])
         top = wide[-1]
+    dense = from_plane(dense, dt)
+    top = None if top is None else float(from_plane(top, dt))
     if extra_omega is not None:
-        dense = np.union1d(dense, np.asarray(extra_omega, dtype=float))
+        extra = np.asarray(extra_omega, dtype=float)
+        dense = np.union1d(dense, extra if dt is None else np.minimum(extra, pool_top(dt)))
     omega = np.union1d(design, dense)
     is_design = np.isin(omega, design)
     vals = np.empty((omega.size, templates.n_plants), dtype=complex)
@@ -171,7 +189,9 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
     ref = np.radians(templates.phase_deg[templates.index_of(omega[i0])])
     ph += 2 * np.pi * np.round((ref - ph[i0]) / (2 * np.pi))[None, :]
     applies, wlog, delta = [], [], []
-    extra = (RollOff(),) if roll_off and dense.size and any(spec.omega is None for spec in specs) else ()
+    # (a sampled pool reaches the Nyquist frequency: there is no frequency above it for a crossover to hide at)
+    extra = (RollOff(),) if roll_off and dt is None and dense.size and any(spec.omega is None for spec in specs) \
+        else ()
     for spec in list(specs) + list(extra):
         if isinstance(spec, RollOff):
             m = np.isclose(omega, top, rtol=1e-12, atol=0.0)
@@ -365,10 +385,12 @@ class StabilityGroup:
 
 
 def stability_groups(templates: TemplateSet, pade_order: int = 3) -> list[StabilityGroup]:
-    """Group the template plants with rational models by numerator/denominator degree."""
+    """Group the template plants with rational models by numerator/denominator degree (the w' images of
+    sampled plants: :func:`qftopt.synthesis.discrete.plane_models`)."""
+    from .synthesis.discrete import plane_models
     from .verify import pade_coefficients
 
-    models = templates.models
+    models = plane_models(templates)
     if models is None:
         return []
     rows = []

@@ -168,7 +168,7 @@ def _synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Contro
                 progress: Callable[[str], None] | None) -> SynthesisResult:
     """The steps of :func:`synthesize`."""
     t_start = time.perf_counter()
-    _check_arguments(templates, structure, backend, objective)
+    _check_arguments(templates, structure, backend, objective, warm_start)
     ctx = RunContext(Settings.from_options(options, objective=objective, backend=backend), progress, t_start)
     specs = list(specs)
     # 1. the specs at the design frequencies; one problem per structure variant
@@ -240,12 +240,15 @@ def _with_warnings(res: SynthesisResult, templates: TemplateSet, settings: Any) 
     from .diagnostics import design_warnings
 
     w = np.asarray(templates.omega, float)
-    rr = (float(w.min()) * settings.root_range[0], float(w.max()) * settings.root_range[1])
+    rr = res.structure.root_range(float(w.min()) * settings.root_range[0], float(w.max()) * settings.root_range[1])
     return dataclasses.replace(res, warnings=design_warnings(templates, res.controller, root_range=rr,
                                                              crossover=res.crossover))
 
 
-def _check_arguments(templates: Any, structure: Any, backend: str, objective: str = "hf_gain") -> None:
+def _check_arguments(templates: Any, structure: Any, backend: str, objective: str = "hf_gain",
+                     warm_start: Any = None) -> None:
+    from .discrete import _check_omega_below_nyquist, check_structure
+
     if backend not in BACKENDS:
         raise InputError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "convex" and objective != "hf_gain":
@@ -254,3 +257,7 @@ def _check_arguments(templates: Any, structure: Any, backend: str, objective: st
         raise InputError("synthesize needs a TemplateSet (qft.TemplateSet.from_plant / from_frd)")
     if not isinstance(structure, ControllerStructure):
         raise InputError("structure must be a qft.ControllerStructure")
+    # sampled templates need a discrete structure of the same sample time (and the reverse)
+    dt = check_structure(templates, structure, warm_start)
+    if dt is not None:
+        _check_omega_below_nyquist(templates.omega, dt, "the templates' design frequencies")

@@ -121,7 +121,9 @@ class FixedPoleBasis:
     ([1.0, 11.0, 10.0], [[1.0], [1.0, 1.0]])
     """
 
-    def __init__(self, poles: Sequence[complex], n_zeros: int, omega: Any = None):
+    def __init__(self, poles: Sequence[complex], n_zeros: int, omega: Any = None, dt: float | None = None):
+        #: a discrete controller (``dt = T``): the poles and ``q_i`` are in w', evaluated at ``j warp(omega, T)``
+        self.dt = None if dt is None else float(dt)
         poles = np.asarray(poles, dtype=complex)
         if n_zeros > poles.size:
             raise InputError(f"{n_zeros} zeros over {poles.size} poles: improper")
@@ -147,8 +149,11 @@ class FixedPoleBasis:
             self.scale = 1.0 / np.max(np.abs(self.raw_response(omega)), axis=0)
 
     def raw_response(self, omega: Any) -> np.ndarray:
-        """``q_i(j w) / D(j w)``, shape (n_w, n_zeros + 1)."""
-        s = 1j * np.asarray(omega, dtype=float)
+        """``q_i(j w) / D(j w)``, shape (n_w, n_zeros + 1) (discrete: at ``j warp(omega, T)``, the value
+        at ``z = exp(j omega T)``)."""
+        from .discrete import to_plane
+
+        s = 1j * to_plane(omega, self.dt)
         d = np.polyval(self.den, s)
         return np.stack([np.polyval(qi, s) / d for qi in self.q], axis=1)
 
@@ -292,7 +297,9 @@ def _worst(rows: list[dict], key: str) -> float:
 # ----------------------------------------------------------------------------- checks
 def _stability_rows(prob: DesignProblem) -> list | None:
     """(num, den, delay) of every template plant with a rational model (None: no models)."""
-    models = prob.templates.models
+    from .discrete import plane_models
+
+    models = plane_models(prob.templates)    # w' rows of sampled plants (with the w' controller)
     if models is None or not prob.stability:
         return None
     from ..verify.stability import plant_rows
@@ -333,10 +340,14 @@ def _minimum_phase(num: np.ndarray, damping_min: float, zero_range: tuple = (0.0
 
 
 # ----------------------------------------------------------------------------- one step
-def _pole_jacobian(factors: list[tuple], omega: np.ndarray, G0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _pole_jacobian(factors: list[tuple], omega: np.ndarray, G0: np.ndarray,
+                   dt: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Parameters ``theta`` of the movable poles (log magnitude of each real pole, log natural frequency
-    and log damping of each pair) and ``dG/dtheta`` at fixed numerator, shape (n_w, n_theta)."""
-    s = 1j * np.asarray(omega, float)
+    and log damping of each pair) and ``dG/dtheta`` at fixed numerator, shape (n_w, n_theta) (discrete:
+    the w' poles, at ``j warp(omega, T)``)."""
+    from .discrete import to_plane
+
+    s = 1j * to_plane(omega, dt)
     theta, cols = [], []
     for f in factors:
         if f[0] == "real":
@@ -368,7 +379,7 @@ class _Motion:
            damping: tuple = None) -> "_Motion":
         damping = PAIR_DAMPING if damping is None else damping
         factors = _pole_factors(basis.poles)
-        theta0, J = _pole_jacobian(factors, omega, G0)
+        theta0, J = _pole_jacobian(factors, omega, G0, basis.dt)
         lo, hi = [], []
         for f in factors:
             if f[0] != "int":
@@ -691,6 +702,9 @@ def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: 
     top = int(np.argmax(prob.pool.omega))
     rolls = bool(prob.pool.omega[top] > 10.0 * float(np.max(prob.templates.omega))) and \
         rolls_off(prob.templates, prob.structure)
+    band = getattr(prob, "omega_band", None)
+    if band is not None and basis.dt is not None:    # the start scan's zeros live in w' (nu units)
+        band = tuple(float(v) for v in prob.structure.plane_frequency(np.asarray(band, float)))
 
     def measure(d: _Pool, y: np.ndarray) -> tuple:
         rows = _rows(d, y, backoff_db)
@@ -709,7 +723,7 @@ def scp(prob: DesignProblem, basis: FixedPoleBasis, y0: np.ndarray, *, options: 
     _, _, _, mr0, mp0 = measure(data, y)
     if o.gain_scan and ((mr0 < -sigma and mp0) or repair_start):   # else an invalid start is refused below
         y = _gain_scan(lambda v: measure(data, v), lambda v: _worst(_rows(data, v, backoff_db), "viol"), basis,
-                       y, sigma, getattr(prob, "omega_band", None))
+                       y, sigma, band)
     rows, merit, worst, mr, mp = measure(data, y)
 
     def iterate(d, yv, phase, accepted, reason, worst_, merit_, mr_, rho_):
@@ -822,7 +836,7 @@ def _moved(data: _Pool, y: np.ndarray, motion: _Motion | None, theta: np.ndarray
     poles and the same numerator polynomial in it."""
     if motion is None or theta is None or theta.size == 0:
         return data, y
-    basis = FixedPoleBasis(motion.poles(theta), data.basis.n_zeros, data.prob.pool.omega)
+    basis = FixedPoleBasis(motion.poles(theta), data.basis.n_zeros, data.prob.pool.omega, data.basis.dt)
     return _Pool(data.prob, basis), basis.coefficients_of(data.basis.numerator(y))
 
 
@@ -842,10 +856,11 @@ def _grow(active: list, rows: list, delta: list, active_db: float) -> bool:
 
 # ----------------------------------------------------------------------------- mapping
 def to_structure(num: np.ndarray, den: np.ndarray, integrators: int = 0,
-                 complex_pairs: bool = True) -> tuple[ControllerStructure, np.ndarray]:
+                 complex_pairs: bool = True, dt: float | None = None) -> tuple[ControllerStructure, np.ndarray]:
     """The :class:`ControllerStructure` variant (real/complex split of the roots) and its parameters
     for ``num / den`` (stable, minimum phase; raises :class:`InputError` otherwise, and when
     ``complex_pairs`` is False and a root is complex: the structure asked for is never changed).
+    With ``dt`` the polynomials are in w' and the structure is discrete.
 
     Examples
     --------
@@ -870,21 +885,23 @@ def to_structure(num: np.ndarray, den: np.ndarray, integrators: int = 0,
     if not complex_pairs and (zp or pp):
         raise InputError(f"{pp} complex pole pair(s) and {zp} zero pair(s) in a structure with complex_pairs=False")
     st = ControllerStructure(num.size - 1, den.size - 1 - integrators, integrators, complex_pairs,
-                             zp if complex_pairs else None, pp if complex_pairs else None)
-    return st, st.from_tf(control.tf(num, den))
+                             zp if complex_pairs else None, pp if complex_pairs else None, dt=dt)
+    return st, st.from_polynomials(num, den)
 
 
-def _basis_of(num: np.ndarray, den: np.ndarray, n_zeros: int, omega: np.ndarray) -> tuple[FixedPoleBasis, np.ndarray]:
+def _basis_of(num: np.ndarray, den: np.ndarray, n_zeros: int, omega: np.ndarray,
+              dt: float | None = None) -> tuple[FixedPoleBasis, np.ndarray]:
     den = np.asarray(den, float)
-    b = FixedPoleBasis(np.roots(den / den[0]) if den.size > 1 else [], n_zeros, omega)
+    b = FixedPoleBasis(np.roots(den / den[0]) if den.size > 1 else [], n_zeros, omega, dt)
     return b, b.coefficients_of(np.asarray(num, float) / den[0])
 
 
 # ----------------------------------------------------------------------------- the backend
 def zero_range(settings: Any, prob: DesignProblem) -> tuple[float, float]:
-    """Zero magnitudes allowed (rad/s): the ``root_range`` of the IPOPT backend times the design band."""
+    """Zero magnitudes allowed (rad/s): the ``root_range`` of the IPOPT backend times the design band
+    (discrete: its w' image, :meth:`~qftopt.controllers.ControllerStructure.root_range`)."""
     lo, hi = prob.omega_band
-    return lo * settings.root_range[0], hi * settings.root_range[1]
+    return prob.structure.root_range(lo * settings.root_range[0], hi * settings.root_range[1])
 
 
 def pole_range(settings: Any, prob: DesignProblem, o: "ConvexOptions") -> tuple[float, float] | None:
@@ -902,7 +919,7 @@ def _candidate(ctx: RunContext, templates: Any, specs: Sequence[Spec], pool: Any
     no solver ran. An outcome with complex roots for a structure without pairs is
     no candidate (the numerator is free: its zeros can turn complex)."""
     try:
-        st, x = to_structure(out.num, out.den, integrators, complex_pairs=complex_pairs)
+        st, x = to_structure(out.num, out.den, integrators, complex_pairs=complex_pairs, dt=out.basis.dt)
     except InputError as exc:
         if not complex_pairs:
             ctx.say(f"convex: {what}: not a candidate ({exc})")
@@ -1006,6 +1023,10 @@ def guarded_pool(prob: DesignProblem, per_decade: float) -> Any:
     to the programme."""
     top = float(prob.pool.omega.max())
     outer = top * np.logspace(1.0 / OUTER_PER_DECADE, OUTER_DECADES, OUTER_DECADES * OUTER_PER_DECADE)
+    from .discrete import templates_dt
+
+    if templates_dt(prob.templates) is not None:
+        return prob.pool          # a sampled pool ends at the Nyquist frequency: nothing above it
     try:
         prob.templates.response(outer[:1])
     except InputError:
@@ -1027,14 +1048,17 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
     base = problems[0]
     st = base.structure
     o = replace(o, real_poles=o.real_poles or not st.complex_pairs)   # never a pair the structure forbids
-    real = ControllerStructure(st.zeros, st.poles, st.integrators, complex_pairs=False)
+    real = ControllerStructure(st.zeros, st.poles, st.integrators, complex_pairs=False, dt=st.dt)
     with ctx.timed("build_s"):
         pool = guarded_pool(base, s.per_decade)
         rprob = DesignProblem(base.templates, base.specs, real, s.objective, pool=pool, stability=base.stability)
         starts = []
         if warm_start is not None:
-            num = np.asarray(warm_start.num[0][0], float)
-            den = np.asarray(warm_start.den[0][0], float)
+            from .discrete import plane_tf
+
+            w0 = plane_tf(warm_start)       # a discrete warm start: its w' form (the basis' plane)
+            num = np.asarray(w0.num[0][0], float)
+            den = np.asarray(w0.den[0][0], float)
             if np.trim_zeros(den, "f").size - 1 == st.poles + st.integrators and \
                     np.trim_zeros(num, "f").size - 1 <= st.zeros and (st.complex_pairs or _real_roots(den)):
                 starts.append(("warm start", num / den[0], den / den[0]))
@@ -1073,7 +1097,7 @@ def convex_multistart(ctx: RunContext, problems: list[DesignProblem], warm_start
             break
         ctx.doing(f"convex SCP from {what}")
         with ctx.timed("solve_s"):
-            b, y0 = _basis_of(num, den, st.zeros, omega)
+            b, y0 = _basis_of(num, den, st.zeros, omega, st.dt)
             out = scp(rprob, b, y0, options=o, backoff_db=s.backoff_db,
                       deadline=runs_deadline if any(r.feasible for r in runs) else ctx.deadline,
                       zero_range=zero_range(s, rprob), pole_range=pole_range(s, rprob, o))
@@ -1214,7 +1238,7 @@ def pole_search(ctx: RunContext, prob: DesignProblem, best: ScpOutcome, o: Conve
                     return best
                 ctx.doing(f"convex pole search: {label}")
                 with ctx.timed("solve_s"):
-                    b = FixedPoleBasis(trial, n_zeros, omega)
+                    b = FixedPoleBasis(trial, n_zeros, omega, best.basis.dt)
                     y0 = b.coefficients_of(best.num)
                     out = scp(prob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
                               zero_range=zero_range(s, prob), repair_start=True, pole_range=pole_range(s, prob, o))
@@ -1239,7 +1263,7 @@ def convex_resolve(ctx: RunContext, trial: Any) -> bool:
     num, den = prob.structure.polynomials(trial.x)
     ctx.doing(f"refinement {ctx.refinements}: convex SCP")
     with ctx.timed("solve_s"):
-        b, y0 = _basis_of(num, den, prob.structure.zeros, prob.pool.omega)
+        b, y0 = _basis_of(num, den, prob.structure.zeros, prob.pool.omega, prob.structure.dt)
         out = scp(prob, b, y0, options=o, backoff_db=s.backoff_db, deadline=ctx.deadline,
                   zero_range=zero_range(s, prob), pole_range=pole_range(s, prob, o))
     ctx.n_solves += out.n_programs

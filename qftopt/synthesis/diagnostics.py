@@ -12,6 +12,11 @@
 * a nominal crossover outside the design frequencies;
 * the interval of gain factors ``c`` for which ``c G`` keeps every closed loop stable (both gain
   margins; for an open-loop unstable plant the lower one is the gain below which it goes unstable).
+
+A discrete controller on sampled templates is inspected in the w' plane (the plants'
+``w_models`` and :func:`qftopt.wplane.tf_to_w` of the controller): poles, zeros and the root
+range are then w' values (nu units, rad/s to first order at low frequency), stability is the
+same (Hurwitz in w' is ``|z| < 1``), and the messages say "(w' plane)".
 """
 from __future__ import annotations
 
@@ -33,11 +38,14 @@ CANCEL_REL = 0.05
 
 
 def _rows(templates: Any) -> list | None:
-    if templates.models is None:
+    from .discrete import plane_models
+
+    models = plane_models(templates)         # the w' images of sampled plants
+    if models is None:
         return None
     from ..verify.stability import plant_rows
 
-    return plant_rows(templates.models)
+    return plant_rows(models)
 
 
 def _max_real(rows: list, G: Any) -> float:
@@ -64,7 +72,10 @@ def stable_gain_interval(templates: Any, G: Any, *, span: float = 1e4, steps: in
     >>> lo, round(hi, 3)                      # k_max = 6: 6 / 2 = 3 for the k = 2 plant
     (0.0, 3.0)
     """
+    from .discrete import plane_tf
+
     rows = _rows(templates)
+    G = plane_tf(G)                          # a discrete controller: its w' form, with the w' plant rows
     if rows is None or not _max_real(rows, G) < 0:
         return None
 
@@ -102,7 +113,11 @@ def design_warnings(templates: Any, G: Any, *, root_range: tuple[float, float] |
     >>> any("slowest closed-loop pole" in s for s in w), any("cancellation" in s for s in w)
     (True, True)
     """
+    from .discrete import plane_tf
+
     out: list[str] = []
+    discrete = plane_tf(G) is not G
+    G = plane_tf(G)                          # a discrete controller: inspected in the w' plane
     omega = np.asarray(templates.omega, float)
     band = crossover if crossover is not None and math.isfinite(crossover) and crossover > 0 else float(omega.min())
     out += _closed_loop_warnings(templates, G, float(omega.min()), band)
@@ -117,6 +132,9 @@ def design_warnings(templates: Any, G: Any, *, root_range: tuple[float, float] |
         lo = "0" if gi[0] == 0 else f"{gi[0]:.4g} ({20 * math.log10(gi[0]):+.1f} dB)"
         hi = "inf" if math.isinf(gi[1]) else f"{gi[1]:.4g} ({20 * math.log10(gi[1]):+.1f} dB)"
         out.append(f"gain margins: every template loop stays stable for gain factors in [{lo}, {hi}]")
+    if discrete:                             # poles, zeros and ranges above are w' values
+        out = [m if m.startswith("gain margins") or "crossover" in m.split(":")[0] else f"{m} (w' plane)"
+               for m in out]
     return out
 
 

@@ -70,8 +70,8 @@ class _CasadiOps:
     """numpy-like namespace over casadi for the shared formulas."""
 
     def __init__(self, ca: Any):
-        self.exp, self.log, self.cos, self.sin, self.atan2, self.sqrt = (
-            ca.exp, ca.log, ca.cos, ca.sin, ca.atan2, ca.sqrt)
+        self.exp, self.log, self.cos, self.sin, self.atan2, self.sqrt, self.tan = (
+            ca.exp, ca.log, ca.cos, ca.sin, ca.atan2, ca.sqrt, ca.tan)
 
 
 def _take(v: Any, idx: Any) -> Any:
@@ -299,11 +299,15 @@ class IpoptModel:
         else:  # crossover: |L0(j w_c)| = 1, minimize ln w_c
             obj_aux = Sym.sym("lnwc")
             wc = ca.exp(obj_aux)
-            models = problem.templates.models
+            # the nominal plant's rational in the controller's plane: s, or w' at nu = (2/T) tan(wc T/2)
+            from .discrete import plane_models
+
+            models = plane_models(problem.templates)
             num = np.trim_zeros(np.asarray(models.num[k0], float), "f")
             den = np.trim_zeros(np.asarray(models.den[k0], float), "f")
-            nr, ni = _poly_jw(ca, num, wc)
-            dr, di = _poly_jw(ca, den, wc)
+            wp = wc if st.dt is None else (2.0 / st.dt) * ca.tan(wc * (st.dt / 2.0))
+            nr, ni = _poly_jw(ca, num, wp)
+            dr, di = _poly_jw(ca, den, wp)
             lgc, _ = st.log_response(x, wc, ops)
             l0 = lgc + 0.5 * ca.log(nr ** 2 + ni ** 2) - 0.5 * ca.log(dr ** 2 + di ** 2)
             g_parts.append(l0)
@@ -339,6 +343,10 @@ class IpoptModel:
         lo, hi = st.bounds(band[0] * root_range[0], band[1] * root_range[1])
         self.lbx = np.r_[lo, np.full(self.n_extra - 1, -1e3), 0.0]
         self.ubx = np.r_[hi, np.full(self.n_extra, 1e3)]
+        if problem.objective == "crossover" and st.dt is not None:   # ln w_c below the Nyquist frequency
+            from .discrete import pool_top
+
+            self.ubx[nx + self.n_extra - 2] = math.log(pool_top(st.dt))
         self.n_constraints = int(g.numel())
         self.build_s = time.perf_counter() - t0
 

@@ -8,6 +8,10 @@ design fitted into that basis, and verifies it like every synthesis result.
 With the poles fixed the programme is convex in the numerator, and with 8-12
 poles spread over the band it can shape the loop almost freely: its verified
 ``k_hf`` is the asymptote an order sweep is drawn against (``docs/convex.md``).
+
+Sampled templates (``dt = T``): the same in the w' plane (the poles log-spaced over the w'
+image of the band, at most the structure's root cap; the start's w' form fitted), the result a
+discrete controller.
 """
 from __future__ import annotations
 
@@ -43,9 +47,10 @@ def limit_poles(omega_band: tuple[float, float], n_poles: int) -> np.ndarray:
     return -np.geomspace(lo, POLE_SPAN * hi, int(n_poles))
 
 
-def fit_numerator(G: Any, poles: np.ndarray, n_zeros: int, omega: np.ndarray) -> np.ndarray:
+def fit_numerator(G: Any, poles: np.ndarray, n_zeros: int, omega: np.ndarray, dt: float | None = None) -> np.ndarray:
     """Numerator (highest power first) of the controller ``N(s) / prod(s - p)`` closest to ``G`` on
-    ``omega`` in relative least squares: ``min sum |N(jw)/D(jw) - G(jw)|^2 / |G(jw)|^2``.
+    ``omega`` in relative least squares: ``min sum |N(jw)/D(jw) - G(jw)|^2 / |G(jw)|^2``
+    (``dt``: ``G`` discrete, the basis in w', both evaluated at ``z = exp(j omega dt)``).
 
     Examples
     --------
@@ -56,8 +61,9 @@ def fit_numerator(G: Any, poles: np.ndarray, n_zeros: int, omega: np.ndarray) ->
     """
     from .convex import FixedPoleBasis
 
-    b = FixedPoleBasis(poles, n_zeros, omega)
-    g = np.asarray(G(1j * np.asarray(omega, float)), complex).ravel()
+    b = FixedPoleBasis(poles, n_zeros, omega, dt)
+    om = np.asarray(omega, float)
+    g = np.asarray(G(1j * om if dt is None else np.exp(1j * om * dt)), complex).ravel()
     A = b.response(omega) / np.abs(g)[:, None]
     rhs = g / np.abs(g)
     y, *_ = np.linalg.lstsq(np.vstack([A.real, A.imag]), np.r_[rhs.real, rhs.imag], rcond=None)
@@ -130,18 +136,29 @@ def hf_gain_limit(templates: TemplateSet, specs: Sequence[Spec], start: Any, n_p
 
     from . import synthesize
     from ..problem import DesignProblem
+    from .discrete import plane_tf, templates_dt
 
     n = int(n_poles)
-    probe = DesignProblem(templates, list(specs), ControllerStructure(0, 1), "hf_gain")
-    num, den = start_in_basis(start, probe.omega_band, n)
+    dt = templates_dt(templates)
+    probe = DesignProblem(templates, list(specs), ControllerStructure(0, 1, dt=dt), "hf_gain")
+    band = probe.omega_band
+    if dt is not None:          # the basis lives in w': the band's image, the top at most the root cap
+        lo_w, hi_w = probe.structure.root_range(band[0], band[1])
+        band = (lo_w, min(hi_w, probe.structure.root_cap() / POLE_SPAN))
+    num, den = start_in_basis(plane_tf(start), band, n)
     rel = (den.size - 1) - (num.size - 1)      # k_hf is defined per relative degree: keep the start's
     # every coefficient free: the zeros (and the start's poles) may be complex; explore_pairs=False keeps
     # this one structure (the convex backend keeps a structure with complex_pairs=False real)
-    st = ControllerStructure(n - rel, n, complex_pairs=True)
+    st = ControllerStructure(n - rel, n, complex_pairs=True, dt=dt)
     opts = dict(options or {})
     conv = {"move_poles": False, "placements": 0, "presolved": 0, "pole_search": False, "max_iter": 150,
             **dict(opts.pop("convex", {}) or {})}
-    return synthesize(templates, specs, st, backend="convex", warm_start=control.tf(num, den),
+    warm = control.tf(num, den)
+    if dt is not None:
+        from ..wplane import tf_from_w
+
+        warm = tf_from_w(warm, dt)
+    return synthesize(templates, specs, st, backend="convex", warm_start=warm,
                       options={**opts, "convex": conv, "explore_pairs": False}, raise_on_failure=False,
                       progress=progress)
 
@@ -200,7 +217,8 @@ def sweep_asymptote(templates: TemplateSet, specs: Sequence[Spec], points: Seque
     for rel, p in sorted(best.items()):
         n = max(int(n_poles), int(p["poles"]))
         t0 = time.perf_counter()
-        start = control.tf(p["controller"]["num"], p["controller"]["den"])
+        dt = p["controller"].get("dt")
+        start = control.tf(p["controller"]["num"], p["controller"]["den"], *([] if dt is None else [float(dt)]))
         res = hf_gain_limit(templates, specs, start, n, options=options)
         out.append({"relative_degree": rel, "start": f"{p['zeros']}/{p['poles']}", "n_poles": n,
                     **limit_row(res), "time_s": time.perf_counter() - t0})

@@ -34,11 +34,13 @@ def check_limits(ctx: RunContext, templates: TemplateSet, specs: Sequence[Spec],
     """Band-less specs that no controller of ``structure`` can meet as omega -> 0 or inf
     (:func:`qftopt.limits.structural_violations` on the template plants' rational models)."""
     from ..limits import structural_violations
+    from .discrete import plane_models
 
-    if templates.models is None:
+    models = plane_models(templates)       # w' rows of sampled plants (omega -> pi/T is nu -> inf)
+    if models is None:
         return []
     with ctx.timed("build_s"):
-        return structural_violations(specs, templates.models, structure)
+        return structural_violations(specs, models, structure, dt=structure.dt)
 
 
 def check_stabilizable(ctx: RunContext, templates: TemplateSet, structure: ControllerStructure) -> list:
@@ -47,11 +49,13 @@ def check_stabilizable(ctx: RunContext, templates: TemplateSet, structure: Contr
     root-locus test of a pure gain)."""
     from ..stabilizability import stabilizability_obstructions
     from ..verify.stability import plant_rows
+    from .discrete import plane_models
 
-    if templates.models is None:
+    models = plane_models(templates)       # sampled plants: the same tests on the w' images
+    if models is None:
         return []
     with ctx.timed("build_s"):
-        found = stabilizability_obstructions(plant_rows(templates.models), structure)
+        found = stabilizability_obstructions(plant_rows(models), structure)
     nominal = templates.nominal_index                  # name the nominal plant first when it is one of them
     return sorted(found, key=lambda o: o.plant != nominal)
 
@@ -67,7 +71,12 @@ def describe_plant(templates: TemplateSet, i: int) -> str:
 
 def rolls_off(templates: TemplateSet, structure: ControllerStructure) -> bool:
     """Whether every loop of ``structure`` with the template plants is strictly proper (then the
-    pool asks it to cross over inside the pool: :class:`~qftopt.problem.RollOff`)."""
+    pool asks it to cross over inside the pool: :class:`~qftopt.problem.RollOff`). Never for a
+    sampled set: its pool reaches the Nyquist frequency, there is no frequency above it."""
+    from .discrete import templates_dt
+
+    if templates_dt(templates) is not None:
+        return False
     if structure.relative_degree >= 1:
         return True
     models = templates.models

@@ -161,7 +161,8 @@ def remove_root(structure: ControllerStructure, x: Any, factor: tuple[str, int, 
     poles = structure.poles - (n if kind == "pole" else 0)
     zp = structure.zero_pairs - (1 if pair and kind == "zero" else 0)
     pp = structure.pole_pairs - (1 if pair and kind == "pole" else 0)
-    low = ControllerStructure(zeros, poles, structure.integrators, structure.complex_pairs, zp, pp, structure.damping)
+    low = ControllerStructure(zeros, poles, structure.integrators, structure.complex_pairs, zp, pp, structure.damping,
+                              structure.dt)
     return low, x_new, RemovedRoot(kind, w, zeta, c)
 
 
@@ -219,8 +220,9 @@ def _reduce(res: SynthesisResult, templates: TemplateSet, specs: Sequence[Spec],
             verification: Any) -> SynthesisResult:
     w = np.asarray(templates.omega, float)
     t0 = time.perf_counter()
-    upper = float(w.max()) * settings.root_range[1]
     st, x = res.structure, np.asarray(res.params, float)
+    # the roots' upper bound in their own units (w', nu, for a discrete structure: at most its root cap)
+    upper = st.root_range(float(w.min()) * settings.root_range[0], float(w.max()) * settings.root_range[1])[1]
     removed: list[RemovedRoot] = []
     needed: list[tuple[RemovedRoot, str]] = []
     v_best = None
@@ -328,8 +330,12 @@ def _verify(templates: TemplateSet, specs: Sequence[Spec], G: Any, settings: Any
 def _warnings(templates: TemplateSet, G: Any, settings: Any, crossover: float, needed: list) -> list[str]:
     from .diagnostics import design_warnings
 
+    from ..timebase import timebase_of
+
     w = np.asarray(templates.omega, float)
-    rr = (float(w.min()) * settings.root_range[0], float(w.max()) * settings.root_range[1])
+    dt = timebase_of(G)
+    rr = ControllerStructure(0, 1, dt=None if dt is None or isinstance(dt, str) else dt).root_range(
+        float(w.min()) * settings.root_range[0], float(w.max()) * settings.root_range[1])
     return design_warnings(templates, G, root_range=rr, crossover=crossover,
                            needed=[(r.kind, r.magnitude, why) for r, why in needed])
 
@@ -346,6 +352,11 @@ def _reduced_result(res: SynthesisResult, templates: TemplateSet, settings: Any,
     red = Reduction(tuple(removed), res.structure, res.hf_gain, res.relative_degree, st, k, st.relative_degree,
                     upper, _reason(removed, upper, ref))
     G = st.to_tf(x)
+    noise = res.noise_rms_gain
+    if st.dt is not None:
+        from ..discretize import noise_rms_gain
+
+        noise = noise_rms_gain(G)
     msg = (f"verified: {v.message} Reported as the {st.label} structure (relative degree {st.relative_degree}, "
            f"k_hf = {k:.4g}), reduced from the {res.structure.label} design (k_hf = {res.hf_gain:.4g} at relative "
            f"degree {res.relative_degree}): {red.reason}.")
@@ -353,4 +364,5 @@ def _reduced_result(res: SynthesisResult, templates: TemplateSet, settings: Any,
     return dataclasses.replace(res, status=Status.VERIFIED, message=msg, controller=G, structure=st, params=x,
                                hf_gain=k, hf_gain_db=20 * math.log10(k), relative_degree=st.relative_degree,
                                crossover=wc, objective_value=math.log(k), verification=v,
-                               warnings=_warnings(templates, G, settings, wc, needed), reduction=red)
+                               warnings=_warnings(templates, G, settings, wc, needed), reduction=red,
+                               noise_rms_gain=noise)

@@ -91,7 +91,9 @@ class VerificationFamily:
         from ..plant import UncertainPlant
 
         self.obj = obj
-        self.box = isinstance(obj, UncertainPlant)
+        # a parameter box: an UncertainPlant, or a sampled plant (qftopt.sampled.SampledPlant, duck-typed)
+        self.box = isinstance(obj, UncertainPlant) or (
+            getattr(obj, "dt", None) is not None and hasattr(obj, "sample") and hasattr(obj, "uncertain_names"))
         self.is_design_set = obj is templates
         self.added: set[int] = set()
         #: set when a plant handed back proves that no controller of the structure works

@@ -49,7 +49,9 @@ class SynthesisResult:
         The structure variant of ``controller`` (real/complex split).
     params : ndarray or None
     hf_gain, hf_gain_db : float
-        ``k_hf = lim s^r G(s)`` and ``20 log10 k_hf``.
+        ``k_hf = lim s^r G(s)`` and ``20 log10 k_hf``. A discrete controller: the gain at the
+        Nyquist frequency ``|G(-1)|`` when its w' relative degree is 0, else the w'
+        high-frequency gain (:meth:`~qftopt.controllers.ControllerStructure.hf_gain`).
     relative_degree : int
     crossover : float
         First frequency where ``|L0|`` falls to 1 (rad/s, from the verification).
@@ -75,6 +77,10 @@ class SynthesisResult:
     global_coverage : GlobalCoverage or None
         What the global phase scanned: placements per structure variant, grid levels, root range, best
         objective per variant, points polished (:mod:`qftopt.synthesis.global_phase`).
+    noise_rms_gain : float
+        A discrete controller: its sensor-noise-to-output RMS gain, the discrete H2 norm
+        ``sqrt((1/pi) int_0^pi |G(e^{j theta})|^2 d theta)`` (:func:`qftopt.discretize.noise_rms_gain`;
+        ``inf`` with an integrator); NaN for a continuous one.
     warnings : list of str
         For a verified design: slow or lightly damped closed-loop poles, near cancellations, roots on
         the search range's bound, a crossover outside the design band, the stable gain interval
@@ -112,6 +118,9 @@ class SynthesisResult:
     proof: str = ""
     #: what the global phase scanned (:class:`qftopt.synthesis.global_phase.GlobalCoverage`); None: not run
     global_coverage: Any = None
+    #: a discrete controller's noise RMS gain (discrete H2 norm, :func:`qftopt.discretize.noise_rms_gain`); NaN:
+    #: continuous or no controller
+    noise_rms_gain: float = math.nan
 
     def __bool__(self) -> bool:
         return self.success
@@ -130,6 +139,8 @@ class SynthesisResult:
                     "zeros": [complex(z) for z in np.sort_complex(G.zeros())],
                     "poles": [complex(p) for p in np.sort_complex(G.poles())],
                     "gain": self.hf_gain}
+            if self.structure is not None and self.structure.dt is not None:   # coefficients in z
+                ctrl["dt"] = float(self.structure.dt)
         v = self.verification
         return {
             "status": self.status.value, "success": self.success, "message": self.message,
@@ -143,6 +154,8 @@ class SynthesisResult:
             "rounds": self.rounds, "refinements": self.refinements, "binding": list(self.binding),
             "reduction": None if self.reduction is None else self.reduction.to_dict(), "proof": self.proof,
             "global_coverage": None if self.global_coverage is None else self.global_coverage.to_dict(),
+            **({} if self.structure is None or self.structure.dt is None else
+               {"dt": float(self.structure.dt), "noise_rms_gain": self.noise_rms_gain}),
         }
 
     def plot(self, ax: Any = None, **kwargs: Any) -> Any:
@@ -178,6 +191,12 @@ def make_result(*, success: bool, status: Status, message: str, structure: Contr
     wc = math.nan
     if verification is not None and verification.nominal_margins is not None:
         wc = float(verification.nominal_margins.crossover)
+    noise = math.nan
+    if G is not None and structure.dt is not None:
+        from ..discretize import noise_rms_gain
+
+        noise = noise_rms_gain(G)
+    kw.setdefault("noise_rms_gain", noise)
     return SynthesisResult(success=success, status=status, message=message, controller=G, structure=structure,
                            params=None if x is None else np.asarray(x, float), hf_gain=k,
                            hf_gain_db=20 * math.log10(k) if k and k > 0 else math.nan, relative_degree=r,

@@ -105,12 +105,15 @@ def plants_proof(ctx: RunContext, rows: Any, parameters: Sequence, specs: Sequen
     """
     from ..limits import structural_violations
     from ..stabilizability import stabilizability_obstructions
+    from .discrete import rational_rows
 
     if rows is None or len(rows) == 0:
         return None
+    rows = rational_rows(rows)             # sampled plants: the tests on their w' images
     with ctx.timed("build_s"):             # rational models stay arrays: both tests are vectorized over plants
         found = tuple(stabilizability_obstructions(rows, structure))
-        limits = () if found else tuple(structural_violations(specs, rows, structure, tol_db=tol_db))
+        limits = () if found else tuple(structural_violations(specs, rows, structure, tol_db=tol_db,
+                                                              dt=getattr(structure, "dt", None)))
     if not found and not limits:
         return None
     return InfeasibilityProof(found, limits, tuple(parameters), where)
