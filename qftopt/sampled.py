@@ -66,6 +66,27 @@ def _degrees(coef: np.ndarray) -> np.ndarray:
     return np.where(nz.any(axis=1), coef.shape[1] - 1 - np.argmax(nz, axis=1), -1)
 
 
+def _trailing_zeros(coef: np.ndarray) -> np.ndarray:
+    """Number of exactly zero trailing coefficients of every row (the power of z dividing it)."""
+    nz = coef[:, ::-1] != 0
+    return np.where(nz.any(axis=1), np.argmax(nz, axis=1), coef.shape[1])
+
+
+def _cancel_powers_of_z(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cancel the common factor ``z^k`` of every row's numerator and denominator (exact: ``z**-1`` in an
+    expression makes such factors, e.g. ``z**-2/(1 - a z**-1) = z/(z^3 - a z^2)``)."""
+    k = np.minimum(_trailing_zeros(num), _trailing_zeros(den))
+    if not np.any(k):
+        return num, den
+    width = num.shape[1]
+    cols = np.arange(width)[None, :] - k[:, None]          # shift each row right by its k
+    take = np.clip(cols, 0, width - 1)
+    rows = np.arange(num.shape[0])[:, None]
+    out_n = np.where(cols >= 0, num[rows, take], 0.0)
+    out_d = np.where(cols >= 0, den[rows, take], 0.0)
+    return out_n, out_d
+
+
 def _polyval_at(coef: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
     """``polyval(coef[idx], z)`` elementwise (``idx`` and ``z`` of one shape)."""
     acc = coef[idx, 0].astype(complex)
@@ -331,6 +352,7 @@ class SampledPlant:
             raise InputError(f"plant {text!r} has a zero or non-finite denominator{at}")
         width = max(num.shape[1], den.shape[1])
         num, den = _pad_to(num, width), _pad_to(den, width)
+        num, den = _cancel_powers_of_z(num, den)
         dn, dd = _degrees(num), _degrees(den)
         if np.any(dn > dd):
             i = int(np.flatnonzero(dn > dd)[0])
