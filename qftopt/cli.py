@@ -147,7 +147,7 @@ _was_cut = time_limit_reached   # whether the run's time limit stopped the searc
 def _print_controller(res: Any, title: str) -> None:
     G = res.controller
     dt = getattr(G, "dt", None)
-    where = f" (in z, T = {dt:g} s)" if dt not in (None, 0) else ""
+    where = " (coefficients in z)" if dt not in (None, 0) else ""
     print(f"{title} {res.structure.label}{where}: num {np.asarray(G.num[0][0]).tolist()}")
     print(f"{'':>{len(title) + 1}}den {np.asarray(G.den[0][0]).tolist()}")
 
