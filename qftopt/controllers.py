@@ -444,7 +444,13 @@ class ControllerStructure:
             ("z = 1 (w' = 0)", "the open unit disc (the open left half w'-plane)")
         if int(at0.sum()) != self.integrators:
             raise InputError(f"from_tf: {int(at0.sum())} poles at {origin}, the structure has {self.integrators}")
-        pr = pr[~at0]
+        if self.integrators and den.size - 1 > self.integrators:
+            # the other poles from the denominator without its trailing coefficients (exact for exact
+            # integrators; for nearly exact ones, e.g. a discrete controller's w' form, far more accurate
+            # than the roots of the whole denominator, which perturb a cluster at 0 by sqrt(eps))
+            pr = np.roots(den[:den.size - self.integrators])
+        else:
+            pr = pr[~at0]
         out = [math.log(k)]
         for what, roots, n_pairs, n in (("zeros", zr, self.zero_pairs, self.zeros),
                                         ("poles", pr, self.pole_pairs, self.poles)):

@@ -258,7 +258,7 @@ def noise_rms_gain(G: Any) -> float:
     controller's output, or the plant input through ``G S``, from sensor noise). Computed exactly:
     ``D^2 + C P C^T`` of a state-space realization ``(A, B, C, D)`` with ``P`` the solution of the
     discrete Lyapunov equation ``P = A P A^T + B B^T`` (Parseval: the sum of the squared impulse
-    response). A pole outside the unit circle is first reflected to ``1 / conj(p)`` (the factor
+    response; the Lyapunov equation solved by the bilinear method). A pole outside the unit circle is first reflected to ``1 / conj(p)`` (the factor
     ``z - p`` has the magnitude of ``1 - conj(p) z`` on the unit circle), so the value is the
     integral above for any ``G`` without a pole on the unit circle; a pole on it (an integrator)
     gives ``inf``.
@@ -319,6 +319,8 @@ def noise_rms_gain(G: Any) -> float:
         refl = np.where(out, 1.0 / np.conj(np.where(out, poles, 1.0)), poles)
         den = lead * np.real(np.poly(refl))
     A, B, C, D = scipy.signal.tf2ss(num, den)
-    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    # the bilinear method (to a continuous Lyapunov equation): the direct Kronecker solve loses ~1e-7
+    # relative for lightly damped poles near the unit circle (measured: |p| = 0.995, 1.2e-7; bilinear 7e-12)
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T, method="bilinear")
     h2 = float((C @ P @ C.T).item() + D.item() ** 2)
     return math.sqrt(max(h2, 0.0))
