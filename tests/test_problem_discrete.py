@@ -282,3 +282,9 @@ def test_cli_structure_of_a_sampled_problem_is_discrete(tmp_path):
     st = _structure_from(p, SimpleNamespace(zeros=None, poles=None))
     assert st.dt == 0.01 and (st.zeros, st.poles) == (1, 2)
     assert _structure_from(load_problem(EX2_TEXT), SimpleNamespace(zeros=None, poles=None)).dt is None
+
+
+def test_cli_sweep_of_a_sampled_problem_exits_2(tmp_path, capsys):
+    path = _write(tmp_path, _with_design("sample_time = 0.01"))
+    assert main(["sweep", str(path), "--orders", "0/1"]) == 2
+    assert "sampled problem ([design] sample_time = 0.01 s) is not supported by the order sweep" in _one_line_error(capsys)
