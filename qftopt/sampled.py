@@ -152,6 +152,17 @@ class SampledPlant:
         self._cache: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self._nominal_cache: PlantSamples | None = None
 
+    def __getstate__(self) -> dict:
+        """Pickled without its cache (process pools, the studio's workers): rebuilt on first use."""
+        state = self.__dict__.copy()
+        state["_cache"] = None
+        state["_nominal_cache"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._cache = weakref.WeakKeyDictionary()
+
     # -- constructors -----------------------------------------------------------------------
     @classmethod
     def from_continuous(cls, plant: UncertainPlant, T: float, method: str = "zoh") -> SampledPlant:

@@ -397,3 +397,18 @@ def test_timebase_of_sampled_objects():
     assert timebase_of(sp) == 0.02 and timebase_of(ts) == 0.02
     assert timebase_of(SERVO) is None and timebase_of(qft.TemplateSet.from_plant(SERVO, [1.0], points=2)) is None
     assert "dt=0.02 s" in repr(ts) and ts.to_dict()["dt"] == 0.02
+
+
+def test_sampled_plants_and_templates_pickle():
+    """Process pools and the studio's workers pickle plants and templates: the cache is not pickled."""
+    import pickle
+
+    sp = SERVO.discretize(0.05)
+    ts = qft.TemplateSet.from_plant(sp, [1.0, 5.0], points=3)
+    sp.frequency_response([1.0], SERVO.sample("grid", points=2))          # something in the cache
+    back = pickle.loads(pickle.dumps(ts))
+    assert back.dt == 0.05 and back.plant.dt == 0.05
+    np.testing.assert_array_equal(back.response([2.0]), ts.response([2.0]))
+    zp = SampledPlant.from_expression("k/(z-0.5)", {"k": (1, 2)}, dt=0.1)
+    zb = pickle.loads(pickle.dumps(zp))
+    np.testing.assert_array_equal(zb.frequency_response([1.0, 3.0]), zp.frequency_response([1.0, 3.0]))
