@@ -43,6 +43,7 @@ __all__ = [
     "OpenLoopSimulation",
     "MonteCarloResult",
     "simulate",
+    "simulate_sampled",
     "simulate_rigid",
     "simulate_open_loop",
     "monte_carlo",
@@ -50,6 +51,7 @@ __all__ = [
     "DEFAULT_RTOL",
     "DEFAULT_ATOL",
     "DEFAULT_METHOD",
+    "DERIVATIVES",
 ]
 
 #: Default horizon (s) of the Table-1 metrics. The paper does not state it; for a
@@ -172,6 +174,13 @@ def _as_tf(sys: Any, what: str) -> control.TransferFunction | float:
         raise InputError(f"{what} must be proper (numerator degree {num.size - 1} "
                          f"> denominator degree {den.size - 1})")
     return sys
+
+
+def _is_discrete(sys: Any) -> bool:
+    """Whether ``sys`` is a discrete-time python-control system (``dt`` a number > 0 or True)."""
+    if not isinstance(sys, (control.TransferFunction, control.StateSpace)):
+        return False
+    return sys.dt is not None and sys.dt is not False and (sys.dt is True or sys.dt != 0)
 
 
 def _pairs(roots: np.ndarray, tol: float = 1e-9) -> tuple[list[float], list[complex]]:
@@ -630,6 +639,16 @@ class FJRSimulation:
         ``"torque"`` or ``"encoders"`` (see :func:`simulate`; ``"torque"`` for the rigid model).
     stats : dict
         Integrator statistics (``wall_s``, ``n_steps`` or ``nfev`` ...).
+    sample_time : float or None
+        ``None`` for a continuous slow controller; the sample time ``T`` (s)
+        of a discrete one (:func:`simulate_sampled`). Then ``t`` holds every
+        sampling instant ``kT`` twice, the values just before and just after
+        the controller's update (``u0``, ``u`` and, with
+        ``derivatives="held"``, ``eta`` jump there), and ``states`` holds the
+        robot's state followed by the held state of the discrete controller.
+    derivatives : str or None
+        How the composite law differentiates the held ``u0`` (sampled only):
+        ``"impulsive"`` or ``"held"`` (see :func:`simulate_sampled`).
     """
 
     t: np.ndarray
@@ -659,6 +678,8 @@ class FJRSimulation:
     corrective: bool = True
     sensing: str = "torque"
     stats: dict = field(default_factory=dict)
+    sample_time: float | None = None
+    derivatives: str | None = None
 
     def metrics(self, t_final: float | None = None) -> dict[str, float]:
         """Table-1 norms over ``[0, t_final]`` (default: the whole horizon).
@@ -978,8 +999,14 @@ def simulate(controller: control.TransferFunction | float,
              coordinates: Literal["auto", "manifold", "physical"] = "auto",
              acceleration: Literal["model", "true"] = "true",
              dt: float = 1e-3, max_steps: int = 5_000,
-             max_angle: float = _BLOWUP_RAD, sensing: Sensing = "torque") -> FJRSimulation:
+             max_angle: float = _BLOWUP_RAD, sensing: Sensing = "torque",
+             derivatives: Literal["impulsive", "held"] | None = None,
+             points_per_sample: int | None = None) -> FJRSimulation:
     """Simulate the nonlinear FJR closed by the composite QFT control law.
+
+    A discrete controller or prefilter (``dt = T > 0``) runs the sampled loop of
+    :func:`simulate_sampled` (with ``derivatives`` and ``points_per_sample``; ``realization``
+    is not used there); everything below is the continuous loop.
 
     Parameters
     ----------
@@ -1082,6 +1109,18 @@ def simulate(controller: control.TransferFunction | float,
     >>> enc.sensing
     'encoders'
     """
+    if _is_discrete(controller) or _is_discrete(prefilter):
+        return simulate_sampled(controller, prefilter, reference, params=params, nominal=nominal,
+                                t_final=t_final, rtol=rtol, atol=atol, method=method,
+                                convention=convention, initial=initial, kp=kp, kd=kd,
+                                corrective=corrective, coordinates=coordinates,
+                                acceleration=acceleration,
+                                derivatives="impulsive" if derivatives is None else derivatives,
+                                points_per_sample=points_per_sample, dt=dt, max_steps=max_steps,
+                                max_angle=max_angle, sensing=sensing)
+    if derivatives is not None or points_per_sample is not None:
+        raise InputError("derivatives and points_per_sample are options of a sampled simulation: "
+                         "give a discrete controller (dt = T > 0; qft.discretize_controller)")
     return _run(controller, prefilter, reference, params=params, nominal=nominal,
                 t_final=t_final, rtol=rtol, atol=atol, method=method, convention=convention,
                 initial=initial, kp=kp, kd=kd, rigid=False, realization=realization, dt=dt,
@@ -1113,6 +1152,491 @@ def simulate_rigid(controller: control.TransferFunction | float,
     return _run(controller, prefilter, reference, params=params, nominal=params,
                 t_final=t_final, rtol=rtol, atol=atol, method=method, convention="derived",
                 initial="rest", kp=1.0, kd=1.0, rigid=True, realization=realization, dt=dt)
+
+
+# ---------------------------------------------------------------------------
+# Sampled slow controller
+# ---------------------------------------------------------------------------
+
+#: How the composite law differentiates the held slow control (see :func:`simulate_sampled`).
+DERIVATIVES = ("impulsive", "held")
+_SAMPLED_METHODS = ("cvodes", "idas")
+#: Points per sampling period of the output grid are at least this many.
+_MIN_POINTS_PER_SAMPLE = 4
+
+
+def _discrete_tf(sys: Any, what: str) -> tuple[float | None, np.ndarray, np.ndarray]:
+    """``(T, num, den)`` of a discrete SISO causal transfer function, or ``(None, [g], [1])`` of a gain.
+
+    ``num`` and ``den`` are trimmed, ``den`` monic, ``num`` zero-padded on the left to the
+    length of ``den``.
+    """
+    if sys is None:
+        return None, np.ones(1), np.ones(1)
+    if isinstance(sys, (int, float, np.floating, np.integer)) and not isinstance(sys, bool):
+        g = float(sys)
+        if not math.isfinite(g):
+            raise InputError(f"{what} gain must be finite, got {sys!r}")
+        return None, np.array([g]), np.ones(1)
+    if isinstance(sys, control.StateSpace):
+        sys = control.ss2tf(sys)
+    if not isinstance(sys, control.TransferFunction):
+        raise InputError(
+            f"{what} must be a control.TransferFunction, a real gain or None, got {type(sys).__name__}")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise InputError(f"{what} must be SISO")
+    from ..timebase import timebase_of
+
+    T = timebase_of(sys)
+    if T is None:
+        raise InputError(f"{what} is continuous; a sampled simulation needs a discrete {what} "
+                         "(dt = T > 0; qft.discretize_controller)")
+    num = np.atleast_1d(np.trim_zeros(np.asarray(sys.num[0][0], dtype=float), "f"))
+    den = np.atleast_1d(np.trim_zeros(np.asarray(sys.den[0][0], dtype=float), "f"))
+    if den.size == 0 or not np.all(np.isfinite(den)) or not np.all(np.isfinite(num)):
+        raise InputError(f"{what} has a zero or non-finite denominator/numerator")
+    if num.size > den.size:
+        raise InputError(f"{what} is not causal (numerator degree {num.size - 1} > denominator "
+                         f"degree {den.size - 1} in z)")
+    if num.size == 0:
+        num = np.zeros(1)
+    num = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
+    return float(T), num, den / den[0]
+
+
+def _companion_z(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Controllable canonical form ``x[k+1] = A x[k] + B e[k]``, ``y[k] = C x[k] + D e[k]``.
+
+    ``num``, ``den`` as returned by :func:`_discrete_tf` (same length, ``den`` monic).
+    """
+    n = den.size - 1
+    A = np.zeros((n, n))
+    if n:
+        A[0] = -den[1:]
+        A[np.arange(1, n), np.arange(n - 1)] = 1.0
+    B = np.zeros(n)
+    if n:
+        B[0] = 1.0
+    return A, B, num[1:] - num[0] * den[1:], float(num[0])
+
+
+def _prefilter_samples(num: np.ndarray, den: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The discrete prefilter's output sequence for the input sequence ``r`` (zero initial state)."""
+    from scipy.signal import lfilter
+
+    return lfilter(num, den, r)
+
+
+@dataclass(frozen=True)
+class _SampledRobot:
+    """The robot closed by the continuous part of the composite law, with the slow control held."""
+
+    rhs: Any            # casadi Function (x[4], u0) -> x' (u0' = u0'' = 0 between samples)
+    out: Any            # casadi Function (x[4], u0) -> [q1, u, u0, eta, eps_u1, u_f, z, q2]
+    manifold: Any       # casadi Function (x[4], u0) -> [h0, h0']
+    jump: np.ndarray    # state jump per unit jump of u0 at a sampling instant
+    coordinates: str
+
+
+def _sampled_robot(params: FJRParameters, nominal: FJRParameters, convention: Convention, kp: float,
+                   kd: float, coordinates: str, acceleration: str, corrective: bool, sensing: str,
+                   derivatives: str) -> _SampledRobot:
+    """The robot and the continuous fast PD + corrective term, driven by a held ``u0``.
+
+    The right-hand side is that of :func:`_build_loop` with ``u0, u0', u0''`` free symbols
+    instead of the continuous controller's outputs. Between the samples the held ``u0`` has
+    ``u0' = u0'' = 0``. At an instant where it jumps by ``Delta``:
+
+    * ``derivatives="impulsive"``: the law differentiates the staircase exactly, ``u0' =
+      Delta delta``, ``u0'' = Delta delta'``. They enter only the last state equation, as
+      ``x4' = f(x, u0) + a1 u0' + a2 u0''`` with ``x3' = x4`` (checked), ``a1, a2`` and
+      ``c = df4/dx4`` constant (checked), hence the distributional jump
+      ``x3 += a2 Delta``, ``x4 += (a1 + c a2) Delta``;
+    * ``derivatives="held"``: no impulse; the physical state is continuous, and the manifold
+      coordinate ``eta = z - h0(q, u0)`` jumps by ``-dh0/du0 Delta``.
+    """
+    import casadi as ca  # the CVODES integrator and its symbolic model
+
+    if coordinates == "auto":
+        coordinates = "manifold" if corrective else "physical"
+    if acceleration not in ("model", "true"):
+        raise InputError(f"acceleration must be 'model' or 'true', got {acceleration!r}")
+    if coordinates not in ("manifold", "physical"):
+        raise InputError(
+            f"coordinates must be 'auto', 'manifold' or 'physical', got {coordinates!r}")
+    x = ca.SX.sym("x", 4)
+    u0 = ca.SX.sym("u0")
+    du0 = ca.SX.sym("du0")
+    ddu0 = ca.SX.sym("ddu0")
+    q, dq = x[0], x[1]
+    h0, dh0, _ = _manifold(nominal, q, dq, None, u0, du0, None, convention, ca.sin, ca.cos)
+    if coordinates == "physical":
+        q2, dq2 = x[2], x[3]
+        z = params.k * (q - q2)
+        dz = params.k * (dq - dq2)
+    else:
+        z = x[2] + h0
+        dz = x[3] + dh0
+        q2 = q - z / params.k
+    if sensing == "torque":
+        z_s, dz_s = z, dz
+    else:
+        rho = sensing_gain(params, nominal, sensing)
+        z_s, dz_s = rho * z, rho * dz
+    ddq = -(params.mgl * ca.sin(q) + z) / params.I
+    ddq_c = -nominal.A * z_s - (nominal.mgl / nominal.I) * ca.sin(q) if acceleration == "model" else ddq
+    law = _law(nominal, q, dq, z_s, dz_s, u0, du0, ddu0, convention, kp, kd, ca.sin, ca.cos,
+               ddq=ddq_c, corrective=corrective)
+    ddq2 = (z + law["u"]) / params.J
+    if coordinates == "physical":
+        xdot = ca.vertcat(dq, ddq, x[3], ddq2)
+    else:
+        _, _, ddh0 = _manifold(nominal, q, dq, ddq, u0, du0, ddu0, convention, ca.sin, ca.cos)
+        xdot = ca.vertcat(dq, ddq, x[3], params.k * (ddq - ddq2) - ddh0)
+    def at_rest(expr: Any) -> Any:
+        return ca.substitute(ca.substitute(expr, du0, ca.SX(0.0)), ddu0, ca.SX(0.0))
+
+    rhs = ca.Function("sampled_rhs", [x, u0], [at_rest(xdot)])
+    outs = [q, law["u"], u0, law["eta"], law["eps_u1"], law["u_f"], z, q2]
+    out = ca.Function("sampled_out", [x, u0], [at_rest(ca.vertcat(*outs))])
+    manifold = ca.Function("sampled_h", [x, u0], [at_rest(ca.vertcat(h0, dh0))])
+    jump = np.zeros(4)
+    if derivatives == "impulsive":
+        a1 = ca.jacobian(xdot, du0)
+        a2 = ca.jacobian(xdot, ddu0)
+        c = ca.jacobian(xdot[3], x[3])
+        allsym = ca.vertcat(x, u0, du0, ddu0)
+        structure = (not any(ca.depends_on(v, allsym) for v in (a1, a2, c))
+                     and not ca.depends_on(xdot[2] - x[3], allsym))
+        a1v = np.asarray(ca.evalf(a1)).ravel()
+        a2v = np.asarray(ca.evalf(a2)).ravel()
+        if not structure or np.any(a1v[:3] != 0) or np.any(a2v[:3] != 0):
+            raise RuntimeError("internal error: the derivatives of u0 do not enter the robot's last "
+                               "state equation linearly with constant coefficients")
+        cv = float(ca.evalf(c))
+        jump[2] = a2v[3]
+        jump[3] = a1v[3] + cv * a2v[3]
+    elif coordinates == "manifold":
+        dh = ca.jacobian(at_rest(ca.vertcat(h0, dh0)), u0)
+        if ca.depends_on(dh, ca.vertcat(x, u0)):
+            raise RuntimeError("internal error: the manifold is not affine in u0")
+        jump[2:] = -np.asarray(ca.evalf(dh)).ravel()
+    return _SampledRobot(rhs, out, manifold, jump, coordinates)
+
+
+def _period_step(robot: _SampledRobot, reference: Reference, Ac: np.ndarray, Bc: np.ndarray,
+                 Cc: np.ndarray, Dc: float, h: float, m: int, rtol: float, atol: float, method: str,
+                 max_steps: int) -> Any:
+    """One sampling period as a CasADi function ``(X, P) -> (X_next, Y, U0)``.
+
+    ``X = [robot state just before the instant (4), controller state (nc), previous u0,
+    int e^2 dt]``, ``P = [r_f[k], t_k, jump flag]``; ``Y`` is the robot state just after the
+    instant and at the ``m`` points ``t_k + h j/m`` (the last one just before the next
+    instant), ``U0`` the held ``u0[k]``. The period of length ``h`` is one integrator call.
+    """
+    import casadi as ca  # the CVODES integrator and its symbolic model
+
+    nc = Ac.shape[0]
+    tau = ca.SX.sym("tau")
+    t0s = ca.SX.sym("t0")
+    us = ca.SX.sym("u0")
+    xs = ca.SX.sym("x", 4)
+    ref_sym = _reference_expr(reference, t0s + tau)
+    if ref_sym is None:
+        raise InputError(
+            "the reference callable could not be traced by CasADi (write it with numpy ufuncs or "
+            "casadi functions); a sampled simulation integrates with SUNDIALS only")
+    dae = {"x": xs, "t": tau, "p": ca.vertcat(us, t0s), "ode": robot.rhs(xs, us),
+           "quad": (ref_sym[0] - xs[0]) ** 2}
+    # the quadrature is error-controlled: each period restarts the integrator, and without the
+    # control its first steps (order 1, chosen for the state only) cost 5e-6 relative in ||e||_2
+    opts: dict[str, Any] = {"abstol": atol, "reltol": rtol, "max_num_steps": int(max_steps),
+                            "quad_err_con": True}
+    if method == "cvodes":
+        opts["newton_scheme"] = "direct"
+    grid = h * np.arange(1, m + 1) / m
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        F = ca.integrator("period", method, dae, 0.0, grid, opts)
+    X = ca.MX.sym("X", 4 + nc + 2)
+    P = ca.MX.sym("P", 3)
+    xr, xc, u_prev, quad = X[:4], X[4:4 + nc], X[4 + nc], X[5 + nc]
+    e = P[0] - xr[0]
+    if nc:
+        u0 = ca.mtimes(ca.DM(Cc.reshape(1, -1)), xc) + Dc * e
+        xc_next = ca.mtimes(ca.DM(Ac), xc) + ca.DM(Bc) * e
+    else:
+        u0 = Dc * e
+        xc_next = ca.MX(0, 1)
+    x_plus = xr + P[2] * ca.DM(robot.jump) * (u0 - u_prev)
+    res = F(x0=x_plus, p=ca.vertcat(u0, P[1]))
+    xf, qf = res["xf"], res["qf"]
+    X_next = ca.vertcat(xf[:, -1], xc_next, u0, quad + qf[0, -1])
+    return ca.Function("sampled_period", [X, P], [X_next, ca.horzcat(x_plus, xf), u0])
+
+
+def simulate_sampled(controller: control.TransferFunction | float,
+                     prefilter: control.TransferFunction | float | None = None,
+                     reference: Reference = "step", *,
+                     params: FJRParameters = FJRParameters(),
+                     nominal: FJRParameters = FJRParameters(),
+                     t_final: float = DEFAULT_T_FINAL, rtol: float = DEFAULT_RTOL,
+                     atol: float = DEFAULT_ATOL, method: str = DEFAULT_METHOD,
+                     convention: Convention = "derived",
+                     initial: Literal["rest", "manifold"] = "rest",
+                     kp: float = 1.0, kd: float = 1.0, corrective: bool = True,
+                     coordinates: Literal["auto", "manifold", "physical"] = "auto",
+                     acceleration: Literal["model", "true"] = "true",
+                     derivatives: Literal["impulsive", "held"] = "impulsive",
+                     points_per_sample: int | None = None, dt: float = 1e-3,
+                     sample_time: float | None = None, max_steps: int = 5_000,
+                     max_angle: float = _BLOWUP_RAD, sensing: Sensing = "torque") -> FJRSimulation:
+    """Simulate the nonlinear FJR under a sampled (discrete) slow controller.
+
+    The robot and the composite law's fast PD and corrective term stay continuous; the
+    slow controller ``G_d(z)`` and the prefilter ``F_d(z)`` run at the sampling instants
+    ``t_k = k T`` on the sampled measurement, and ``u0`` is held between them (ZOH)::
+
+        r(kT) --F_d--> r_f[k] --(+)--> e[k] --G_d--> u0[k] --ZOH--> [composite law] --> robot --> q1(t)
+                                 ^-                                                          |
+                                 +------------------------ q1(kT) <--------------------------+
+
+    ``e[k] = r_f[k] - q1(kT)`` and ``u0[k]`` is applied at ``t = kT`` (no computation delay;
+    a biproper ``G_d`` acts on ``e[k]`` at once). The reported error ``e = r - q1`` is the
+    continuous one against the raw reference, so the Table-1 metrics have the conventions
+    of :func:`simulate`.
+
+    **The derivatives of the held u0.** The corrective term ``eps u1 = -eps h0''/B`` and the
+    PD's ``h0'`` contain ``u0'`` and ``u0''``. Between the samples the held ``u0`` has
+    ``u0' = u0'' = 0``. At an instant where it jumps by ``Delta``:
+
+    * ``derivatives="impulsive"`` (default): the law differentiates the staircase exactly,
+      as the ideal continuous law would (an impulse ``Delta delta`` in ``u0'`` and a doublet
+      in ``u0''``); the robot's state jumps accordingly (the motor angle and velocity; for
+      the nominal robot the spring torque follows the jump of ``h0`` exactly and ``eta`` is
+      continuous). This is the loop whose linearization is the zero-order-hold equivalent of
+      the LTIE plant (:func:`qftopt.fjr.sampled.sampled_ltie_templates`). The torque
+      impulses are not in ``u`` (``u`` is its regular part); ``stats`` reports the largest
+      jump of the spring torque, ``max_spring_torque_jump``.
+    * ``derivatives="held"``: no impulse (a finite torque); the spring torque is continuous
+      and every jump of ``u0`` moves the manifold ``h0`` away from it, which the fast PD
+      then sees as ``eta``.
+
+    Parameters
+    ----------
+    controller : control.TransferFunction or float
+        Discrete slow controller ``G_d(z)`` (``dt = T > 0``, causal), or a gain.
+    prefilter : control.TransferFunction, float or None
+        Discrete prefilter ``F_d(z)`` with the same ``dt``, a gain, or ``None`` (1).
+    reference : {"step", "sin8"} or callable
+        As in :func:`simulate` (a callable must be traceable by CasADi).
+    params, nominal, t_final, rtol, atol, convention, initial, kp, kd, corrective, coordinates,
+    acceleration, max_steps, max_angle, sensing
+        As in :func:`simulate`. ``initial`` sets the robot's state when ``u0[0]`` is applied
+        (no jump is applied at ``t = 0``): ``"rest"``, or ``"manifold"`` (the sensed spring
+        torque on ``h0(0, u0[0])``).
+    method : {"cvodes", "idas"}
+        SUNDIALS integrator; each sampling period is one integrator call, the periods are
+        folded in CasADi (``mapaccum``) in chunks of about 0.25 s, between which divergence
+        is checked.
+    derivatives : {"impulsive", "held"}
+        See above.
+    points_per_sample : int, optional
+        Output points per period (besides the instant itself); default
+        ``max(4, ceil(T / dt))``.
+    dt : float
+        Largest output spacing (s) for the default ``points_per_sample``.
+    sample_time : float, optional
+        ``T`` (s) when both the controller and the prefilter are gains (else taken from them).
+
+    Returns
+    -------
+    FJRSimulation
+        With ``sample_time = T`` and ``derivatives`` set; ``t`` holds every instant twice
+        (just before and just after the update).
+
+    Raises
+    ------
+    InputError
+        Bad arguments: a continuous controller or prefilter, two different sample times, a
+        SciPy ``method``, ``points_per_sample < 1``, ...
+    SimulationError
+        Integrator failure or a blow-up.
+
+    Examples
+    --------
+    >>> import control
+    >>> from qftopt.discretize import discretize_controller
+    >>> G = control.tf(2840.45 * np.array([1.0, 3.794, 10.514]), np.polymul([1, 50.28], [1, 0.00405]))
+    >>> Gd = discretize_controller(G, 1e-3, "tustin")
+    >>> sim = simulate_sampled(Gd, 1.0, "sin8", t_final=0.5)
+    >>> sim.sample_time, sim.derivatives
+    (0.001, 'impulsive')
+    >>> round(sim.metrics()["e2"], 3)
+    0.145
+    """
+    import casadi as ca  # the CVODES integrator and its symbolic model
+
+    if not isinstance(params, FJRParameters) or not isinstance(nominal, FJRParameters):
+        raise InputError("params and nominal must be FJRParameters")
+    _check_convention(convention)
+    sensing = _check_sensing(sensing)
+    if initial not in ("rest", "manifold"):
+        raise InputError(f"initial must be 'rest' or 'manifold', got {initial!r}")
+    if derivatives not in DERIVATIVES:
+        raise InputError(f"derivatives must be one of {DERIVATIVES}, got {derivatives!r}")
+    if method not in _SAMPLED_METHODS:
+        raise InputError(f"a sampled simulation integrates with SUNDIALS: method must be one of "
+                         f"{_SAMPLED_METHODS}, got {method!r}")
+    try:
+        t_final = float(t_final)
+    except (TypeError, ValueError):
+        raise InputError(f"t_final must be a number, got {t_final!r}") from None
+    if not (t_final > 0 and math.isfinite(t_final)):
+        raise InputError(f"t_final must be finite and > 0, got {t_final!r}")
+    if not (dt > 0 and math.isfinite(dt)):
+        raise InputError(f"dt must be finite and > 0, got {dt!r}")
+    rtol, atol = _check_tol(rtol, atol)
+    for name, val in (("kp", kp), ("kd", kd)):
+        try:
+            ok = math.isfinite(float(val))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise InputError(f"{name} must be a finite number, got {val!r}")
+    if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+        raise InputError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if not (float(max_angle) > 0):
+        raise InputError(f"max_angle must be > 0, got {max_angle!r}")
+    if controller is None:
+        raise InputError("controller must be given (a discrete control.TransferFunction or a gain)")
+    if isinstance(reference, str) and reference not in ("step", "sin8"):
+        raise InputError(f"reference must be 'step', 'sin8' or a callable, got {reference!r}")
+    if not isinstance(reference, str) and not callable(reference):
+        raise InputError(f"reference must be 'step', 'sin8' or a callable, got {reference!r}")
+    Tc, num_c, den_c = _discrete_tf(controller, "controller")
+    Tf, num_f, den_f = _discrete_tf(prefilter, "prefilter")
+    from ..timebase import check_timebase
+    from ..zoh import check_sample_time
+
+    T = Tc if Tc is not None else Tf
+    if sample_time is not None:
+        Ts = check_sample_time(sample_time, "sample_time")
+        if T is not None:
+            check_timebase(controller if Tc is not None else prefilter, Ts,
+                           "controller" if Tc is not None else "prefilter", "sample_time")
+        T = Ts
+    if T is None:
+        raise InputError("controller and prefilter are gains: give sample_time=T (s)")
+    if Tc is not None and Tf is not None:
+        check_timebase(prefilter, Tc, "prefilter", "the controller")
+    if points_per_sample is None:
+        m = max(_MIN_POINTS_PER_SAMPLE, int(math.ceil(T / dt * (1 - 1e-12))))
+    elif isinstance(points_per_sample, bool) or not isinstance(points_per_sample, (int, np.integer)) \
+            or points_per_sample < 1:
+        raise InputError(f"points_per_sample must be an integer >= 1, got {points_per_sample!r}")
+    else:
+        m = int(points_per_sample)
+    n_full = int(math.floor(t_final / T * (1 + 1e-12)))
+    rest = t_final - n_full * T
+    if rest <= 1e-9 * T:
+        rest = 0.0
+    n_per = n_full + (1 if rest > 0 else 0)
+    if n_full == 0:
+        raise InputError(f"t_final = {t_final:g} s is shorter than one sampling period T = {T:g} s")
+
+    robot = _sampled_robot(params, nominal, convention, float(kp), float(kd), coordinates,
+                           acceleration, bool(corrective), sensing, derivatives)
+    Ac, Bc, Cc, Dc = _companion_z(num_c, den_c)
+    nc = Ac.shape[0]
+    t_k = T * np.arange(n_per)
+    r_k = _reference_numeric(reference, t_k)[0]
+    rf_k = _prefilter_samples(num_f, den_f, r_k)
+    u00 = Dc * rf_k[0]                               # u0[0]: controller at rest, q1(0) = 0
+    x0 = np.zeros(4)
+    h, dh = (float(v) for v in np.asarray(robot.manifold(x0, u00)).ravel())
+    if robot.coordinates == "manifold":
+        x0[2], x0[3] = -h, -dh                       # at rest: z = z' = 0
+    if initial == "manifold":
+        rho = sensing_gain(params, nominal, sensing) if sensing != "torque" else 1.0
+        if robot.coordinates == "physical":          # q2 such that the sensed rho z = h0
+            x0[2], x0[3] = -h / (rho * params.k), -dh / (rho * params.k)
+        else:                                        # eta = z - h0 with z = h0 / rho
+            x0[2], x0[3] = h / rho - h, dh / rho - dh
+    flags = np.ones(n_per)
+    flags[0] = 0.0
+    P_all = np.vstack([rf_k, t_k, flags])
+
+    wall0 = time.perf_counter()
+    step = _period_step(robot, reference, Ac, Bc, Cc, Dc, T, m, rtol, atol, method, max_steps)
+    chunk = max(1, int(round(_SEGMENT_S / T)))
+    folded: dict[int, Any] = {}
+    X = np.concatenate([x0, np.zeros(nc), [u00, 0.0]])
+    Xs, Ys, Us = [], [], []
+    k = 0
+    while k < n_per:
+        last = rest > 0 and k == n_full
+        if last:
+            fun = _period_step(robot, reference, Ac, Bc, Cc, Dc, rest, m, rtol, atol, method, max_steps)
+            n = 1
+        else:
+            n = min(chunk, n_full - k)
+            if n not in folded:
+                folded[n] = step.mapaccum("sampled_chunk", n)
+            fun = folded[n]
+        try:
+            Xa, Ya, Ua = fun(X, P_all[:, k:k + n])
+        except RuntimeError as exc:
+            raise SimulationError(
+                f"{method} failed between t = {t_k[k]:g} s and t = {t_k[k] + n * T:g} s: more than "
+                f"max_steps={max_steps} steps between two output times, or a convergence failure "
+                f"(an unstable closed loop). |q1| = {abs(X[0]):.3g} rad at t = {t_k[k]:g} s") from exc
+        Xa, Ya, Ua = np.asarray(Xa), np.asarray(Ya), np.asarray(Ua).ravel()
+        if not (np.all(np.isfinite(Xa)) and np.all(np.isfinite(Ya))):
+            raise SimulationError(f"non-finite state between t = {t_k[k]:g} s and "
+                                  f"{t_k[k] + n * T:g} s")
+        if np.max(np.abs(Ya[0])) > max_angle:
+            j = int(np.argmax(np.abs(Ya[0]) > max_angle)) // (m + 1)
+            raise SimulationError(f"the closed loop diverged: |q1| > {max_angle:g} rad in the "
+                                  f"period starting at t = {t_k[k + j]:.4g} s")
+        Xs.append(Xa)
+        Ys.append(Ya)
+        Us.append(Ua)
+        X = Xa[:, -1]
+        k += n
+    wall = time.perf_counter() - wall0
+    Xs_all = np.hstack(Xs)
+    states = np.hstack(Ys)
+    u0_k = np.concatenate(Us)
+    quad = float(X[5 + nc])
+    lengths = np.full(n_per, T)
+    if rest > 0:
+        lengths[-1] = rest
+    frac = np.arange(m + 1) / m
+    t = t_k[:, None] + lengths[:, None] * frac[None, :]
+    t[:, -1] = np.append(t_k[1:], t_final)            # the next instant exactly: t is monotone
+    t = t.ravel()
+    u0_cols = np.repeat(u0_k, m + 1)
+    outs = np.asarray(robot.out.map(t.size)(states, u0_cols.reshape(1, -1)))
+    if not np.all(np.isfinite(outs)):
+        raise SimulationError("non-finite outputs (torque) in the simulation")
+    q1, u, u0, eta, eps_u1, u_f, z, q2 = outs
+    xc_k = np.hstack([np.zeros((nc, 1)), Xs_all[4:4 + nc, :-1]]) if nc else np.zeros((0, n_per))
+    states = np.vstack([states, np.repeat(xc_k, m + 1, axis=1)])
+    refs = _reference_numeric(reference, t)
+    zc = z.reshape(n_per, m + 1)
+    z_jump = np.abs(zc[1:, 0] - zc[:-1, -1])
+    stats = {"wall_s": wall, "periods": n_per, "chunks": len(Xs), "points_per_sample": m,
+             "max_spring_torque_jump": float(np.max(z_jump, initial=0.0)),
+             "max_u0_jump": float(np.max(np.abs(np.diff(u0_k)), initial=0.0))}
+    ref_name = reference if isinstance(reference, str) else getattr(reference, "__name__", "callable")
+    return FJRSimulation(
+        t=t, q1=q1, q2=q2, u=u, u0=u0, r=refs[0], r_f=np.repeat(rf_k, m + 1), e=refs[0] - q1,
+        eta=eta, eps_u1=eps_u1, u_f=u_f, z=z, states=states, e2_quadrature=math.sqrt(max(quad, 0.0)),
+        params=params, nominal=nominal, method=method, rtol=rtol, atol=atol, initial=initial,
+        convention=convention, reference=str(ref_name), coordinates=robot.coordinates,
+        acceleration=acceleration, corrective=bool(corrective), sensing=sensing, stats=stats,
+        sample_time=T, derivatives=derivatives)
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,257 @@
+"""Tests of the FJR under a sampled slow controller (issue 19, point 5).
+
+The sampled simulation (qftopt.fjr.simulate with a discrete controller) against: the
+continuous simulation as T -> 0, a plain-Python period-by-period solve_ivp integration of the
+hand-written robot and law, python-control's discrete closed loop on the ZOH of the linear
+plant (g = 0), and the brute-force limit of a smoothed jump of u0.
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.signal import cont2discrete
+
+from qftopt.discretize import discretize_controller
+from qftopt.exceptions import InputError
+from qftopt.fjr.model import FJRParameters, composite_slow_plant
+from qftopt.fjr.paper import paper_design
+from qftopt.fjr.simulate import _sampled_robot, simulate, simulate_sampled
+
+# The automatic 2/2 design of `qftopt fjr` (docs/fjr.md section 4.2; benchmarks/results/synthesis.json).
+G_AUTO = control.tf(2840.4476557084295 * np.real(np.poly([-1.897220170022409 + 2.6295440821877003j,
+                                                          -1.897220170022409 - 2.6295440821877003j])),
+                    np.poly([-50.28439573366276, -0.004052139286159376]))
+F3 = paper_design()["F3"]
+MISMATCH = FJRParameters().perturbed(I=0.1, J=-0.1, eps=0.1)
+
+
+def _at_instants(sim, T: float, n: int) -> np.ndarray:
+    """q1 at t = kT, k = 0..n-1 (q1 is continuous: either side of a duplicated instant)."""
+    idx = np.searchsorted(sim.t, T * np.arange(n) - 1e-12 * T)
+    assert np.allclose(sim.t[idx], T * np.arange(n), rtol=0, atol=1e-12)
+    return sim.q1[idx]
+
+
+# ------------------------------------------------------------- convergence to the continuous loop
+
+def test_sampled_simulation_converges_to_the_continuous_one_as_T_shrinks():
+    """Tustin of G and F3 at T -> 0: the sampled loop tends to the continuous one, at first order in T."""
+    t_final = 2.0
+    cont = simulate(G_AUTO, F3, "sin8", t_final=t_final)
+    errs, de2 = [], []
+    for T in (2e-3, 1e-3, 5e-4):
+        sim = simulate(discretize_controller(G_AUTO, T, "tustin"), discretize_controller(F3, T, "tustin"),
+                       "sin8", t_final=t_final)
+        n = int(round(t_final / T))
+        tk = T * np.arange(n)
+        errs.append(float(np.max(np.abs(_at_instants(sim, T, n) - np.interp(tk, cont.t, cont.q1)))))
+        de2.append(abs(sim.metrics()["e2"] - cont.metrics()["e2"]))
+    print("max |q1_sampled - q1_continuous| at T = 2, 1, 0.5 ms:", errs, "|de2|:", de2)
+    # measured 3.8e-3, 1.9e-3, 9.5e-4 rad: the half-period delay of the hold, O(T)
+    assert errs[2] < 1.2e-3
+    for a, b in zip(errs, errs[1:]):
+        assert 1.8 < a / b < 2.2
+    assert de2[0] > de2[1] > de2[2]
+
+
+# ------------------------------------------------------------- independent period-by-period solve_ivp
+
+def _hand_law_rhs(p: FJRParameters, n: FJRParameters, u0: float, ref):
+    """Spong's robot in (q1, q1', q2, q2') closed by the composite law with a held u0, by hand."""
+    gc = n.m * n.g * n.L / n.I
+    S = 1 / n.I + 1 / n.J
+    Bh = 1 / n.J
+    mgl = p.m * p.g * p.L
+
+    def f(t, x):
+        q, dq, q2, dq2 = x[:4]
+        z = p.k * (q - q2)
+        dz = p.k * (dq - dq2)
+        ddq = -(mgl * np.sin(q) + z) / p.I
+        h0 = -(gc * np.sin(q) + Bh * u0) / S
+        dh0 = -(gc * np.cos(q) * dq) / S                  # u0' = 0 between the samples
+        ddh0 = -(gc * (np.cos(q) * ddq - np.sin(q) * dq ** 2)) / S
+        u = (z - h0) + (dz - dh0) + u0 + (1 / n.k) * (-ddh0 / Bh)
+        return [dq, ddq, dq2, (z + u) / p.J, (ref(t) - q) ** 2]
+
+    return f
+
+
+def _difference_equation(G: control.TransferFunction):
+    """A stepping function e[k] -> y[k] of the transfer function in z (direct form)."""
+    num = np.trim_zeros(np.asarray(G.num[0][0], float), "f")
+    den = np.asarray(G.den[0][0], float)
+    num = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
+    den = den / den[0]
+    ein, yout = [0.0] * den.size, [0.0] * den.size
+
+    def step(e: float) -> float:
+        ein.insert(0, e)
+        ein.pop()
+        y = sum(num[i] * ein[i] for i in range(den.size)) - sum(den[i] * yout[i - 1] for i in range(1, den.size))
+        yout.insert(0, y)
+        yout.pop()
+        return y
+
+    return step
+
+
+@pytest.mark.parametrize("params, derivatives, t_final", [
+    (FJRParameters(), "impulsive", 0.6),
+    (MISMATCH, "held", 0.3),
+])
+def test_sampled_simulation_against_solve_ivp_period_by_period(params, derivatives, t_final):
+    """Nominal robot with the impulsive jump (z += dh0, derived by hand), a mismatched one held."""
+    T = 2e-3
+    nom = FJRParameters()
+    Gd = discretize_controller(G_AUTO, T, "tustin")
+    Fd = discretize_controller(F3, T, "zoh")
+    sim = simulate(Gd, Fd, "sin8", params=params, t_final=t_final, derivatives=derivatives, rtol=1e-12,
+                   atol=1e-12)
+    ctrl, pre = _difference_equation(Gd), _difference_equation(Fd)
+    ref = lambda t: np.sin(8 * t)  # noqa: E731
+    x = np.zeros(5)
+    u_prev = 0.0
+    q_inst = []
+    n = int(round(t_final / T))
+    for k in range(n):
+        q_inst.append(x[0])
+        u0 = ctrl(pre(np.sin(8 * k * T)) - x[0])
+        if derivatives == "impulsive" and k > 0:
+            dh0 = -(1 / nom.J) * (u0 - u_prev) / (1 / nom.I + 1 / nom.J)
+            x[2] -= dh0 / params.k                        # the spring torque follows the manifold
+        sol = solve_ivp(_hand_law_rhs(params, nom, u0, ref), (k * T, (k + 1) * T), x, method="DOP853",
+                        rtol=1e-12, atol=1e-14)
+        assert sol.status == 0
+        x = sol.y[:, -1]
+        u_prev = u0
+    q_ref = np.array(q_inst)
+    dev = np.max(np.abs(_at_instants(sim, T, n) - q_ref))
+    print(f"{derivatives}: max |q1 - q1_solve_ivp| = {dev:.2e} rad over {n} periods; e2 {sim.e2_quadrature:.8f} "
+          f"vs {np.sqrt(x[4]):.8f}")
+    # measured 4e-11 (nominal, impulsive) and 1e-11 (mismatched, held); the default tolerances
+    # (1e-10) restarted every period give 2.7e-8 in the first case
+    assert dev < 1e-9
+    assert sim.e2_quadrature == pytest.approx(np.sqrt(x[4]), rel=1e-7)
+
+
+# ------------------------------------------------------------- linear robot: the ZOH of the linear plant
+
+def _zoh_loop(P: control.TransferFunction, Gd, Fd, T: float, n: int) -> np.ndarray:
+    """y[k] of the sampled loop G_d with the exact ZOH of P (state space, scipy), stepped by hand."""
+    ss = control.ss(P)
+    Ad, Bd, Cd, _, _ = cont2discrete((np.asarray(ss.A), np.asarray(ss.B), np.asarray(ss.C), np.asarray(ss.D)),
+                                     T, "zoh")
+    ctrl, pre = _difference_equation(Gd), _difference_equation(Fd)
+    x = np.zeros(Ad.shape[0])
+    y = np.zeros(n)
+    for k in range(n):
+        y[k] = (Cd @ x).item()
+        x = Ad @ x + Bd.ravel() * ctrl(pre(np.sin(8 * k * T)) - y[k])
+    return y
+
+
+@pytest.mark.parametrize("mismatch, sensing", [(False, "torque"), (True, "torque"), (True, "encoders")])
+def test_impulsive_linear_loop_is_the_zoh_of_the_linear_plant(mismatch, sensing):
+    """g = 0: the sampled loop (impulsive derivatives) is exactly G_d with the ZOH of q/u0."""
+    T, n = 1e-3, 1000
+    nom = FJRParameters(g=0.0)
+    p = nom.perturbed(I=0.1, J=-0.1, eps=0.1) if mismatch else nom
+    Gd = discretize_controller(G_AUTO, T, "tustin")
+    Fd = discretize_controller(F3, T, "zoh")                     # strictly proper: u0[0] = 0
+    sim = simulate(Gd, Fd, "sin8", params=p, nominal=nom, t_final=n * T, sensing=sensing)
+    y = _zoh_loop(composite_slow_plant(p, nom, sensing=sensing), Gd, Fd, T, n)
+    dev = np.max(np.abs(_at_instants(sim, T, n) - y))
+    print(f"mismatch={mismatch}, {sensing}: max |q1 - ZOH loop| = {dev:.2e} (max |q1| {np.max(np.abs(y)):.3f})")
+    # measured 1.5e-8 (nominal), 9e-10, 2e-10
+    assert dev < 1e-7
+
+
+def test_held_linear_loop_is_the_zoh_of_the_held_plant():
+    """g = 0, nominal, derivatives="held": q/u0 = 3 / (2 s^2 (0.01 s^2 + s + 3)) (no cancellation)."""
+    T, n = 1e-3, 500
+    nom = FJRParameters(g=0.0)
+    P_held = control.tf([3.0], np.polymul([2.0, 0.0, 0.0], [0.01, 1.0, 3.0]))
+    Gd = discretize_controller(G_AUTO, T, "tustin")
+    Fd = discretize_controller(F3, T, "zoh")
+    sim = simulate(Gd, Fd, "sin8", params=nom, nominal=nom, t_final=n * T, derivatives="held")
+    assert np.max(np.abs(_at_instants(sim, T, n) - _zoh_loop(P_held, Gd, Fd, T, n))) < 1e-7
+    # and that loop is unstable (the hold without the impulses breaks the corrective term);
+    # the loop on the rigid plant (what the impulsive law gives) is stable
+    ss = control.ss(control.feedback(Gd * control.c2d(control.ss(P_held), T, "zoh"), 1))
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(ss.A)))) > 1.0
+    ss = control.ss(control.feedback(Gd * control.c2d(control.ss(control.tf([1.0], [2.0, 0.0, 9.8])), T), 1))
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(ss.A)))) < 1.0
+
+
+# ------------------------------------------------------------- the jump at an instant
+
+@pytest.mark.parametrize("sensing", ["torque", "encoders"])
+@pytest.mark.parametrize("coordinates", ["manifold", "physical"])
+def test_impulsive_jump_is_the_limit_of_a_smoothed_jump(sensing, coordinates):
+    """A C2 ramp of u0 by 2 over tau = 1e-6 s in the continuous law lands on the distributional jump."""
+    tau, D = 1e-6, 2.0
+
+    def ref(t):
+        x = np.clip(np.asarray(t, float) / tau, 0, 1)
+        return (D * (10 * x**3 - 15 * x**4 + 6 * x**5), D * (30 * x**2 - 60 * x**3 + 30 * x**4) / tau,
+                D * (60 * x - 180 * x**2 + 120 * x**3) / tau**2)
+
+    # controller = 1, prefilter = 1: u0 = r - q1 with q1 = O(tau^2)
+    sim = simulate(1.0, 1.0, ref, params=MISMATCH, t_final=tau, dt=tau / 20, method="Radau", sensing=sensing,
+                   coordinates=coordinates, rtol=1e-10, atol=1e-12)
+    robot = _sampled_robot(MISMATCH, FJRParameters(), "derived", 1.0, 1.0, coordinates, "true", True, sensing,
+                           "impulsive")
+    x_rest = np.zeros(4)               # at rest with u0 = 0, both coordinates
+    np.testing.assert_allclose(sim.states[2:4, -1], x_rest[2:] + D * robot.jump[2:], rtol=2e-3)
+    assert np.all(np.abs(sim.states[:2, -1]) < 1e-5)
+
+
+def test_nominal_robot_spring_torque_follows_the_manifold_exactly():
+    """Nominal parameters: the impulsive law keeps eta continuous (eta = 0 from a consistent start)."""
+    T = 1e-3
+    sim = simulate(discretize_controller(G_AUTO, T, "tustin"), discretize_controller(F3, T, "zoh"), "sin8",
+                   t_final=0.5)
+    assert np.max(np.abs(sim.eta)) < 1e-9
+    assert sim.stats["max_spring_torque_jump"] == pytest.approx(0.5 * sim.stats["max_u0_jump"], rel=1e-9)
+
+
+# ------------------------------------------------------------- bad input
+
+def test_sampled_simulation_bad_input_names_the_problem():
+    T = 1e-3
+    Gd = discretize_controller(G_AUTO, T, "tustin")
+    with pytest.raises(InputError, match="prefilter is continuous"):
+        simulate(Gd, F3, "sin8")
+    with pytest.raises(InputError, match="controller is continuous"):
+        simulate(G_AUTO, discretize_controller(F3, T, "tustin"), "sin8")
+    with pytest.raises(InputError, match="dt = 0.002"):
+        simulate(Gd, discretize_controller(F3, 2e-3, "tustin"), "sin8")
+    with pytest.raises(InputError, match="method must be one of"):
+        simulate(Gd, 1.0, "sin8", method="Radau")
+    with pytest.raises(InputError, match="points_per_sample"):
+        simulate(Gd, 1.0, "sin8", points_per_sample=0)
+    with pytest.raises(InputError, match="derivatives must be one of"):
+        simulate(Gd, 1.0, "sin8", derivatives="smooth")
+    with pytest.raises(InputError, match="options of a sampled simulation"):
+        simulate(G_AUTO, F3, "sin8", derivatives="held")
+    with pytest.raises(InputError, match="give sample_time"):
+        simulate_sampled(100.0, 1.0, "step")
+    with pytest.raises(InputError, match="not causal"):
+        simulate(control.tf([1.0, 0.0, 0.0], [1.0, 0.5], T), 1.0, "step")
+    with pytest.raises(InputError, match="shorter than one sampling period"):
+        simulate(Gd, 1.0, "step", t_final=1e-4)
+
+
+def test_partial_last_period_and_output_grid():
+    """A horizon that is not a whole number of periods ends with a partial one; instants appear twice."""
+    T = 3e-3
+    sim = simulate(discretize_controller(G_AUTO, T, "tustin"), 1.0, "step", t_final=0.1, points_per_sample=3)
+    assert sim.t[-1] == pytest.approx(0.1, abs=1e-15)
+    assert sim.stats["periods"] == 34 and sim.t.size == 34 * 4
+    assert np.all(np.diff(sim.t) >= 0)
+    assert np.sum(np.isclose(sim.t, 10 * T, rtol=0, atol=1e-15)) == 2
+    assert sim.sample_time == T and sim.derivatives == "impulsive"
