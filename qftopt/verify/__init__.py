@@ -58,9 +58,11 @@ from .result import Coverage, NominalMargins, SpecCheck, Verification, WorstCase
 from .stability import FamilyStability, closed_loop_poles, family_stability, pade_coefficients, prefilter_stable
 from .worst_case import SearchOutcome, SearchStart, search_box
 from .zero_exclusion import NODE_BUDGET, BoxStability, box_stability
+from .discrete import C2DCheck, C2DRow, IntersampleCheck, c2d_check, intersample
 
 __all__ = ["verify", "Verification", "SpecCheck", "NominalMargins", "WorstCase", "Coverage", "closed_loop_poles",
-           "pade_coefficients", "log_grid", "family_stability", "dense_samples", "BoxStability", "NODE_BUDGET"]
+           "pade_coefficients", "log_grid", "family_stability", "dense_samples", "BoxStability", "NODE_BUDGET",
+           "c2d_check", "C2DCheck", "C2DRow", "intersample", "IntersampleCheck"]
 
 _SEARCH_STARTS = 3          # local searches per spec (from its worst refined peaks)
 _SEARCH_WINDOW_DB = 3.0     # ... that are within this of the spec's worst or of the tolerance
@@ -140,7 +142,7 @@ def _limits(fam: Family, specs: Sequence[Any], ctrl: tuple, pf: tuple | None, mo
 
 
 def _search_starts(fam: Family, peaks: list[Peak], lim: dict, worst: float, tol_db: float,
-                   grid: np.ndarray, spread: bool) -> list[SearchStart]:
+                   grid: np.ndarray, spread: bool, nyquist: float | None = None) -> list[SearchStart]:
     """Starts of the worst-case search of one spec: its worst refined peaks (and limits) that are
     within a few dB of its worst margin or of the tolerance."""
     unc = [fam.samples.names.index(k) for k in fam.plant.uncertain_names]
@@ -161,22 +163,24 @@ def _search_starts(fam: Family, peaks: list[Peak], lim: dict, worst: float, tol_
             continue
         j = int(np.nanargmax(np.where(np.isfinite(vals), vals, -np.inf)))
         if np.isfinite(vals[j]) and vals[j] >= floor:
-            w = grid[0] * _LIMIT_PROXY if end == "0" else grid[-1] / _LIMIT_PROXY
+            w = grid[0] * _LIMIT_PROXY if end == "0" else (grid[-1] / _LIMIT_PROXY if nyquist is None else nyquist)
             starts.append(SearchStart(fam.samples.values[j, unc], w, None, fixed_omega=True))
     return starts
 
 
 def _search(fam: Family, specs: Sequence[Any], peaks: list[list[Peak]], limits: list[dict], worst: list[float],
-            tol_db: float, grid: np.ndarray, g_eval: Any, f_eval: Any) -> list[SearchOutcome]:
-    """The worst-case search of every spec (box families with uncertain parameters only)."""
+            tol_db: float, grid: np.ndarray, g_eval: Any, f_eval: Any, nyquist: float | None = None
+            ) -> list[SearchOutcome]:
+    """The worst-case search of every spec (box families with uncertain parameters only); a sampled
+    family's search stays below ``nyquist = pi/T`` (its limit at z = -1 is searched at pi/T)."""
     from ..specs import Tracking
 
     out = []
+    top = grid[-1] / _LIMIT_PROXY if nyquist is None else nyquist
     for k, s in enumerate(specs):
         spread = isinstance(s, Tracking) and f_eval is None
-        starts = _search_starts(fam, peaks[k], limits[k], worst[k], tol_db, grid, spread)
-        band = (s.omega[0], s.omega[-1]) if getattr(s, "omega", None) is not None else (grid[0] * _LIMIT_PROXY,
-                                                                                         grid[-1] / _LIMIT_PROXY)
+        starts = _search_starts(fam, peaks[k], limits[k], worst[k], tol_db, grid, spread, nyquist)
+        band = (s.omega[0], s.omega[-1]) if getattr(s, "omega", None) is not None else (grid[0] * _LIMIT_PROXY, top)
         out.append(search_box(fam.plant, s, starts, g_eval, f_eval, band))
     return out
 
@@ -203,15 +207,16 @@ def _visited_stability(fam: Family, outcomes: list[SearchOutcome], ctrl: tuple, 
 
 
 def _spec_worst(k: int, spec: Any, curve: SpecCurve, peaks: list[Peak], lim: dict, search: SearchOutcome | None,
-                fam: Family, tol_db: float) -> list[WorstCase]:
-    """Every candidate worst point of one spec, largest margin first."""
+                fam: Family, tol_db: float, w_inf: float = math.inf) -> list[WorstCase]:
+    """Every candidate worst point of one spec, largest margin first (the limit at the top end is
+    reported at ``w_inf``: ``inf``, or ``pi/T`` for a sampled loop)."""
     names = fam.plant.uncertain_names if fam.plant is not None else ()
     cands = [WorstCase(spec.kind, k, p.margin_db, p.omega, p.plant, fam.parameters(p.plant), "refined",
                        p.plant_low, fam.parameters(p.plant_low) if p.plant_low >= 0 else None) for p in peaks]
     for end, vals in lim.items():
         if np.size(vals):
             j = int(np.argmax(np.where(np.isnan(vals), -np.inf, vals)))
-            cands.append(WorstCase(spec.kind, k, float(vals[j]), 0.0 if end == "0" else math.inf, j,
+            cands.append(WorstCase(spec.kind, k, float(vals[j]), 0.0 if end == "0" else w_inf, j,
                                    fam.parameters(j), "limit"))
     if search is not None:
         best_sampled = max((c.margin_db for c in cands), default=-math.inf)
@@ -239,10 +244,10 @@ def _sample_index(fam: Family, theta: np.ndarray) -> int:
 
 
 def _spec_check(spec: Any, curve: SpecCurve, cands: list[WorstCase], design_row: dict, lim: dict,
-                tol_db: float, spread: bool = False) -> SpecCheck:
+                tol_db: float, spread: bool = False, w_inf: float = math.inf) -> SpecCheck:
     from ..specs import Tracking
 
-    band = (spec.omega[0], spec.omega[-1]) if getattr(spec, "omega", None) is not None else (0.0, math.inf)
+    band = (spec.omega[0], spec.omega[-1]) if getattr(spec, "omega", None) is not None else (0.0, w_inf)
     desc = spec.describe(spread=True) if spread and isinstance(spec, Tracking) else spec.describe()
     lim_db = {e: float(np.max(v)) for e, v in lim.items() if np.size(v)}
     if not cands:
@@ -270,8 +275,9 @@ def _verdicts(stab: FamilyStability | None, n: int, pf_ok: bool | None, unstable
 
 def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unstable: list[int],
              unproven: list[int], stab: FamilyStability | None, pf_ok: bool | None, n: int, n_omega: int,
-             assumed: bool, unstable_visited: list[dict], coverage: Coverage, box: BoxStability | None = None
-             ) -> str:
+             assumed: bool, unstable_visited: list[dict], coverage: Coverage, box: BoxStability | None = None,
+             fam: Family | None = None) -> str:
+    dt = coverage.dt
     parts = []
     for c in checks:
         if np.isnan(c.worst_margin_db):
@@ -283,45 +289,57 @@ def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unsta
     if unstable:
         j = unstable[0]
         if stab is not None and j in stab.ill_posed:
-            what = "ill-posed: 1 + G(inf)P(inf) = 0, or a neutral delay loop"
-        else:
+            what = ("ill-posed: 1 + G(inf)P(inf) = 0, or a neutral delay loop" if dt is None else
+                    "ill-posed: 1 + G(inf)H(inf) = 0, a non-causal sampled loop")
+        elif dt is None:
             what = f"max real pole {stab.max_real_pole[j]:.4g}"
-        parts.append(f"the closed loop is unstable for {len(unstable)} of {n} plants (e.g. plant {j}: {what})")
+        else:
+            what = f"largest closed-loop |z| {1.0 + stab.max_real_pole[j]:.6g} >= 1"
+        par = fam.parameters(j) if fam is not None and dt is not None else None
+        who = f"plant {j}" + (" (" + ", ".join(f"{k} = {v:.6g}" for k, v in par.items()) + ")" if par else "")
+        parts.append(f"the closed loop is unstable for {len(unstable)} of {n} plants (e.g. {who}: {what})")
     if unstable_visited:
         p = unstable_visited[0]
         parts.append(f"the closed loop is unstable for {len(unstable_visited)} plants found by the worst-case "
                      "search (e.g. " + ", ".join(f"{k} = {v:.6g}" for k, v in p.items()) + ")")
     if box is not None and box.status == "violated":
         par = ", ".join(f"{k} = {v:.8g}" for k, v in box.counterexample.items())
-        parts.append(f"the closed loop is unstable for a plant of the box between the samples ({par}: max real "
-                     f"pole {box.counterexample_max_real_pole:.3g}; {box.reason})")
+        pole = (f"max real pole {box.counterexample_max_real_pole:.3g}" if dt is None else
+                f"largest closed-loop |z| {1.0 + box.counterexample_max_real_pole:.6g}")
+        parts.append(f"the closed loop is unstable for a plant of the box between the samples ({par}: {pole}; "
+                     f"{box.reason})")
     if pf_ok is False:
         parts.append("the prefilter is unstable")
     if stable is None and not assumed:
         why = ("Padé and Nyquist disagree or are inconclusive" if stab is not None and stab.disagreements
                else "no usable rational model" if stab is None else "a pole too close to the axis to decide")
         parts.append(f"closed-loop stability of {len(unproven) or n} plants is not proven ({why})")
+    at = "" if dt is None else f" (the sampled loop at the sampling instants, T = {dt:g} s)"
     if parts:
-        return "Failed: " + "; ".join(parts) + "."
+        return f"Failed{at}: " + "; ".join(parts) + "."
     worst = max((c.worst_margin_db for c in checks), default=-np.inf)
     nspec = f"{len(checks)} spec{' holds' if len(checks) == 1 else 's hold'}"
     stab_txt = (f"closed-loop stability of {len(unproven) or n} plants is assumed, not proven" if assumed
                 else _stability_text(box, n, coverage))
     cov = {"box": f"{n} plants of the box and a worst-case search ({coverage.search_plants} more plants)",
            "sampled": f"{n} sampled plants", "frd": f"{n} plants (design frequencies only)"}[coverage.family]
-    span = f"[{coverage.omega_range[0]:.3g}, {coverage.omega_range[1]:.3g}] rad/s"
-    lim = " and the limits omega -> 0, inf" if coverage.limits in ("exact", "models") else ""
-    return (f"Verified: {nspec} on {n_omega} frequencies in {span}{lim} x {cov} (worst margin {worst:.3g} dB) "
+    span = f"[{coverage.omega_range[0]:.3g}, {coverage.omega_range[1]:.6g}] rad/s"
+    lim = ("" if coverage.limits not in ("exact", "models") else " and the limits omega -> 0, inf" if dt is None
+           else " and the limits omega -> 0 (z = 1), pi/T (z = -1)")
+    return (f"Verified{at}: {nspec} on {n_omega} frequencies in {span}{lim} x {cov} (worst margin {worst:.3g} dB) "
             f"and {stab_txt}.")
 
 
 def _stability_text(box: BoxStability | None, n: int, coverage: Coverage) -> str:
     """What the success message says of stability: proved for the box, or for the samples only."""
     if box is not None and box.status == "proved":
+        if coverage.dt is not None:
+            return "the closed loop of the plant is stable (|z| < 1)"
         return "closed-loop stability is proved for every plant of the box (zero exclusion)"
     more = f" and the {coverage.search_plants} searched plants" if coverage.search_plants else ""
     why = f" ({box.reason})" if box is not None else ""
-    return (f"the closed loops of the {n} sampled plants{more} are stable; stability between them is not "
+    unit = "" if coverage.dt is None else " (|z| < 1)"
+    return (f"the closed loops of the {n} sampled plants{more} are stable{unit}; stability between them is not "
             f"proven{why}")
 
 
@@ -354,26 +372,38 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
            omega: Any = None, plants: Mapping[str, Any] | str | None = None, tol_db: float = 1e-6,
            design_omega: Any = None, pade_order: int | None = None, assume_stable: bool = False,
            nyquist: bool | None = None, extra_omega: Any = None, search: bool = True,
-           prove_stability: bool = True, node_budget: int = NODE_BUDGET) -> Verification:
+           prove_stability: bool = True, node_budget: int = NODE_BUDGET,
+           intersample: bool | Mapping[str, Any] = False) -> Verification:
     """Verify a QFT design on the whole frequency axis, for the worst plant of the box, with stability.
+
+    A sampled family (a :class:`~qftopt.sampled.SampledPlant`, or a
+    :class:`~qftopt.templates.TemplateSet` with ``dt = T``) is verified in z
+    with a discrete controller (:mod:`.discrete`): the same checks and result
+    on ``(0, pi/T]``, frequencies physical, the limits at ``z = 1`` and
+    ``z = -1``, stability by the closed-loop roots in z (``|z| < 1``); it
+    certifies the loop at the sampling instants.
 
     Parameters
     ----------
-    templates_or_plant : TemplateSet or UncertainPlant
-        The plant family.  An :class:`~qftopt.plant.UncertainPlant` is a
-        parameter box, sampled with ``plants`` and searched between the
-        samples; a :class:`~qftopt.templates.TemplateSet` is evaluated at
-        any frequency through its plant, rational models or response
-        function (a TemplateSet with a plant is searched like a box).
+    templates_or_plant : TemplateSet, UncertainPlant or SampledPlant
+        The plant family.  An :class:`~qftopt.plant.UncertainPlant` (or a
+        :class:`~qftopt.sampled.SampledPlant`) is a parameter box, sampled
+        with ``plants`` and searched between the samples; a
+        :class:`~qftopt.templates.TemplateSet` is evaluated at any frequency
+        through its plant, rational models or response function (a
+        TemplateSet with a plant is searched like a box).
     specs : sequence of Spec
         The specifications; each is checked on its band (a spec without one
         on all of ``(0, inf)``).
     controller : control.TransferFunction or float
-        The controller ``G`` (SISO, continuous, proper).
+        The controller ``G`` (SISO, proper; continuous for a continuous
+        family, discrete with the family's ``dt`` for a sampled one: a
+        mismatch is an InputError).
     prefilter : control.TransferFunction or float, optional
-        The prefilter ``F``.  With it, :class:`~qftopt.specs.Tracking` checks
-        the absolute tolerances ``|T_l| <= |F T_k| <= |T_u|``; without, the
-        spread of ``|T_k|`` over the plants.  Its own stability is checked.
+        The prefilter ``F`` (same time base as the family).  With it,
+        :class:`~qftopt.specs.Tracking` checks the absolute tolerances
+        ``|T_l| <= |F T_k| <= |T_u|``; without, the spread of ``|T_k|`` over
+        the plants.  Its own stability is checked.
     omega : array_like, optional
         A grid used *as given* instead of the coverage described in the
         module docstring (no limits; the search stays within its range).
@@ -413,6 +443,13 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         Boxes of (parameters, frequency) the proof may evaluate (a
         deterministic budget; when spent, stability is reported as checked
         on the sampled plants only).
+    intersample : bool or dict
+        Sampled families only: also simulate the hybrid loop (continuous
+        plants, zero-order hold, the discrete controller) for the box's
+        edges and nominal (:func:`.discrete.intersample`; a dict passes its
+        options) and report the inter-sample ripple in
+        ``Verification.intersample`` (information: it does not change
+        ``success``).  Off by default (it costs a simulation).
 
     Returns
     -------
@@ -421,9 +458,10 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     Raises
     ------
     InputError
-        Bad controller or prefilter (improper, discrete, MIMO), no frequencies
-        to build a grid from, an explicit ``omega`` where the family cannot be
-        evaluated.
+        Bad controller or prefilter (improper, MIMO, a time base other than
+        the family's), no frequencies to build a grid from, an explicit
+        ``omega`` where the family cannot be evaluated; for a sampled family
+        a design frequency or spec band at or above ``pi/T``.
 
     Examples
     --------
@@ -440,18 +478,38 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     >>> max(c.design_margins_db.values()) < 0
     True
     """
+    from ..timebase import check_timebase
+    from . import discrete as zd
+
     specs = list(specs)
     tol_db = float(tol_db)
     fam = family_of(templates_or_plant, plants, design_omega)
     dom = _design_frequencies(fam, specs)
-    ctrl = _system_coefficients(controller, "controller")
-    pf = None if prefilter is None else _system_coefficients(prefilter, "prefilter")
-    g_eval, f_eval = _evaluator(ctrl), _evaluator(pf)
+    T = fam.dt
+    loop = sstab = None
+    if T is None:
+        check_timebase(controller, None, "controller", "the plant family")
+        if prefilter is not None:
+            check_timebase(prefilter, None, "prefilter", "the plant family")
+        ctrl = _system_coefficients(controller, "controller")
+        pf = None if prefilter is None else _system_coefficients(prefilter, "prefilter")
+        g_eval, f_eval = _evaluator(ctrl), _evaluator(pf)
+    else:
+        zd.check_sampled_frequencies(specs, dom, omega, extra_omega, T)
+        loop = zd.sampled_loop(controller, prefilter, T)
+        ctrl, pf, g_eval, f_eval = loop.ctrl_z, loop.pf_z, loop.g_eval, loop.f_eval
     notes: list[str] = []
 
     # 1. stability of the sampled plants; 2. the grid
-    stab = _stability(fam, ctrl, dom, omega, pade_order, nyquist)
-    plan, limit_mode = _grid(fam, specs, dom, omega, extra_omega, ctrl, pf, stab, g_eval)
+    if T is None:
+        stab = _stability(fam, ctrl, dom, omega, pade_order, nyquist)
+        plan, limit_mode = _grid(fam, specs, dom, omega, extra_omega, ctrl, pf, stab, g_eval)
+    else:
+        ref = zd._reference_band(dom, np.atleast_1d(np.asarray(omega if omega is not None else [0.5 * math.pi / T],
+                                                                float)), T)
+        sstab = zd.sampled_stability(fam.models, fam.w_models, loop, ref) if fam.models is not None else None
+        stab = None if sstab is None else sstab.family
+        plan, limit_mode = zd.sampled_grid(fam, specs, dom, omega, extra_omega, loop, sstab)
     grid = plan.omega
     # 3. margins on the grid, at the design frequencies, in the limits
     curves, L0, dropped = evaluate_on_grid(fam, specs, grid, g_eval, f_eval, phase_free_above=plan.phase_free_above)
@@ -459,7 +517,7 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         notes.append(f"{int(dropped.sum())} grid frequencies dropped (a plant or the controller has a pole "
                      f"on the imaginary axis there), e.g. omega = {grid[dropped][0]:.6g} rad/s")
     rows_d = design_margins(fam, specs, dom, g_eval, f_eval)
-    lims = _limits(fam, specs, ctrl, pf, limit_mode)
+    lims = _limits(fam, specs, ctrl, pf, limit_mode) if T is None else zd.sampled_limits(fam, specs, loop, limit_mode)
     # 4. local refinement of the peaks; 5. the worst-case search over the box
     refine = fam.response is not None and omega is None
     peaks = [refine_peaks(fam, s, c, g_eval, f_eval, tol_db=tol_db, max_peaks=8 if fam.exact_models else 3)
@@ -470,37 +528,48 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     unstable_visited: list[dict] = []
     n_visited = 0
     if search and fam.kind == "box" and fam.plant is not None and fam.plant.uncertain_names and refine:
-        searches = _search(fam, specs, peaks, lims, pre_worst, tol_db, grid, g_eval, f_eval)
-        unstable_visited, n_visited, more = _visited_stability(fam, searches, ctrl, dom)
+        searches = _search(fam, specs, peaks, lims, pre_worst, tol_db, grid, g_eval, f_eval,
+                           None if T is None else math.pi / T)
+        unstable_visited, n_visited, more = (_visited_stability(fam, searches, ctrl, dom) if T is None else
+                                             zd.sampled_visited_stability(fam, searches, loop, ref))
         notes += more
     # 6. the rows, the verdicts, the coverage
-    cands = [_spec_worst(k, s, curves[k], peaks[k], lims[k], searches[k], fam, tol_db) for k, s in enumerate(specs)]
-    checks = [_spec_check(s, curves[k], cands[k], rows_d[k], lims[k], tol_db, spread=pf is None)
+    w_inf = math.inf if T is None else math.pi / T
+    cands = [_spec_worst(k, s, curves[k], peaks[k], lims[k], searches[k], fam, tol_db, w_inf)
+             for k, s in enumerate(specs)]
+    checks = [_spec_check(s, curves[k], cands[k], rows_d[k], lims[k], tol_db, spread=pf is None, w_inf=w_inf)
               for k, s in enumerate(specs)]
     worst_cases = tuple(w for c in cands for w in _keep_worst(c, tol_db))
     finite = [c.worst_margin_db for c in checks if not np.isnan(c.worst_margin_db)]
     worst = max(finite) if finite else (float("nan") if checks else -np.inf)
     feasible = all(c.ok for c in checks)
-    pf_ok = None if pf is None else prefilter_stable(*pf)
-    box = _box_stability(fam, stab, grid, ctrl, g_eval, dom, prove_stability, int(node_budget))
+    pf_ok = None if pf is None else (prefilter_stable(*pf) if T is None else zd.z_stable(pf[1]))
+    box = (_box_stability(fam, stab, grid, ctrl, g_eval, dom, prove_stability, int(node_budget)) if T is None else
+           zd.sampled_box_stability(fam, sstab, grid, loop, ref, prove_stability))
     stable, unstable, unproven = _verdicts(stab, fam.n_plants, pf_ok, unstable_visited, box)
     assumed = bool(assume_stable and stable is None and stab is None)
     success = bool(feasible and (stable is True or assumed))
     if stab is not None:
         notes = list(stab.notes) + notes
     else:
-        notes.append("no rational plant models: closed-loop stability cannot be proven"
-                     + (" (assumed, as requested)" if assume_stable else ""))
+        notes.append(("no rational plant models" if T is None else "no pulse transfer functions of the plants")
+                     + ": closed-loop stability cannot be proven" + (" (assumed, as requested)" if assume_stable else ""))
     nm = _nominal(fam, grid[~dropped], L0[~dropped], g_eval)
     ss = [s for s in searches if s is not None]
     coverage = Coverage((float(grid[0]), float(grid[-1])), int(grid.size), limit_mode, plan.description, fam.kind,
                         fam.n_plants, fam.n_edge, fam.n_interior, sum(s.starts for s in ss),
                         sum(s.evaluations for s in ss), n_visited, float(sum(s.time_s for s in ss)),
                         extra_omega=() if extra_omega is None or omega is not None else
-                        tuple(float(w) for w in np.atleast_1d(np.asarray(extra_omega, float))))
+                        tuple(float(w) for w in np.atleast_1d(np.asarray(extra_omega, float))), dt=T)
     message = _message(checks, feasible, stable, unstable, unproven, stab, pf_ok, fam.n_plants, int(grid.size),
-                       assumed, unstable_visited, coverage, box)
+                       assumed, unstable_visited, coverage, box, fam)
     n = fam.n_plants
+    inter = None
+    if intersample and T is not None:
+        opts = dict(intersample) if isinstance(intersample, Mapping) else {}
+        inter = zd.intersample(templates_or_plant, controller, prefilter, **opts)
+    elif intersample:
+        notes.append("intersample=True applies to sampled families only: nothing to simulate between samples")
     return Verification(
         feasible=bool(feasible), stable=stable, success=success, worst_margin_db=float(worst), specs=tuple(checks),
         unstable_plants=tuple(unstable), max_real_pole=stab.max_real_pole if stab else np.full(n, np.nan),
@@ -513,7 +582,8 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         dense=fam.response is not None, closed_loop_poles=stab.poles if stab else tuple(np.empty(0) for _ in range(n)),
         notes=tuple(notes), worst_cases=worst_cases, coverage=coverage,
         unstable_parameters=tuple(unstable_visited) + ((box.counterexample,) if box.status == "violated" else ()),
-        box_stability=box,
+        box_stability=box, dt=T, max_pole_magnitude=None if sstab is None else sstab.magnitude,
+        intersample=inter,
         **_parameter_table(fam))
 
 
@@ -563,3 +633,9 @@ def _nominal(fam: Family, grid: np.ndarray, L0: np.ndarray, g_eval: Any) -> Nomi
 def _sampling_options(plant: Any, plants: Mapping[str, Any] | str | None) -> dict:
     """Compatibility shim for the synthesis: the sampling of ``plants`` (``"dense"`` resolved)."""
     return sampling_options(plant, plants)
+
+
+# ``qft.verify`` is this function (qftopt re-exports it): the sampled-loop helpers are reachable from it as
+# ``qft.verify.c2d_check`` and ``qft.verify.intersample`` too (also ``from qftopt.verify import c2d_check``).
+verify.c2d_check = c2d_check            # type: ignore[attr-defined]
+verify.intersample = intersample        # type: ignore[attr-defined]

@@ -49,6 +49,13 @@ class Family:
         The responses *are* the rational models (limits are exact); False
         when the models only approximate the responses (fits).
     n_edge, n_interior : int
+    dt : float or None
+        ``None`` for continuous plants; the sample time ``T`` of a sampled
+        family (:mod:`.discrete`): ``response`` and :meth:`evaluate` then
+        give ``H(exp(j omega T))`` at the physical ``omega`` in ``[0, pi/T]``,
+        ``models`` is a :class:`~qftopt.zoh.SampledModels` and :attr:`rows`
+        is empty (the s-plane machinery does not apply; the w' image is
+        :attr:`w_models`).
     """
 
     response: Callable[[np.ndarray], np.ndarray] | None
@@ -63,6 +70,7 @@ class Family:
     exact_models: bool = False
     n_edge: int = 0
     n_interior: int = 0
+    dt: float | None = None
 
     def evaluate(self, omega: np.ndarray) -> np.ndarray:
         """Responses of every plant at ``omega`` (rad/s), shape (n_omega, n_plants)."""
@@ -85,8 +93,22 @@ class Family:
         """Rational models as ``[(num, den, delay), ...]`` (empty without models)."""
         cached = self.__dict__.get("_rows")
         if cached is None:
-            cached = plant_rows(self.models) if self.models is not None else []
+            cached = plant_rows(self.models) if self.models is not None and self.dt is None else []
             self.__dict__["_rows"] = cached
+        return cached
+
+    @property
+    def w_models(self) -> Any:
+        """The w' image of a sampled family's models (:func:`.discrete.w_image`); the models
+        themselves when continuous (None without models)."""
+        if self.dt is None or self.models is None:
+            return self.models
+        cached = self.__dict__.get("_w_models")
+        if cached is None:
+            from .discrete import w_image
+
+            cached = w_image(self.models)
+            self.__dict__["_w_models"] = cached
         return cached
 
     def parameters(self, j: int) -> dict | None:
@@ -211,12 +233,16 @@ def family_of(obj: Any, plants: Mapping[str, Any] | str | None, design_omega: An
     """
     from ..plant import UncertainPlant
     from ..templates import TemplateSet
+    from .discrete import sampled_dt, sampled_family
 
     dom = None
     if design_omega is not None:
         dom = np.unique(np.atleast_1d(np.asarray(design_omega, dtype=float)).ravel())
         if dom.size == 0 or not np.all(np.isfinite(dom)) or np.any(dom <= 0):
             raise InputError("design_omega must be positive finite frequencies in rad/s")
+    dt = sampled_dt(obj)
+    if dt is not None:
+        return sampled_family(obj, plants, dom, dt)
     if isinstance(obj, UncertainPlant):
         return _box_family(obj, plants, dom)
     if isinstance(obj, TemplateSet):

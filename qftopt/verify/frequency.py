@@ -295,9 +295,9 @@ def plan_grid(*, design_omega: np.ndarray | None, specs: Sequence[Any], rows: Se
     parts += [a for a in anchors]
     res = _resonance_points(poles, lo, hi)
     # the delay phase matters while |L| >= 0.01; beyond, the worst phase bounds |N/(1+L)| within 0.09 dB
-    d_hi = _critical_band(models if models is not None else rows, controller, _DELAY_LEVEL)[1]
-    dly, phase_free = _delay_points(rows, lo, min(hi, d_hi if d_hi > 0 else hi))
-    if dly.size and d_hi > 0 and math.isinf(phase_free):
+    c_dly = _critical_band(models if models is not None else rows, controller, _DELAY_LEVEL)[1]
+    dly, phase_free = _delay_points(rows, lo, min(hi, c_dly if c_dly > 0 else hi))
+    if dly.size and c_dly > 0 and math.isinf(phase_free):
         phase_free = float(dly[-1])
     grid = np.unique(np.concatenate([np.asarray(p, float) for p in parts] + [res, dly]))
     grid = grid[(grid > 0) & np.isfinite(grid)]

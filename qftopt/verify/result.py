@@ -164,6 +164,11 @@ class Coverage:
     notes : tuple of str
     extra_omega : tuple of float
         Frequencies added on request (``verify_frequencies``), all in the grid.
+    dt : float or None
+        ``None``: a continuous loop.  The sample time ``T`` of a sampled loop
+        (:mod:`.discrete`): the frequencies are physical, on ``(0, pi/T]``,
+        the limits are ``z = 1`` and ``z = -1``, and what is certified is the
+        loop at the sampling instants.
     """
 
     omega_range: tuple
@@ -180,6 +185,7 @@ class Coverage:
     search_s: float = 0.0
     notes: tuple = ()
     extra_omega: tuple = ()
+    dt: float | None = None
 
     def describe(self) -> str:
         """A short paragraph: the frequency range, the limits, the plants, the search.
@@ -196,6 +202,10 @@ class Coverage:
                "sampled": "no rational model: the limits are not checked beyond the grid ends",
                "none": "every spec has a band",
                "grid": "the given grid only"}.get(self.limits, self.limits)
+        if self.dt is not None and self.limits in ("exact", "models"):
+            lim = ("the limits omega -> 0 (z = 1) and omega -> pi/T (z = -1) checked exactly from the w' images "
+                   "of the " + ("pulse transfer functions" if self.limits == "exact" else
+                                "family's rational models (fits of its responses)"))
         extra = f", with the {len(self.extra_omega)} verify_frequencies" if self.extra_omega else ""
         txt = (f"Frequencies: {self.n_omega} points in [{self.omega_range[0]:.3g}, {self.omega_range[1]:.3g}] "
                f"rad/s ({self.frequency}{extra}); {lim}. ")
@@ -209,6 +219,12 @@ class Coverage:
                     f"search between them).")
         else:
             txt += f"Plants: {self.n_plants}, known at the design frequencies only."
+        if self.dt is not None:
+            txt += (f" Sampled loop (T = {self.dt:g} s): this certifies the loop at the sampling instants "
+                    f"(z = exp(j omega T), omega on (0, pi/T = {math.pi / self.dt:.6g}] rad/s); between the samples "
+                    "the hybrid loop is checked by simulation (verify(..., intersample=True)).")
+            if self.family == "box":
+                txt += " Stability between the sampled plants: searched, not proven (no interval proof for sampled plants)."
         return txt
 
     def to_dict(self) -> dict:
@@ -219,7 +235,7 @@ class Coverage:
                 "n_interior_plants": int(self.n_interior_plants), "search_starts": int(self.search_starts),
                 "search_evaluations": int(self.search_evaluations), "search_plants": int(self.search_plants),
                 "search_s": float(self.search_s), "notes": list(self.notes),
-                "extra_omega": [float(w) for w in self.extra_omega], "text": self.describe()}
+                "extra_omega": [float(w) for w in self.extra_omega], "dt": self.dt, "text": self.describe()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -347,7 +363,9 @@ class Verification:
         Plants of the checked set whose closed loop is unstable (or ill-posed).
     max_real_pole : ndarray, shape (n_plants,)
         Largest real part of the closed-loop poles of each plant (Padé model
-        for plants with a delay); ``nan`` without a rational model.
+        for plants with a delay); ``nan`` without a rational model.  For a
+        sampled loop (``dt`` set) the largest ``|z|`` minus 1 (negative:
+        stable, as in continuous time); ``max_pole_magnitude`` is ``|z|``.
     n_plants : int
         Number of plants in the checked set (the search visits more: see
         ``coverage``).
@@ -383,7 +401,8 @@ class Verification:
         False when the family is known only at its design frequencies (FRD
         data): then the specs were checked there only.
     closed_loop_poles : tuple of ndarray
-        The closed-loop poles of every plant (empty array without a model).
+        The closed-loop poles of every plant (empty array without a model);
+        in z for a sampled loop.
     notes : tuple of str
         Further remarks (grid refinements, dropped frequencies, Padé accuracy...).
     worst_cases : tuple of WorstCase
@@ -404,6 +423,18 @@ class Verification:
         unstable plant between the samples: then ``stable`` is False and its
         parameters are in ``unstable_parameters``) or ``"sampled"`` (the
         sampled plants only; ``reason`` says why).
+    dt : float or None
+        ``None`` for a continuous loop; the sample time ``T`` of a sampled
+        loop (:mod:`.discrete`).  Then every frequency is physical, on
+        ``(0, pi/T]`` (``z = exp(j omega T)``; a limit at ``z = -1`` is
+        reported at ``omega = pi/T``), and the verification certifies the
+        loop *at the sampling instants* only.
+    max_pole_magnitude : ndarray or None
+        Sampled loops: the largest closed-loop ``|z|`` of every plant
+        (stable: ``< 1``); ``None`` for a continuous loop.
+    intersample : IntersampleCheck or None
+        The hybrid-loop simulation between the samples
+        (``verify(..., intersample=True)``, :func:`.discrete.intersample`).
 
     Examples
     --------
@@ -444,6 +475,9 @@ class Verification:
     parameter_names: tuple[str, ...] = ()
     plant_parameters: np.ndarray | None = field(default=None, repr=False)
     box_stability: Any = None
+    dt: float | None = None
+    max_pole_magnitude: np.ndarray | None = field(default=None, repr=False)
+    intersample: Any = None
 
     @property
     def stability_coverage(self) -> str:
@@ -460,8 +494,9 @@ class Verification:
         return "sampled" if self.box_stability is None else self.box_stability.status
 
     def __repr__(self) -> str:
+        dt = "" if self.dt is None else f"dt={self.dt:g}, "
         return (f"Verification(success={self.success}, feasible={self.feasible}, stable={self.stable}, "
-                f"worst_margin_db={self.worst_margin_db:.4g}, n_plants={self.n_plants}, "
+                f"worst_margin_db={self.worst_margin_db:.4g}, {dt}n_plants={self.n_plants}, "
                 f"n_omega={self.omega.size}, message={self.message!r})")
 
     def __bool__(self) -> bool:
@@ -538,6 +573,11 @@ class Verification:
             "notes": list(self.notes),
             "stability_coverage": self.stability_coverage,
             "box_stability": None if self.box_stability is None else self.box_stability.to_dict(),
+            "dt": self.dt,
+            "max_pole_magnitude": None if self.max_pole_magnitude is None else
+            _jsonable_float(float(np.nanmax(self.max_pole_magnitude))) if np.any(~np.isnan(self.max_pole_magnitude))
+            else None,
+            "intersample": None if self.intersample is None else self.intersample.to_dict(),
         }
 
     def summary(self) -> str:
@@ -577,8 +617,13 @@ class Verification:
         lines.append("")
         stab = {True: "stable", False: "UNSTABLE", None: "not proven"}[self.stable]
         finite = self.max_real_pole[~np.isnan(self.max_real_pole)] if self.max_real_pole.size else np.empty(0)
-        mrp = f"; max real part of the closed-loop poles {finite.max():.4g}" if finite.size else ""
-        lines.append(f"Closed-loop stability over {self.n_plants} plants: {stab}{mrp}.")
+        if self.dt is None:
+            mrp = f"; max real part of the closed-loop poles {finite.max():.4g}" if finite.size else ""
+            lines.append(f"Closed-loop stability over {self.n_plants} plants: {stab}{mrp}.")
+        else:
+            mrp = f"; largest closed-loop |z| {1.0 + finite.max():.6g}" if finite.size else ""
+            lines.append(f"Closed-loop stability over {self.n_plants} sampled plants (roots in z, cross-checked in "
+                         f"w'): {stab}{mrp}.")
         if self.box_stability is not None:
             lines.append(self.box_stability.describe())
         if self.unstable_plants:
@@ -599,6 +644,11 @@ class Verification:
         else:
             lines.append(f"Grid: {self.omega.size} frequencies in [{self.omega[0]:.3g}, {self.omega[-1]:.3g}] rad/s"
                          + ("" if self.dense else " (design frequencies only)") + ".")
+        if self.dt is not None:
+            lines.append(f"This certifies the loop at the sampling instants (T = {self.dt:g} s); "
+                         + ("between them: " + self.intersample.describe() if self.intersample is not None else
+                            "between them it is not checked here (verify(..., intersample=True) simulates the "
+                            "hybrid loop)."))
         for n in self.notes:
             lines.append(f"Note: {n}")
         lines.append("")

@@ -115,6 +115,10 @@ class BoxStability:
     search_starts, search_evaluations : int
     time_s : float
         Time of the search and the proof (information; no decision depends on it).
+    dt : float or None
+        The sample time of a sampled family (:mod:`.discrete`): then
+        ``counterexample_max_real_pole`` is the counterexample's largest
+        closed-loop ``|z|`` minus 1, and there is no proof (only the search).
 
     Examples
     --------
@@ -136,6 +140,7 @@ class BoxStability:
     search_starts: int = 0
     search_evaluations: int = 0
     time_s: float = 0.0
+    dt: float | None = None
 
     @property
     def proved(self) -> bool:
@@ -154,8 +159,10 @@ class BoxStability:
             return f"Stability over the box: proved ({self.reason}; {self.nodes} of {self.node_budget} boxes)."
         if self.status == "violated":
             par = ", ".join(f"{k} = {v:.8g}" for k, v in (self.counterexample or {}).items())
+            pole = (f"max real pole {self.counterexample_max_real_pole:.3g}" if self.dt is None else
+                    f"largest closed-loop |z| {1.0 + self.counterexample_max_real_pole:.6g}")
             return (f"Stability over the box: VIOLATED: the closed loop of the plant {par} is unstable "
-                    f"(max real pole {self.counterexample_max_real_pole:.3g}); {self.reason}.")
+                    f"({pole}); {self.reason}.")
         return f"Stability over the box: checked on the sampled plants only ({self.reason})."
 
     def to_dict(self) -> dict:
@@ -175,7 +182,7 @@ class BoxStability:
                 "boundary": par(self.boundary), "nodes": int(self.nodes), "node_budget": int(self.node_budget),
                 "omega_closed": [_jsonable_float(self.omega_closed[0]), _jsonable_float(self.omega_closed[1])],
                 "search_starts": int(self.search_starts), "search_evaluations": int(self.search_evaluations),
-                "time_s": float(self.time_s), "text": self.describe()}
+                "time_s": float(self.time_s), "dt": self.dt, "text": self.describe()}
 
 
 @dataclass
