@@ -255,3 +255,74 @@ def test_partial_last_period_and_output_grid():
     assert np.all(np.diff(sim.t) >= 0)
     assert np.sum(np.isclose(sim.t, 10 * T, rtol=0, atol=1e-15)) == 2
     assert sim.sample_time == T and sim.derivatives == "impulsive"
+
+
+# ------------------------------------------------------------- sampled LTIE templates
+
+@pytest.fixture(scope="module")
+def ltie_small():
+    from qftopt.fjr import ltie_templates
+
+    return ltie_templates([1.0, 8.0, 100.0], a_points=3)     # 99 plants, with fits
+
+
+def test_sampled_ltie_templates_are_the_zoh_of_the_fits(ltie_small):
+    from qftopt.fjr.sampled import sampled_ltie_templates
+
+    T = 5e-3
+    om = np.array([1.0, 8.0, 100.0, 600.0])
+    ts = sampled_ltie_templates(om, T, continuous=ltie_small)
+    assert ts.dt == T and ts.n_plants == ltie_small.n_plants and ts.nominal_index == ltie_small.nominal_index
+    for k in (0, ts.nominal_index, 61, ts.n_plants - 1):
+        Gd = control.c2d(control.tf(ltie_small.models.num[k], ltie_small.models.den[k]), T, "zoh")
+        ref = np.array([Gd(np.exp(1j * w * T)) for w in om])
+        # 2e-8 measured: the polynomials in z of slow poles sampled fast are ill-conditioned (both ways)
+        np.testing.assert_allclose(ts.values[:, k], ref, rtol=1e-6)
+    # phases continuous and consistent: the hold's lag omega T / 2 below the continuous fit's phase
+    # (to the fit's own sampling distortion, which grows towards pi/T)
+    cont_ph = np.degrees(np.unwrap(np.angle(ltie_small.models.freqresp(np.geomspace(1e-2, 600.0, 2000))),
+                                   axis=0))
+    cont_at = np.array([np.interp(w, np.geomspace(1e-2, 600.0, 2000), cont_ph[:, ts.nominal_index]) for w in om])
+    lag = ts.phase_deg[:, ts.nominal_index] - (cont_at - np.degrees(om * T / 2))
+    assert np.all(np.abs(lag[:3]) < 0.5)
+    np.testing.assert_allclose(np.exp(1j * np.radians(ts.phase_deg)), ts.values / np.abs(ts.values), atol=1e-9)
+
+
+def test_sampled_ltie_templates_refuse_frequencies_at_nyquist(ltie_small):
+    from qftopt.fjr.sampled import sampled_design_frequencies, sampled_ltie_templates, sampled_paper_specs
+
+    with pytest.raises(InputError, match=r"1000 rad/s is at or above pi/T = 628\.3"):
+        sampled_ltie_templates([1.0, 1000.0], 1 / 200, continuous=ltie_small)
+    with pytest.raises(InputError, match="sample time must be finite"):
+        sampled_ltie_templates([1.0], -1e-3, continuous=ltie_small)
+    assert sampled_design_frequencies(1 / 200)[-1] == 500.0
+    assert sampled_design_frequencies(1e-3)[-1] == 1000.0
+    assert np.all(sampled_paper_specs(1 / 200)[1].omega < np.pi * 200)
+    with pytest.raises(InputError, match="no design frequency below pi/T"):
+        sampled_design_frequencies(100.0)
+
+
+def test_aliasing_sum_is_the_zoh_equivalent_of_rational_plants(ltie_small):
+    """Poisson's formula over the fits (36 of 99 with right-half-plane poles) against zoh_equivalent."""
+    from qftopt.fjr.sampled import aliased_zoh_response
+    from qftopt.zoh import zoh_equivalent
+
+    assert sum(np.any(np.roots(d).real > 0) for d in ltie_small.models.den) > 10
+    T = 5e-3
+    om = np.geomspace(0.1, 0.99 * np.pi / T, 40)
+    exact = zoh_equivalent(ltie_small.models, T).freqresp(om)
+    errs = [np.max(np.abs(aliased_zoh_response(ltie_small.models.freqresp, om, T, aliases=n) / exact - 1))
+            for n in (50, 200)]
+    print("aliasing sum vs zoh_equivalent, 50 and 200 aliases:", errs)   # measured 1.6e-5, 2.5e-7: O(n^-3)
+    assert errs[1] < 1e-6 and errs[0] > 10 * errs[1]
+
+
+def test_sampled_fit_error_is_measured_against_the_exact_ltie(ltie_small):
+    from qftopt.fjr.sampled import sampled_fit_error
+
+    rep = sampled_fit_error(ltie_small, 1e-3, np.geomspace(0.1, 0.99 * np.pi / 1e-3, 25))
+    print(rep)
+    # the fits' continuous error is ~1.5e-3; sampling leaves it of that order (aliases of the fits above 1e4)
+    assert 1e-4 < rep.max_rel_error < 5e-3
+    assert 1e-4 < rep.continuous_max_rel_error < 3e-3
+    assert rep.max_db < 0.05 and rep.max_deg < 0.3
