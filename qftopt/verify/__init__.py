@@ -477,6 +477,13 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     (1.84, 367, {'k': 10.0, 'a': 10.0})
     >>> max(c.design_margins_db.values()) < 0
     True
+
+    The same design sampled at 1 kHz (Tustin), verified in z on ``(0, pi/T]``:
+
+    >>> vd = qft.verify(plant.discretize(0.001), [qft.RobustStability(1.2)], qft.discretize_controller(G, 0.001),
+    ...                 design_omega=[0.1, 1, 10])
+    >>> vd.dt, vd.stable, float(vd.omega[-1]) == np.pi / 0.001, round(vd.specs[0].worst_margin_db, 2)
+    (0.001, True, True, 4.73)
     """
     from ..timebase import check_timebase
     from . import discrete as zd

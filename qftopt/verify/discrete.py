@@ -428,8 +428,8 @@ def check_sampled_frequencies(specs: Sequence[Any], dom: np.ndarray | None, omeg
 
 # ------------------------------------------------------------------ stability
 def z_closed_loop_roots(num_p: np.ndarray, den_p: np.ndarray, nc: np.ndarray, dc: np.ndarray
-                        ) -> tuple[list[np.ndarray], list[int]]:
-    """Roots in z of ``d_G d_H + n_G n_H`` for every plant row, and the ill-posed rows.
+                        ) -> tuple[list[np.ndarray], list[int], np.ndarray]:
+    """Roots in z of ``d_G d_H + n_G n_H`` for every plant row, the ill-posed rows, and each row's largest ``|z|``.
 
     Rows of equal degree are solved together: their monic companion
     matrices are stacked into one ``(k, N, N)`` array for one
@@ -439,9 +439,10 @@ def z_closed_loop_roots(num_p: np.ndarray, den_p: np.ndarray, nc: np.ndarray, dc
 
     Examples
     --------
-    >>> r, ill = z_closed_loop_roots(np.array([[0.0, 1.0]]), np.array([[1.0, -1.0]]), np.array([0.5]), np.array([1.0]))
-    >>> r[0].round(12).tolist(), ill                 # z - 1 + 0.5 = 0
-    ([(0.5+0j)], [])
+    >>> r, ill, mag = z_closed_loop_roots(np.array([[0.0, 1.0]]), np.array([[1.0, -1.0]]), np.array([0.5]),
+    ...                                   np.array([1.0]))
+    >>> r[0].round(12).tolist(), ill, mag.tolist()             # z - 1 + 0.5 = 0
+    ([(0.5+0j)], [], [0.5])
     """
     from ..limits import polymul_rows
 
@@ -457,6 +458,7 @@ def z_closed_loop_roots(num_p: np.ndarray, den_p: np.ndarray, nc: np.ndarray, dc
     lead = char[np.arange(n), first]
     ill = np.abs(lead) <= _LEAD_RTOL * scale[np.arange(n), first]
     roots: list[np.ndarray] = [np.empty(0, dtype=complex)] * n
+    mag = np.where(ill, np.inf, 0.0)
     for f in np.unique(first[~ill]):
         idx = np.flatnonzero((first == f) & ~ill)
         c = char[idx, f:] / char[idx, f:f + 1]
@@ -468,9 +470,10 @@ def z_closed_loop_roots(num_p: np.ndarray, den_p: np.ndarray, nc: np.ndarray, dc
         if deg > 1:
             comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
         ev = np.linalg.eigvals(comp).astype(complex)
+        mag[idx] = np.max(np.abs(ev), axis=1)
         for i, j in enumerate(idx):
             roots[j] = ev[i]
-    return roots, [int(j) for j in np.flatnonzero(ill)]
+    return roots, [int(j) for j in np.flatnonzero(ill)], mag
 
 
 @dataclass(frozen=True, eq=False)
@@ -518,10 +521,9 @@ def sampled_stability(z_models: Any, w_models: Any, loop: SampledLoop, ref: tupl
 
     num, den = np.asarray(z_models.num, float), np.asarray(z_models.den, float)
     n = num.shape[0]
-    roots, ill = z_closed_loop_roots(num, den, *loop.ctrl_z)
-    mag = np.array([float(np.max(np.abs(r))) if r.size else 0.0 for r in roots])
-    mag[ill] = np.inf
-    z_status: list[bool | None] = [True if m < 1 - _UNIT_TOL else False if m > 1 + _UNIT_TOL else None for m in mag]
+    roots, ill, mag = z_closed_loop_roots(num, den, *loop.ctrl_z)
+    # verdicts as codes: 1 stable, 0 unstable, -1 undecided
+    zc = np.where(mag < 1 - _UNIT_TOL, 1, np.where(mag > 1 + _UNIT_TOL, 0, -1))
     notes: list[str] = []
     w_st = None
     if loop.w_improper:
@@ -532,23 +534,18 @@ def sampled_stability(z_models: Any, w_models: Any, loop: SampledLoop, ref: tupl
             w_st = family_stability(plant_rows(w_models), loop.ctrl_w, w_lo=ref[0], w_hi=ref[1], nyquist=False)
         except (InputError, np.linalg.LinAlgError) as exc:     # pragma: no cover - defensive
             notes.append(f"the w' cross-check of stability failed ({exc}); the z roots decide alone")
-    status: list[bool | None] = []
-    disagree = []
-    for j in range(n):
-        zs, ws = z_status[j], (None if w_st is None else w_st.status[j])
-        if j in ill:
-            status.append(False)
-        elif zs is None or ws is None:
-            status.append(ws if zs is None else zs)
-        elif zs != ws:
-            status.append(None)
-            disagree.append(j)
-        else:
-            status.append(zs)
+    wc = (np.full(n, -1) if w_st is None else
+          np.array([-1 if s is None else int(bool(s)) for s in w_st.status], dtype=int))
+    ill_mask = np.zeros(n, bool)
+    ill_mask[ill] = True
+    clash = (zc >= 0) & (wc >= 0) & (zc != wc) & ~ill_mask
+    code = np.where(ill_mask, 0, np.where(clash, -1, np.where(zc >= 0, zc, wc)))
+    status = [None if c < 0 else bool(c) for c in code]
+    disagree = [int(j) for j in np.flatnonzero(clash)]
     if disagree:
         notes.append(f"the closed-loop roots in z and the w' eigenvalue check disagree for plants "
                      f"{_index_list(disagree)}: stability undecided")
-    near = [j for j in range(n) if z_status[j] is None and j not in ill]
+    near = [int(j) for j in np.flatnonzero((zc < 0) & ~ill_mask)]
     if near:
         notes.append(f"plants {_index_list(near)}: a closed-loop pole within 1e-9 of the unit circle; decided by "
                      "the w' eigenvalue check" + ("" if w_st is not None else " (not available)"))
@@ -749,10 +746,11 @@ def sampled_box_stability(fam: Any, stab: SampledStability | None, grid: np.ndar
     if box.status == "violated":
         th = np.array([[box.counterexample[k] for k in names]])
         zm = fam.plant.z_models({k: th[:, j] for j, k in enumerate(names)})
-        roots, _ = z_closed_loop_roots(np.asarray(zm.num, float), np.asarray(zm.den, float), *loop.ctrl_z)
-        mag = float(np.max(np.abs(roots[0]))) if roots[0].size else math.nan
-        return replace(box, counterexample_max_real_pole=mag - 1.0, dt=T)
+        _, _, mag = z_closed_loop_roots(np.asarray(zm.num, float), np.asarray(zm.den, float), *loop.ctrl_z)
+        return replace(box, counterexample_max_real_pole=float(mag[0]) - 1.0, dt=T)
     if box.status == "sampled":
+        if box.reason != "the proof was not requested":        # e.g. no stable sampled plant to start from
+            return replace(box, reason=f"{_NO_PROOF}; {box.reason}", dt=T)
         found = ("" if not np.isfinite(box.min_distance) else
                  f"; the search between the samples found no plant on the stability boundary (smallest "
                  f"|1 + L|/(1 + |L|) = {box.min_distance:.3g} at omega = {box.at_omega:.5g} rad/s)")
@@ -987,7 +985,7 @@ def intersample(family: Any, controller: Any, prefilter: Any = None, *, t_end: f
     if t_end is None:
         zm = zoh_equivalent(models, T)
         cz = discrete_coefficients(controller, "controller", T)
-        roots, _ = z_closed_loop_roots(np.asarray(zm.num, float), np.asarray(zm.den, float), *cz)
+        roots, _, _ = z_closed_loop_roots(np.asarray(zm.num, float), np.asarray(zm.den, float), *cz)
         mags = np.concatenate([np.abs(r) for r in roots] + [np.zeros(1)])
         slow = float(np.max(mags[mags < 1.0], initial=0.0))
         tau = -T / math.log(slow) if slow > 0 else T
@@ -1078,6 +1076,8 @@ class C2DCheck:
         The continuous design verified on the continuous family (when one was given).
     prewarp_omega : float or None
         The frequency of ``"tustin_prewarp"`` (rad/s).
+    notes : tuple of str
+        E.g. the design frequencies at or above ``pi/T`` left out of the sampled verifications.
 
     Examples
     --------
@@ -1090,6 +1090,7 @@ class C2DCheck:
     rows: tuple
     continuous: Any = None
     prewarp_omega: float | None = None
+    notes: tuple = ()
 
     def __getitem__(self, method: str) -> C2DRow:
         for r in self.rows:
@@ -1129,12 +1130,14 @@ class C2DCheck:
         lines.append(f"T = {self.dt:g} s (pi/T = {math.pi / self.dt:.6g} rad/s); the discrete rows certify the loop "
                      "at the sampling instants" + (f"; tustin_prewarp at {self.prewarp_omega:.5g} rad/s"
                                                    if self.prewarp_omega is not None else "") + ".")
+        lines += [f"Note: {n}" for n in self.notes]
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
         """JSON-ready dict."""
         return {"dt": self.dt, "prewarp_omega": self.prewarp_omega, "rows": [r.to_dict() for r in self.rows],
-                "continuous": None if self.continuous is None else self.continuous.to_dict()}
+                "continuous": None if self.continuous is None else self.continuous.to_dict(),
+                "notes": list(self.notes)}
 
 
 def _sampled_target(family: Any, T: float) -> tuple[Any, Any, np.ndarray | None]:
@@ -1218,7 +1221,10 @@ def c2d_check(family: Any, specs: Sequence[Any], controller: Any, T: float, meth
         Also verify the continuous design on the continuous family (a
         reference row; only when a continuous family is given).
     **verify_kwargs
-        Passed to :func:`qftopt.verify` (``design_omega``, ``plants``, ...).
+        Passed to :func:`qftopt.verify` (``design_omega``, ``plants``, ...).  The
+        design frequencies at or above ``pi/T`` are left out of the sampled
+        verifications (said in ``notes``); a spec band reaching ``pi/T`` is an
+        InputError.
 
     Returns
     -------
@@ -1254,6 +1260,14 @@ def c2d_check(family: Any, specs: Sequence[Any], controller: Any, T: float, meth
     if continuous and cont is not None:
         v = verify(cont, specs, controller, prefilter=prefilter, **kw)
         ref = C2DRow("continuous", controller, prefilter, v, float("nan"))
+    notes: list[str] = []
+    if kw.get("design_omega") is not None:
+        d = np.atleast_1d(np.asarray(kw["design_omega"], float)).ravel()
+        above = d >= math.pi / T * (1 - 1e-12)
+        if np.any(above):
+            notes.append(f"design frequencies {', '.join(f'{w:g}' for w in d[above])} rad/s are at or above pi/T = "
+                         f"{math.pi / T:.6g} rad/s: left out of the sampled verifications")
+            kw["design_omega"] = d[~above] if np.any(~above) else None
     rows = []
     for m in methods:
         opt = {"prewarp_omega": pw} if m == "tustin_prewarp" else {}
@@ -1270,4 +1284,4 @@ def c2d_check(family: Any, specs: Sequence[Any], controller: Any, T: float, meth
         with np.errstate(all="ignore"):
             k = float(abs(np.polyval(num, -1.0) / np.polyval(den, -1.0)))
         rows.append(C2DRow(m, Gd, Fd, v, k))
-    return C2DCheck(float(T), tuple(rows), ref, pw)
+    return C2DCheck(float(T), tuple(rows), ref, pw, tuple(notes))

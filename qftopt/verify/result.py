@@ -268,7 +268,8 @@ class SpecCheck:
         Worst margin over the sampled plants at each of ``omega`` (dB).
     tol_db : float
     band : (float, float)
-        The band checked (rad/s): ``(0, inf)`` for a spec without one.
+        The band checked (rad/s): ``(0, inf)`` for a spec without one (``(0, pi/T)``
+        for a sampled loop).
     limits_db : dict
         ``{"0": margin, "inf": margin}`` of the limits where they were checked.
     worst : WorstCase or None
