@@ -288,3 +288,67 @@ def test_cli_sweep_of_a_sampled_problem_exits_2(tmp_path, capsys):
     path = _write(tmp_path, _with_design("sample_time = 0.01"))
     assert main(["sweep", str(path), "--orders", "0/1"]) == 2
     assert "sampled problem ([design] sample_time = 0.01 s) is not supported by the order sweep" in _one_line_error(capsys)
+
+
+# --------------------------------------------------------------------------- verify of a sampled problem
+SIMPLE = """
+[plant]
+expression = "k/(s+1)"
+parameters = { k = [1, 2] }
+sampling = { method = "grid", points = 3 }
+[design]
+frequencies = [0.5, 2, 10]
+sample_time = 0.1
+[[specs]]
+kind = "sensitivity"
+bound = 2
+[controller]
+num = [1.0]
+den = [1.0]
+"""
+
+
+def test_cli_verify_sampled_problem_with_the_files_controller(tmp_path, capsys):
+    """The file's controller (a gain, dt = T) on the sampled box: |S| = |1/(1 + H)| of the ZOH of
+    k/(s+1) stays below 2 on (0, pi/T] (checked here on a dense grid too)."""
+    path = _write(tmp_path, SIMPLE)
+    js = tmp_path / "v.json"
+    assert main(["verify", str(path), "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    assert "sampling instants" in out and "T = 0.1 s" in out
+    T = 0.1
+    w = np.linspace(1e-3, np.pi / T, 4000)
+    z = np.exp(1j * w * T)[:, None]
+    k = np.linspace(1, 2, 41)
+    e = np.exp(-T)
+    S = 1.0 / (1.0 + k * (1 - e) / (z - e))
+    assert np.max(np.abs(S)) < 2.0
+    assert json.loads(js.read_text())["success"] is True
+
+
+def test_cli_verify_sampled_problem_num_den_in_z_fails_with_exit_1(tmp_path, capsys):
+    """Example 2 at T = 1 ms: the Tustin image of the continuous 1/2 design (verified in continuous
+    time) misses robust stability on the sampled box (the ZOH lag): exit 1, and the numbers are those
+    of qft.verify on problem.sampled_plant."""
+    G = control.tf([2770224.3284581583, 10523726.912535653], [1.0, 1193.7122915660416, 704320.1774318471])
+    Gd = qft.discretize_controller(G, 0.001, "tustin")
+    path = _write(tmp_path, _with_design("sample_time = 0.001"))
+    num = " ".join(repr(float(c)) for c in Gd.num[0][0])
+    den = " ".join(repr(float(c)) for c in Gd.den[0][0])
+    js = tmp_path / "v.json"
+    assert main(["verify", str(path), "--num", num, "--den", den, "--json", str(js)]) == 1
+    out = capsys.readouterr().out
+    assert "robust_stability" in out and "VIOLATED" in out and "sampling instants" in out
+    p = load_problem(path)
+    v = qft.verify(p.sampled_plant, p.specs, Gd, design_omega=p.omega)
+    data = json.loads(js.read_text())
+    assert data["success"] is False and not v.success
+    worst = max(c.worst_margin_db for c in v.specs)
+    assert worst > 1.0
+    assert max(c["worst_margin_db"] for c in data["specs"]) == pytest.approx(worst, abs=1e-9)
+    # the same through a --design JSON of the discrete controller
+    design = tmp_path / "d.json"
+    qft.write_json(design, {"controller": Gd, "prefilter": None})
+    assert json.loads(design.read_text())["controller"]["dt"] == 0.001
+    assert main(["verify", str(path), "--design", str(design)]) == 1
+    assert "VIOLATED" in capsys.readouterr().out
