@@ -108,6 +108,20 @@ def _cmd_fjr(args: argparse.Namespace) -> int:
     _use_agg()
     from .fjr.report import automatic_designs
 
+    if args.sample_time is not None:                  # the study under a sampled slow controller, one rate
+        from .fjr.sampled import run_sampled_report
+        from .zoh import check_sample_time
+
+        T = check_sample_time(args.sample_time, "--sample-time")   # InputError (a QFTError): exit 2
+        cb, close_bar = _message_progress(keep=True)
+        try:
+            run_sampled_report(args.out, T, sensing=args.sensing, progress=cb)
+        finally:
+            close_bar()
+        if args.json:
+            write_json(args.json, json.loads((Path(args.out) / "sampled.json").read_text()))
+            print(f"wrote {args.json}")
+        return 0
     hook = automatic_designs if args.synthesis else None
     cb, close_bar = _message_progress(keep=True)
     try:
@@ -645,6 +659,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the paper's design only (default: also synthesize the automatic 2/2 design with "
                         "IPOPT and put it beside the paper's in every table and figure)")
     f.add_argument("--synthesis", dest="synthesis", action="store_true", help=argparse.SUPPRESS)
+    f.add_argument("--sample-time", type=float, default=None, metavar="T",
+                   help="instead, the study under a slow controller sampled every T seconds (the robot, the fast PD "
+                        "and the corrective term continuous): the z-domain design on sampled LTIE templates against "
+                        "the discretized continuous designs, verified, with the sin(8t) metrics; writes sampled.md "
+                        "and sampled.json (--sensing and --json apply)")
     return parser
 
 
