@@ -171,7 +171,13 @@ class SampledBox:
 
     def frequency_response(self, omega: Any, samples: Any = None, *, check_finite: bool = True) -> np.ndarray:
         """``H(exp(j omega T))`` of the samples (their ``SampledModels``), omega in ``[0, pi/T]``."""
-        models = samples.models if samples is not None and samples.models is not None else self.z_models()
+        if hasattr(self.sampled, "models_of"):          # SampledPlant: the samples' pulse transfer functions, cached
+            models = self.sampled.models_of(samples)
+        elif samples is not None and hasattr(samples.models, "dt"):
+            models = samples.models
+        else:
+            models = self.z_models(None if samples is None else
+                                   {k: samples.values[:, j] for j, k in enumerate(samples.names)})
         return models.freqresp(omega, check_finite=check_finite)
 
     def evaluate(self, s: Any, params: Mapping[str, Any] | None = None, *, check_finite: bool = True) -> np.ndarray:

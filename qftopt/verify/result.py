@@ -221,8 +221,8 @@ class Coverage:
             txt += f"Plants: {self.n_plants}, known at the design frequencies only."
         if self.dt is not None:
             txt += (f" Sampled loop (T = {self.dt:g} s): this certifies the loop at the sampling instants "
-                    f"(z = exp(j omega T), omega on (0, pi/T = {math.pi / self.dt:.6g}] rad/s); between the samples "
-                    "the hybrid loop is checked by simulation (verify(..., intersample=True)).")
+                    f"(z = exp(j omega T), omega on (0, pi/T = {math.pi / self.dt:.6g}] rad/s); what happens between "
+                    "the samples is a separate check, a simulation of the hybrid loop (verify(..., intersample=True)).")
             if self.family == "box":
                 txt += " Stability between the sampled plants: searched, not proven (no interval proof for sampled plants)."
         return txt
