@@ -445,3 +445,26 @@ def test_intersample_ripple_of_a_slowly_sampled_light_mode():
     with pytest.raises(InputError, match="continuous plants are not known"):
         m = SampledModels(np.array([[0.0, 0.5]]), np.array([[1.0, -0.5]]), 0.25)
         intersample(qft.TemplateSet(np.array([1.0]), m.freqresp([1.0]), models=m), control.tf([1], [1], 0.25))
+
+
+def test_a_plant_given_in_z_against_closed_forms():
+    """H(z) = k (1 - a)/(z - a) under G = 0.3 z/(z - 1): the closed-loop poles solve the quadratic
+    z^2 - (1 + a - c) z + a = 0, c = 0.3 k (1 - a); |S| on a dense grid; no continuous plant to simulate."""
+    sp = qft.SampledPlant.from_expression("k*(1-a)/(z-a)", {"k": (1.0, 2.0), "a": (0.5, 0.8)}, dt=0.1)
+    G = control.tf([0.3, 0.0], [1.0, -1.0], 0.1)
+    v = qft.verify(sp, [qft.Sensitivity(2.0)], G, design_omega=[0.1, 1.0, 10.0], intersample=True)
+    k, a = v.plant_parameters.T
+    c = 0.3 * k * (1 - a)
+    b = 1 + a - c
+    disc = np.sqrt((b ** 2 - 4 * a).astype(complex))
+    ref = np.maximum(np.abs((b + disc) / 2), np.abs((b - disc) / 2))
+    np.testing.assert_allclose(v.max_pole_magnitude, ref, atol=1e-12)
+    assert v.stable and np.all(ref < 1)
+    om = np.linspace(1e-3, math.pi / 0.1, 20001)
+    z = np.exp(1j * om * 0.1)[:, None]
+    Kg, Ag = np.meshgrid(np.linspace(1, 2, 21), np.linspace(0.5, 0.8, 21))
+    L = 0.3 * z / (z - 1) * Kg.ravel() * (1 - Ag.ravel()) / (z - Ag.ravel())
+    dense = float(np.max(20 * np.log10(np.abs(1 / (1 + L)) / 2.0)))
+    print("plant in z: dense", dense, "verified", v.worst_margin_db)
+    assert dense <= v.worst_margin_db + 1e-9 and v.worst_margin_db <= dense + 1e-3
+    assert v.intersample is None and any("inter-sample check was not run" in n for n in v.notes)

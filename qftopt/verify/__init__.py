@@ -574,7 +574,10 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     inter = None
     if intersample and T is not None:
         opts = dict(intersample) if isinstance(intersample, Mapping) else {}
-        inter = zd.intersample(templates_or_plant, controller, prefilter, **opts)
+        try:
+            inter = zd.intersample(templates_or_plant, controller, prefilter, **opts)
+        except InputError as exc:       # e.g. a plant given in z: no continuous plant to simulate
+            notes.append(f"the inter-sample check was not run: {exc}")
     elif intersample:
         notes.append("intersample=True applies to sampled families only: nothing to simulate between samples")
     return Verification(
