@@ -323,7 +323,8 @@ def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unsta
                 else _stability_text(box, n, coverage))
     cov = {"box": f"{n} plants of the box and a worst-case search ({coverage.search_plants} more plants)",
            "sampled": f"{n} sampled plants", "frd": f"{n} plants (design frequencies only)"}[coverage.family]
-    span = f"[{coverage.omega_range[0]:.3g}, {coverage.omega_range[1]:.6g}] rad/s"
+    hi = f"{coverage.omega_range[1]:.3g}" if dt is None else f"{coverage.omega_range[1]:.6g}"    # pi/T in full
+    span = f"[{coverage.omega_range[0]:.3g}, {hi}] rad/s"
     lim = ("" if coverage.limits not in ("exact", "models") else " and the limits omega -> 0, inf" if dt is None
            else " and the limits omega -> 0 (z = 1), pi/T (z = -1)")
     return (f"Verified{at}: {nspec} on {n_omega} frequencies in {span}{lim} x {cov} (worst margin {worst:.3g} dB) "
