@@ -165,8 +165,9 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
         wpd = per_decade if wide_per_decade is None else wide_per_decade
         lo, hi = np.log10(plane.min()) - wide_decades, np.log10(plane.max()) + wide_decades
         wide = np.logspace(lo, hi, int(np.ceil(wpd * (hi - lo))) + 1)
-        if dt is not None:
-            wide = np.r_[wide[wide < top_plane], top_plane]
+        if dt is not None:      # a band-less spec holds up to pi/T: the grid reaches the pool's top
+            hi = np.log10(top_plane)
+            wide = np.logspace(lo, hi, int(np.ceil(wpd * (hi - lo))) + 1)
         dense = np.union1d(dense, wide[(wide < dense[0]) | (wide > dense[-1])])
         top = wide[-1]
     dense = from_plane(dense, dt)

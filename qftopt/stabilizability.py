@@ -298,16 +298,43 @@ def stabilizability_obstructions(rows: Sequence[tuple], structure: Any) -> list[
     []
     """
     integ = int(structure.integrators)
+    dt = getattr(structure, "dt", None)        # a discrete structure: the rows are w' images, said in z too
     out: list[StabilizabilityObstruction] = []
     for i in parity_violations(rows, integ):          # vectorized screen; the reason worded per flagged plant
         num, den, delay = _row(rows, int(i))
         hit = _parity(num, den, delay, integ)
         if hit is not None:
-            out.append(StabilizabilityObstruction(int(i), *hit))
+            out.append(StabilizabilityObstruction(int(i), hit[0], hit[1] if dt is None else _in_z(hit[1], dt)))
     delays = np.asarray(rows.delay, float) if hasattr(rows, "num") else np.array([float(r[2]) for r in rows])
     if out or structure.zeros or structure.poles or np.any(delays > 0):
         return out
     return _pure_gain([_row(rows, i) for i in range(delays.size)], integ)
+
+
+def _in_z(reason: str, dt: float) -> str:
+    """A parity reason about w' rows worded for the sampled plant: ``s = 6.667`` becomes
+    ``w' = 6.667 (z = 2)``, the half-plane the unit circle's outside.
+
+    Examples
+    --------
+    >>> _in_z("its real zeros in the closed right half-plane at s = 6.667 and s = +inf enclose 1 real "
+    ...       "unstable pole (10)", 0.1)
+    "its real zeros in the closed right half w'-plane (on or outside the unit circle) at w' = 6.667 (z = 2) and w' = +inf (z = -1) enclose 1 real unstable pole (10, z = 3)"
+    """
+    import re
+
+    def z_of(w: float) -> str:
+        return "-1" if np.isinf(w) else f"{(1 + w * dt / 2) / (1 - w * dt / 2):.4g}" if w * dt != 2 else "inf"
+
+    def root(m: re.Match) -> str:
+        w = float(m.group(1).replace("+inf", "inf"))
+        return f"w' = {m.group(1)} (z = {z_of(w)})"
+
+    out = re.sub(r"\bs = ([+-]?(?:inf|[0-9.eE+-]+))", root, reason)
+    out = out.replace("the closed right half-plane", "the closed right half w'-plane (on or outside the unit circle)")
+    return re.sub(r"unstable pole(s?) \(([0-9.eE+, -]*)\)",
+                  lambda m: f"unstable pole{m.group(1)} ({m.group(2)}, z = " +
+                  ", ".join(z_of(float(v)) for v in m.group(2).split(", ") if v) + ")", out)
 
 
 def _row(rows: Any, i: int) -> tuple[np.ndarray, np.ndarray, float]:

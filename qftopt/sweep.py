@@ -121,7 +121,10 @@ class SweepPoint:
         """The controller as a ``control.TransferFunction`` (None without one)."""
         import control
 
-        return None if self.controller is None else control.tf(self.controller["num"], self.controller["den"])
+        if self.controller is None:
+            return None
+        dt = self.controller.get("dt")          # a discrete controller: coefficients in z
+        return control.tf(self.controller["num"], self.controller["den"], *([] if dt is None else [float(dt)]))
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -362,8 +365,11 @@ def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, pole
     with the synthesis' proof, else ``not_found`` with the search's evidence."""
     from .synthesis import synthesize
 
+    from .synthesis.discrete import templates_dt
+
     t0 = time.perf_counter()
-    st = ControllerStructure(zeros, poles)
+    dt = templates_dt(templates)          # sampled templates: a discrete structure of their sample time
+    st = ControllerStructure(zeros, poles, dt=dt)
     cold = synthesize(templates, specs, st, backend=backend, options=options, raise_on_failure=False)
     results = [cold]
     inherit = None if warm is None or warm.get("hf_gain") is None else _inherited(zeros, poles, warm, warm_from, [])
@@ -373,7 +379,7 @@ def design_point(templates: TemplateSet, specs: Sequence[Spec], zeros: int, pole
                                                 or not cold_pt.rank() < inherit.rank()):
         import control
 
-        G0 = control.tf(warm["warm_num"], warm["warm_den"])
+        G0 = control.tf(warm["warm_num"], warm["warm_den"], *([] if dt is None else [dt]))
         results.append(synthesize(templates, specs, st, backend=backend, options=options, warm_start=G0,
                                   raise_on_failure=False))
     own = [dataclasses.replace(_point_of(zeros, poles, r, warm_from), source="cold" if r is cold else "warm")
@@ -401,6 +407,8 @@ def _point_of(zeros: int, poles: int, res: Any, warm_from: str | None) -> SweepP
                           evidence=_evidence(res))
     ctrl = {"num": np.asarray(res.controller.num[0][0], float).tolist(),
             "den": np.asarray(res.controller.den[0][0], float).tolist()}
+    if res.structure.dt is not None:      # coefficients in z
+        ctrl["dt"] = float(res.structure.dt)
     v = res.verification
     eff = res.structure
     return SweepPoint(zeros, poles, True, res.status.value, float(res.hf_gain), float(res.hf_gain_db),
@@ -436,7 +444,8 @@ def _inherited(zeros: int, poles: int, warm: dict, warm_from: str | None, result
              for r in results]
     return SweepPoint(zeros, poles, True, "inherited", float(warm["hf_gain"]), float(20 * math.log10(warm["hf_gain"])),
                       float(warm["crossover"]), warm.get("worst_margin_db"),
-                      {"num": list(warm["num"]), "den": list(warm["den"])}, warm.get("prefilter"), 0.0,
+                      {"num": list(warm["num"]), "den": list(warm["den"]),
+                       **({"dt": warm["dt"]} if warm.get("dt") is not None else {})}, warm.get("prefilter"), 0.0,
                       f"the {warm_from} design with a cancelling zero-pole pair (the synthesis found "
                       + ", ".join(found) + ")", warm_from, tuple(warm.get("warnings") or ()),
                       *warm.get("effective", (None, None)), warm.get("reduction"), source="inherited")
@@ -545,14 +554,30 @@ def _warm_of(prev: SweepPoint, pq: tuple[int, int], templates: TemplateSet, opti
     (``num``/``den``: exactly the same controller, its effective structure grown by the pairs: the
     inherited candidate) and a warm start with all of ``pq``'s roots (``warm_num``/``warm_den``: roots a
     reduction removed come back near the top of the root search range, :func:`pad_to`)."""
+    from .synthesis.discrete import templates_dt
     from .synthesis.settings import OPTIONS
 
     top = float(np.max(templates.omega))
     far = top * float((options.get("root_range") or OPTIONS["root_range"][0])[1]) * 0.99
     ez, ep = prev.effective_structure
     k = pq[1] - prev.poles
-    exact = pad(prev.controller, k, top)
-    full = pad_to(prev.controller, (ez, ep), pq, top, far)
+    dt = templates_dt(templates)
+    ctrl = prev.controller
+    if dt is not None:
+        # a discrete controller is padded in its w' form (roots in nu units), then mapped back to z
+        from .wplane import warp, z_to_w
+
+        far = 0.99 * ControllerStructure(0, 1, dt=dt).root_range(top / 10, far / 0.99)[1]   # capped, in nu
+        top = float(warp(top, dt))
+        nw, dw = z_to_w(ctrl["num"], ctrl["den"], dt)
+        ctrl = {"num": np.trim_zeros(nw[0], "f").tolist(), "den": np.trim_zeros(dw[0], "f").tolist()}
+    exact = pad(ctrl, k, top)
+    full = pad_to(ctrl, (ez, ep), pq, top, far)
+    if dt is not None:
+        from .wplane import w_to_z
+
+        exact, full = ({"num": np.trim_zeros(a[0], "f").tolist(), "den": np.trim_zeros(b[0], "f").tolist(), "dt": dt}
+                       for a, b in (w_to_z(c["num"], c["den"], dt) for c in (exact, full)))
     return {**exact, "warm_num": full["num"], "warm_den": full["den"], "hf_gain": prev.hf_gain,
             "crossover": prev.crossover, "worst_margin_db": prev.worst_margin_db, "prefilter": prev.prefilter,
             "warnings": prev.warnings, "effective": (ez + k, ep + k), "reduction": prev.reduction}
