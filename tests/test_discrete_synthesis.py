@@ -263,3 +263,33 @@ def test_convex_basis_in_w_prime_is_the_z_response():
     w = np.array([0.5, 5.0, 50.0, 150.0])
     assert np.allclose(b.response(w) @ y, G(np.exp(1j * w * T)), rtol=1e-12)
     assert st.n_params == 6
+
+
+def test_order_sweep_pads_discrete_designs_in_w_prime():
+    """The sweep's warm start for the next structure of a chain: the predecessor with a cancelling
+    zero-pole pair (exactly the same controller, in z) and a warm start with every root of the larger
+    structure; both discrete, both in the class (roots inside the unit circle)."""
+    from qftopt.sweep import _point_of, _warm_of
+
+    T = 0.1
+    plant = qft.SampledPlant.from_expression("k*(1-a)/(z-a)", {"k": (1, 3), "a": (0.5, 0.9)}, dt=T)
+    ts = qft.TemplateSet.from_plant(plant, [0.1, 0.5, 2.0, 10.0], points=4)
+    specs = [qft.RobustStability(1.3), qft.Sensitivity(0.3, omega=[0.1, 0.5])]
+    res = qft.synthesize(ts, specs, qft.ControllerStructure(1, 1, dt=T))
+    prev = _point_of(1, 1, res, None)
+    assert prev.controller["dt"] == T and prev.tf().dt == T
+    warm = _warm_of(prev, (2, 2), ts, {})
+    exact = control.tf(warm["num"], warm["den"], T)
+    w = np.array([0.05, 0.5, 5.0, 30.0])
+    z = np.exp(1j * w * T)
+    assert np.allclose(exact(z), res.controller(z), rtol=1e-10)
+    st = qft.ControllerStructure(2, 2, complex_pairs=False, dt=T)      # the padded roots are real
+    for num, den in ((warm["num"], warm["den"]), (warm["warm_num"], warm["warm_den"])):
+        x = st.from_tf(control.tf(num, den, T))          # in the class: every root inside the unit circle
+        assert np.all(np.isfinite(x))
+    # the sweep itself on the chain 1/1 -> 2/2 (no high-order limit)
+    sw = qft.order_sweep(ts, specs, "1/1,2/2", limit_poles=0)
+    assert all(p.success for p in sw.points)
+    assert all(p.controller["dt"] == T for p in sw.points)
+    # the larger structure is never worse in the sweep's order (it can inherit the padded predecessor)
+    assert sw.points[1].rank() <= sw.points[0].rank()
