@@ -326,3 +326,105 @@ def test_sampled_fit_error_is_measured_against_the_exact_ltie(ltie_small):
     assert 1e-4 < rep.max_rel_error < 5e-3
     assert 1e-4 < rep.continuous_max_rel_error < 3e-3
     assert rep.max_db < 0.05 and rep.max_deg < 0.3
+
+
+# ------------------------------------------------------------- the study
+
+def test_nyquist_cost_is_the_gain_at_z_minus_one_or_the_w_plane_hf_gain():
+    from qftopt.fjr.sampled import nyquist_cost
+    from qftopt.wplane import tf_to_w
+
+    G = discretize_controller(G_AUTO, 1e-3, "tustin")                   # biproper in w': G(-1) = k_hf
+    k, what = nyquist_cost(G)
+    assert what == "|G(-1)|" and k == pytest.approx(abs(G(-1.0)), rel=1e-12)
+    assert k == pytest.approx(2840.4476557084295, rel=1e-9)            # tustin keeps lim_{s->oo} G
+    Gs = discretize_controller(control.tf([100.0], [1.0, 10.0]), 1e-2, "tustin")   # zero at z = -1
+    k, what = nyquist_cost(Gs)
+    Gw = tf_to_w(Gs)
+    assert what == "w' k_hf" and k == pytest.approx(100.0, rel=1e-9)    # w' image of 100/(s+10) is 100/(w+10)
+    assert abs(Gs(-1.0)) < 1e-12 and np.asarray(Gw.den[0][0]).size == 2
+
+
+def test_lowest_rate_search_doubles_then_bisects(monkeypatch):
+    """The search on a fake synthesis verified below T = 23 ms: 5, 10, 20 ok, 40 fails, 4 bisections."""
+    import qftopt.fjr.sampled as fs
+
+    class _Res:
+        def __init__(self, ok):
+            self.success = ok
+            self.hf_gain = 1000.0 if ok else None
+            self.status = type("S", (), {"value": "verified" if ok else "not_found"})()
+
+    calls = []
+    monkeypatch.setattr(fs, "z_domain_design", lambda T, inputs: calls.append(T) or _Res(T < 0.023))
+    rs = fs.lowest_rate(None, T_start=5e-3, bisections=4)
+    assert calls[:4] == pytest.approx([5e-3, 1e-2, 2e-2, 4e-2])
+    assert len(calls) == 8
+    assert rs.lowest_T < 0.023 < rs.first_failed_T and rs.first_failed_T / rs.lowest_T == pytest.approx(2 ** (1 / 16))
+    assert [r["status"] for r in rs.tried].count("verified") == 3 + sum(c < 0.023 for c in calls[4:])
+    assert "| 40 | 25 |" in rs.to_markdown()
+
+
+def test_fjr_cli_sample_time_bad_values_exit_2(capsys):
+    from qftopt.cli import main
+
+    for bad in ("-1e-3", "0", "nan", "inf"):
+        assert main(["fjr", f"--sample-time={bad}", "--out", "/tmp/qftopt-never-written"]) == 2
+        assert "--sample-time must be finite and > 0" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def study_1khz():
+    from qftopt.fjr.sampled import continuous_inputs, sampled_study
+
+    inputs = continuous_inputs(automatic=G_AUTO)
+    return inputs, sampled_study(1e-3, inputs, fit_error=False, held=False)
+
+
+def _cl_check(Gd, models, T: float, omega: np.ndarray) -> tuple[float, float]:
+    """Independent numpy check of a discrete loop on sampled plants: max |T| on omega, max closed-loop |z|."""
+    gn = np.asarray(Gd.num[0][0], float)
+    gd = np.asarray(Gd.den[0][0], float)
+    z = np.exp(1j * omega * T)
+    G = np.polyval(gn, z) / np.polyval(gd, z)
+    worst_t, worst_root = 0.0, 0.0
+    for k in range(len(models)):
+        pn, pdn = np.trim_zeros(models.num[k], "f"), np.trim_zeros(models.den[k], "f")
+        L = G * np.polyval(pn, z) / np.polyval(pdn, z)
+        worst_t = max(worst_t, float(np.max(np.abs(L / (1 + L)))))
+        char = np.polyadd(np.polymul(gd, pdn), np.polymul(gn, pn))
+        worst_root = max(worst_root, float(np.max(np.abs(np.roots(char)))))
+    return worst_t, worst_root
+
+
+@pytest.mark.slow
+def test_sampled_study_at_1khz(study_1khz):
+    """The study at 1 kHz: the z-domain design is verified, and an independent numpy check agrees (~40 s)."""
+    from qftopt.fjr.sampled import sampled_ltie_templates, sampled_design_frequencies
+
+    inputs, st = study_1khz
+    T = 1e-3
+    assert [d.name for d in st.designs][:2] == ["z-domain 2/2", "qftopt 2/2, zoh"] and len(st.designs) == 9
+    z = st.z_design
+    assert z.status == "verified" and z.controller.dt == T and z.metrics is not None
+    # independent: |T| <= 1.2 on a dense grid of (0, pi/T] and closed-loop roots in |z| < 1, 833 sampled fits
+    vts = sampled_ltie_templates(sampled_design_frequencies(T), T, continuous=inputs.verification)
+    om = np.concatenate([np.geomspace(1e-3, np.pi / T, 3000), [np.pi / T]])
+    worst_t, worst_root = _cl_check(z.controller, vts.models, T, om)
+    print(f"z-domain design: max |T| {worst_t:.6f}, max closed-loop |z| {worst_root:.6f}; "
+          f"|G(-1)| {z.nyquist_gain:.1f}")
+    assert worst_t <= 1.2 * (1 + 1e-5) and worst_root < 1.0
+    # the discretized automatic design misses the specs it was designed at the limit of (0.08 dB at 1 kHz)
+    tus = next(d for d in st.designs if d.name == "qftopt 2/2, tustin")
+    assert tus.status == "violated" and 0.01 < tus.worst_margin_db < 0.3
+    assert tus.nyquist_gain == pytest.approx(2840.4476557084295, rel=1e-9)
+    # the sin(8t) metrics approach the continuous ones at 1 kHz (the hold's half-period lag)
+    assert tus.metrics["e2"] == pytest.approx(st.continuous["qftopt 2/2"]["e2"], rel=5e-3)
+    md = st.to_markdown()
+    assert "| z-domain 2/2 | z-domain | verified |" in md and "\\|G(-1)\\|" in md
+    import json
+
+    from qftopt.io import to_jsonable
+
+    d = json.loads(json.dumps(to_jsonable(st.to_dict()), allow_nan=False))
+    assert d["designs"][0]["controller"]["dt"] == T and d["designs"][0]["verified"] is True
