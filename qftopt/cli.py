@@ -442,9 +442,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import order_sweep, parse_orders
 
     problem = load_problem(args.problem)
-    if problem.sample_time is not None:
-        raise QFTError(f"qftopt sweep: a sampled problem ([design] sample_time = {problem.sample_time:g} s) is not "
-                       "supported by the order sweep yet; design each structure with qftopt design --zeros Z --poles P")
     orders = parse_orders(args.orders)
     ex, close = _sweep_executor(args)
     cb, close_bar = _sweep_progress(len(orders))

@@ -284,10 +284,6 @@ def test_cli_structure_of_a_sampled_problem_is_discrete(tmp_path):
     assert _structure_from(load_problem(EX2_TEXT), SimpleNamespace(zeros=None, poles=None)).dt is None
 
 
-def test_cli_sweep_of_a_sampled_problem_exits_2(tmp_path, capsys):
-    path = _write(tmp_path, _with_design("sample_time = 0.01"))
-    assert main(["sweep", str(path), "--orders", "0/1"]) == 2
-    assert "sampled problem ([design] sample_time = 0.01 s) is not supported by the order sweep" in _one_line_error(capsys)
 
 
 # --------------------------------------------------------------------------- verify of a sampled problem
@@ -352,3 +348,11 @@ def test_cli_verify_sampled_problem_num_den_in_z_fails_with_exit_1(tmp_path, cap
     assert json.loads(design.read_text())["controller"]["dt"] == 0.001
     assert main(["verify", str(path), "--design", str(design)]) == 1
     assert "VIOLATED" in capsys.readouterr().out
+
+
+def test_cli_sweep_of_a_sampled_problem_designs_discrete_controllers(tmp_path):
+    path = _write(tmp_path, SIMPLE)
+    js = tmp_path / "sw.json"
+    assert main(["sweep", str(path), "--orders", "0/1", "--jobs", "1", "--limit", "0", "--json", str(js)]) == 0
+    (pt,) = json.loads(js.read_text())["points"]
+    assert pt["success"] is True and pt["controller"]["dt"] == 0.1
