@@ -79,7 +79,11 @@ def synthesize(templates: TemplateSet, specs: Sequence[Spec], structure: Control
     specs : sequence of Spec
     structure : ControllerStructure
         With ``complex_pairs=True`` every real/complex split of the roots is
-        searched (``structure.variants()``).
+        searched (``structure.variants()``). Sampled templates (``templates.dt =
+        T``) need a discrete structure of the same ``dt`` (and the reverse):
+        the rows then take the loop values at ``z = exp(j omega T)``, the
+        polynomial machinery runs on the w' images, and the controller returned
+        is discrete (:mod:`qftopt.synthesis.discrete`, ``docs/discrete.md``).
     backend : {"ipopt", "convex"}
         ``"convex"``: fixed poles, free numerator, sequential convex programming by cvxpy + Clarabel
         (:mod:`qftopt.synthesis.convex`, ``docs/convex.md``; objective ``hf_gain`` only; its options
