@@ -2,8 +2,10 @@
 
 Model and composite control (:mod:`qftopt.fjr.model`), LTI equivalents of the
 robot as seen by the slow controller (:mod:`qftopt.fjr.equivalent`), the
-paper's problem and hand design (:mod:`qftopt.fjr.paper`), and nonlinear
-closed-loop simulation with the Table-1 metrics (:mod:`qftopt.fjr.simulate`).
+paper's problem and hand design (:mod:`qftopt.fjr.paper`), nonlinear
+closed-loop simulation with the Table-1 metrics (:mod:`qftopt.fjr.simulate`,
+also under a sampled slow controller), and the study under a sampled slow
+controller (:mod:`qftopt.fjr.sampled`).
 See ``docs/fjr.md`` for the derivation and the conventions.
 """
 
@@ -57,6 +59,17 @@ from qftopt.fjr.simulate import (
     simulate,
     simulate_open_loop,
     simulate_rigid,
+    simulate_sampled,
+)
+from qftopt.fjr.sampled import (
+    SampledDesign,
+    SampledStudy,
+    lowest_rate,
+    run_sampled_report,
+    sampled_fit_error,
+    sampled_ltie_templates,
+    sampled_paper_problem,
+    sampled_study,
 )
 
 __all__ = [
@@ -97,6 +110,15 @@ __all__ = [
     "simulate",
     "simulate_open_loop",
     "simulate_rigid",
+    "simulate_sampled",
+    "SampledDesign",
+    "SampledStudy",
+    "lowest_rate",
+    "run_sampled_report",
+    "sampled_fit_error",
+    "sampled_ltie_templates",
+    "sampled_paper_problem",
+    "sampled_study",
     "Discretization",
     "FloorCurve",
     "FloorResult",
