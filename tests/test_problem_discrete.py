@@ -356,3 +356,54 @@ def test_cli_sweep_of_a_sampled_problem_designs_discrete_controllers(tmp_path):
     assert main(["sweep", str(path), "--orders", "0/1", "--jobs", "1", "--limit", "0", "--json", str(js)]) == 0
     (pt,) = json.loads(js.read_text())["points"]
     assert pt["success"] is True and pt["controller"]["dt"] == 0.1
+
+
+QUICK = """
+[plant]
+expression = "k/(s*(s+2))"
+parameters = { k = [1, 4] }
+nominal = { k = 1 }
+sampling = { method = "grid", points = 4 }
+[design]
+frequencies = [0.5, 2, 10]
+sample_time = 0.05
+[[specs]]
+kind = "robust_stability"
+bound = 1.3
+[controller]
+zeros = 1
+poles = 1
+[prefilter]
+zeros = 0
+poles = 1
+"""
+
+
+def test_cli_design_of_a_sampled_problem_end_to_end(tmp_path, capsys):
+    """qftopt design builds the discrete structure, writes a discrete controller (num, den in z, dt) that an
+    independent numpy check accepts (closed-form ZOH of k/(s(s+2)), closed-loop roots of 201 plants in
+    |z| < 1, |T| <= 1.3 on 4001 frequencies of (0, pi/T]), skips the prefilter with a note, and
+    qftopt verify --design re-verifies it."""
+    path = _write(tmp_path, QUICK)
+    js = tmp_path / "d.json"
+    assert main(["design", str(path), "--json", str(js)]) == 0
+    out = capsys.readouterr().out
+    assert "sampled design: T = 0.05 s" in out and "prefilter: not designed" in out
+    doc = json.loads(js.read_text())
+    assert doc["success"] is True and doc["prefilter"] is None
+    ctrl = doc["controller"]
+    assert ctrl["dt"] == 0.05
+    T, a = 0.05, 2.0
+    gn, gd = np.asarray(ctrl["num"], float), np.asarray(ctrl["den"], float)
+    k = np.linspace(1, 4, 201)
+    E = math.exp(-a * T)
+    pn = (k / a)[:, None] * np.array([a * T - 1 + E, 1 - E - a * T * E])[None, :]
+    pd = np.array([1.0, -(1 + E), E])
+    roots = [np.roots(np.polyadd(np.polymul(pd, gd), np.polymul(n, gn))) for n in pn]
+    assert max(np.max(np.abs(r)) for r in roots) < 1.0
+    w = np.linspace(1e-3, np.pi / T, 4001)
+    z = np.exp(1j * w * T)[:, None]
+    L = (np.polyval(gn, z) / np.polyval(gd, z)) * (pn[:, 0] * z + pn[:, 1]) / np.polyval(pd, z)
+    assert np.max(np.abs(L / (1 + L))) <= 1.3 * (1 + 1e-6)
+    assert main(["verify", str(path), "--design", str(js)]) == 0
+    assert "SUCCESS" in capsys.readouterr().out
