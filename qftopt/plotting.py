@@ -1666,3 +1666,61 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
         ax.legend(fontsize=8, loc="best")
     _declutter_labels(ax, ("qft-sweep-label",))
     return ax
+
+
+def plot_discrete_benchmark(rows: Sequence[Mapping[str, Any]], axes: Any = None) -> Any:
+    """Sampled designs against the sample time: the gain at the Nyquist frequency ``|G(-1)|`` (left)
+    and the worst spec margin (right) of each design kind (the direct z designs, and each c2d method
+    of a continuous design), filled where the design is verified, hollow where it is not.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Rows of ``benchmarks/discrete.py`` (``T``, ``design``, ``verified``, ``k_nyquist_db``,
+        ``worst_margin_db``).
+    axes : pair of matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Figure
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> rows = [{"T": 0.01, "design": "z design 1/2", "verified": True, "k_nyquist_db": 40.0,
+    ...          "worst_margin_db": -0.1}, {"T": 0.1, "design": "z design 1/2", "verified": False,
+    ...          "k_nyquist_db": 20.0, "worst_margin_db": 3.0}]
+    >>> fig = plot_discrete_benchmark(rows)
+    >>> len(fig.axes)
+    2
+    """
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
+    else:
+        fig = axes[0].figure
+    kinds = sorted({str(r["design"]) for r in rows})
+    for i, kind in enumerate(kinds):
+        rk = sorted((r for r in rows if r["design"] == kind), key=lambda r: r["T"])
+        color = f"C{i % 10}"
+        for ax, key in zip(axes, ("k_nyquist_db", "worst_margin_db")):
+            pts = [(float(r["T"]), float(r[key]), bool(r["verified"])) for r in rk
+                   if r.get(key) is not None and np.isfinite(float(r[key]))]
+            if not pts:
+                continue
+            t, y, ok = (np.array(v) for v in zip(*pts))
+            ax.plot(t, y, "-", color=color, alpha=0.5, gid=f"qft-discrete:{kind}")
+            ax.scatter(t[ok], y[ok], color=color, label=kind if key == "k_nyquist_db" else None)
+            ax.scatter(t[~ok], y[~ok], facecolors="none", edgecolors=color)
+    for ax in axes:
+        ax.set_xscale("log")
+        ax.set_xlabel("sample time T (s)")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("|G(-1)|, gain at the Nyquist frequency (dB)")
+    axes[1].set_ylabel("worst spec margin (dB; > 0: violated)")
+    axes[1].axhline(0.0, color="k", lw=0.8)
+    axes[0].legend(fontsize=7, loc="best")
+    axes[0].set_title("filled: verified in z; hollow: not", fontsize=9)
+    fig.tight_layout()
+    return fig
