@@ -81,6 +81,8 @@ def _row(T: float, kind: str, label: str, G: Any, v: Any, seconds: float, sample
     n0, nmax = _noise(sampled, G) if G is not None and v is not None and v.stable else (math.nan, math.nan)
     return {"T": T, "kind": kind, "design": label, "verified": bool(v is not None and v.success),
             "stable": None if v is None else v.stable,
+            "max_pole_magnitude": math.nan if v is None or getattr(v, "max_pole_magnitude", None) is None
+            else float(np.nanmax(v.max_pole_magnitude)),
             "worst_margin_db": math.nan if v is None else float(v.worst_margin_db),
             "k_nyquist": k, "k_nyquist_db": _db(k), "noise_rms_nominal": n0, "noise_rms_worst_vertex": nmax,
             "crossover": math.nan if v is None else _crossover(v), "time_s": seconds,
@@ -165,12 +167,17 @@ def _markdown(rows: list[dict], cont: list[dict], meta: dict) -> str:
     for c in cont:
         lines.append(f"| {c['structure']} | {_fmt(c['hf_gain_db'], 5)} | {_fmt(c['crossover'], 4)} | "
                      f"{_fmt(c['time_s'], 3)} |")
-    lines += ["", "| T (s) | pi/T (rad/s) | design | verified | stable | worst margin (dB) | |G(-1)| (dB) | "
-              "noise RMS ||G S||2 nominal / worst vertex | crossover (rad/s) | time (s) |",
+    lines += ["", "| T (s) | pi/T (rad/s) | design | verified | closed loops (max \\|z\\|) | worst margin (dB) | "
+              "\\|G(-1)\\| (dB) | noise RMS \\|\\|G S\\|\\|2 nominal / worst vertex | crossover (rad/s) | time (s) |",
               "|---|---:|---|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
+        stab = "-" if r["stable"] is None else (("stable" if r["stable"] else "**unstable**") +
+                                                f" ({_fmt(r['max_pole_magnitude'], 4)})")
+        margin = _fmt(r["worst_margin_db"], 4) if r["stable"] is not False else "- (unstable)"
+        knyq = "0 (zero at z = -1)" if r["k_nyquist_db"] == -math.inf or (
+            isinstance(r["k_nyquist_db"], float) and r["k_nyquist_db"] < -200) else _fmt(r["k_nyquist_db"], 4)
         lines.append(f"| {r['T']:g} | {math.pi / r['T']:.4g} | {r['design']} | {_fmt(r['verified'])} | "
-                     f"{_fmt(r['stable'])} | {_fmt(r['worst_margin_db'], 4)} | {_fmt(r['k_nyquist_db'], 4)} | "
+                     f"{stab} | {margin} | {knyq} | "
                      f"{_fmt(r['noise_rms_nominal'])} / {_fmt(r['noise_rms_worst_vertex'])} | "
                      f"{_fmt(r['crossover'], 4)} | {_fmt(r['time_s'], 3)} |")
     lines += ["", "A failed direct design's worst margin is the least violation its synthesis reports "
