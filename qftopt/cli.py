@@ -306,13 +306,11 @@ def _design_prefilter(problem: Any, res: Any) -> Any:
     tracking = problem.tracking
     if table is None:
         return None
-    if problem.sample_time is not None:
-        print("prefilter: not designed: the prefilter synthesis is continuous-time only, and this problem is "
-              "sampled (sample_time); give a prefilter in z ([prefilter] num/den) to qftopt verify")
-        return None
     if not tracking:
         raise QFTError("[prefilter] needs a tracking spec: there is no tolerance for the prefilter to meet")
-    print(f"prefilter {table.zeros}/{table.poles} ({table.objective}"
+    T = problem.sample_time
+    print(f"prefilter {table.zeros}/{table.poles}" + ("" if T is None else f" in z (T = {T:g} s, designed in the w' "
+                                                       "plane)") + f" ({table.objective}"
           + (f", tolerances up to {table.bandwidth:g} rad/s" if table.bandwidth else "") + ") ...", flush=True)
     pres = synthesize_prefilter(problem.templates, res.controller, tracking[0],
                                 PrefilterStructure(table.zeros, table.poles), objective=table.objective,
@@ -324,7 +322,7 @@ def _design_prefilter(problem: Any, res: Any) -> Any:
     if pres.prefilter is not None:
         F = pres.prefilter
         print(f"prefilter {pres.structure.label}: num {np.asarray(F.num[0][0]).tolist()}")
-        print(f"{'':>14}den {np.asarray(F.den[0][0]).tolist()}")
+        print(f"{'':>14}den {np.asarray(F.den[0][0]).tolist()}" + ("" if T is None else f"  (in z, dt = {T:g} s)"))
     return pres
 
 

@@ -461,7 +461,7 @@ def _prefilter(templates: TemplateSet, specs: Sequence[Spec], res: Any, structur
     if not pre.success or pre.prefilter is None:
         return {"success": False, "status": pre.status.value, "message": pre.message[:300]}
     return {"success": True, "num": np.asarray(pre.prefilter.num[0][0], float).tolist(),
-            "den": np.asarray(pre.prefilter.den[0][0], float).tolist()}
+            "den": np.asarray(pre.prefilter.den[0][0], float).tolist(), **({} if pre.dt is None else {"dt": pre.dt})}
 
 
 # ----------------------------------------------------------------------------- the sweep

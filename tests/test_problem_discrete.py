@@ -373,22 +373,19 @@ bound = 1.3
 [controller]
 zeros = 1
 poles = 1
-[prefilter]
-zeros = 0
-poles = 1
 """
 
 
 def test_cli_design_of_a_sampled_problem_end_to_end(tmp_path, capsys):
     """qftopt design builds the discrete structure, writes a discrete controller (num, den in z, dt) that an
     independent numpy check accepts (closed-form ZOH of k/(s(s+2)), closed-loop roots of 201 plants in
-    |z| < 1, |T| <= 1.3 on 4001 frequencies of (0, pi/T]), skips the prefilter with a note, and
-    qftopt verify --design re-verifies it."""
+    |z| < 1, |T| <= 1.3 on 4001 frequencies of (0, pi/T]), and qftopt verify --design re-verifies it (the
+    prefilter in z: tests/test_prefilter_discrete.py)."""
     path = _write(tmp_path, QUICK)
     js = tmp_path / "d.json"
     assert main(["design", str(path), "--json", str(js)]) == 0
     out = capsys.readouterr().out
-    assert "sampled design: T = 0.05 s" in out and "prefilter: not designed" in out
+    assert "sampled design: T = 0.05 s" in out
     doc = json.loads(js.read_text())
     assert doc["success"] is True and doc["prefilter"] is None
     ctrl = doc["controller"]

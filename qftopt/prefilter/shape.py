@@ -16,6 +16,13 @@ margin (the LP's ``t``); rows without room (the DC gain) are equalities.  The
 gradients are analytic (``log_response_jacobian``); the starts are the best
 pole sets of the LP search (their spectral factors), for every real/complex
 split of the roots.
+
+For a sampled loop (``dt = T``) the structure is the discrete one
+(``ControllerStructure(zeros, poles, dt=T)``: roots in the left half
+w'-plane, inside the unit circle in z): the rows stay at the physical
+frequencies (``log_response`` evaluates ``F_w(j warp(omega, T))``, with the
+exact limit at ``omega = pi/T``), the starts and the result are the w'
+forms ``F_w`` (continuous-looking transfer functions).
 """
 from __future__ import annotations
 
@@ -41,10 +48,18 @@ def _rows_db(rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 def _start(structure: ControllerStructure, F: Any, band: tuple) -> np.ndarray | None:
+    """The parameters of the start ``F`` (in the structure's plane: s, or w' when discrete)."""
     try:
-        return structure.from_tf(F)
+        return structure.from_polynomials(np.asarray(F.num[0][0], float), np.asarray(F.den[0][0], float))
     except InputError:
         return None
+
+
+def _plane_tf(structure: ControllerStructure, x: np.ndarray) -> Any:
+    """``F`` of the parameters, in the structure's plane (s, or the w' form of a discrete one)."""
+    import control
+
+    return structure.to_tf(x) if structure.dt is None else control.tf(*structure.polynomials(x))
 
 
 def _solve(structure: ControllerStructure, x0: np.ndarray, omega: np.ndarray, L: np.ndarray, U: np.ndarray,
@@ -93,7 +108,8 @@ def _solve(structure: ControllerStructure, x0: np.ndarray, omega: np.ndarray, L:
 
 
 def refine_roots(rows: Any, zeros: int, poles: int, starts: Sequence[Any], band: tuple, *,
-                 max_iter: int = 200, accept: float = 0.5) -> tuple[Any, float, ControllerStructure | None]:
+                 max_iter: int = 200, accept: float = 0.5, dt: float | None = None
+                 ) -> tuple[Any, float, ControllerStructure | None]:
     """The prefilter ``F`` (zeros/poles) with the largest margin fraction ``mu`` on the LP rows.
 
     Parameters
@@ -108,6 +124,9 @@ def refine_roots(rows: Any, zeros: int, poles: int, starts: Sequence[Any], band:
         Root magnitudes stay within ``[band[0] / 100, band[1] * 100]``.
     accept : float
         Stop trying further starts and splits once this margin fraction is reached.
+    dt : float, optional
+        Sample time of a sampled loop: ``rows.omega`` and ``band`` stay physical,
+        ``starts`` and ``F`` are w' forms (module docstring).
 
     Returns
     -------
@@ -128,7 +147,7 @@ def refine_roots(rows: Any, zeros: int, poles: int, starts: Sequence[Any], band:
     (True, 1.0)
     """
     L, U, w, tight = _rows_db(rows)
-    base = ControllerStructure(zeros, poles)
+    base = ControllerStructure(zeros, poles, dt=dt)
     best: tuple[Any, float, Any] = (None, -math.inf, None)
     # the splits that fit a start come first (they start where the LP was); half the room is enough
     tries = [(st, F0, _start(st, F0, band)) for F0 in starts for st in base.variants()]
@@ -143,7 +162,7 @@ def refine_roots(rows: Any, zeros: int, poles: int, starts: Sequence[Any], band:
             x0[0] -= lm[0] - 0.25 * math.log(rows.lo[0] * rows.hi[0])    # the DC row's centre
         x, mu = _solve(st, np.clip(x0, *bounds), rows.omega, L, U, w, tight, bounds, max_iter)
         if mu > best[1]:
-            best = (st.to_tf(x), mu, st)
+            best = (_plane_tf(st, x), mu, st)
     if best[0] is None:
         return None, math.nan, None
     return best

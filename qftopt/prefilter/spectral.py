@@ -13,6 +13,12 @@ every plant are linear inequalities (per frequency only the extremes
 the roots of ``R(-s^2)``, taken in the left half-plane, with half of every
 double root on the axis), so the optimum of the linear programme is a
 realizable, minimum-phase numerator.
+
+For a sampled loop (``dt = T``) the same algebra runs in the w' plane
+(:mod:`qftopt.wplane`): ``F(z)`` is ``F_w(w)`` with ``w = (2/T)(z - 1)/(z + 1)``
+and ``|F(exp(j omega T))| = |F_w(j nu)|``, ``nu = warp(omega, T)``; the bases
+take ``nu`` (``nu = inf`` at ``omega = pi/T``, ``z = -1``, is the exact limit)
+and :func:`closed_loop_family` evaluates the controller at ``z = exp(j omega T)``.
 """
 from __future__ import annotations
 
@@ -23,12 +29,31 @@ import numpy as np
 
 from ..exceptions import InputError
 
-__all__ = ["closed_loop_family", "spectral_basis", "spectral_factor", "numerator_basis", "real_poles",
+__all__ = ["controller_response", "closed_loop_family", "spectral_basis", "spectral_factor", "numerator_basis", "real_poles",
            "pole_pairs", "nonnegative_on_axis"]
 
 
-def closed_loop_family(fam: Any, controller: tuple, omega: np.ndarray) -> np.ndarray:
+def controller_response(controller: tuple, omega: np.ndarray, dt: float | None = None) -> np.ndarray:
+    """``G(j omega)`` of ``controller = (num, den)`` (coefficients in s), or ``G(exp(j omega dt))``
+    (coefficients in z) when ``dt`` is a sample time; ``omega`` physical (rad/s).
+
+    Examples
+    --------
+    >>> np.round(controller_response((np.array([1.0]), np.array([1.0, 1.0])), np.array([1.0])), 12).tolist()
+    [(0.5-0.5j)]
+    >>> round(float(controller_response((np.array([1.0]), np.array([1.0, 0.5])), np.array([np.pi]), 1.0)[0].real), 12)
+    -2.0
+    """
+    w = np.asarray(omega, float)
+    x = 1j * w if dt is None else np.exp(1j * w * float(dt))
+    with np.errstate(all="ignore"):
+        return np.polyval(controller[0], x) / np.polyval(controller[1], x)
+
+
+def closed_loop_family(fam: Any, controller: tuple, omega: np.ndarray, dt: float | None = None) -> np.ndarray:
     """Complementary sensitivities ``T_k(j omega) = L_k / (1 + L_k)`` of every plant, (n_omega, n_plants).
+
+    With ``dt`` (a sampled family and a discrete controller in z) ``T_k(exp(j omega dt))``.
 
     Examples
     --------
@@ -38,8 +63,7 @@ def closed_loop_family(fam: Any, controller: tuple, omega: np.ndarray) -> np.nda
     >>> round(float(abs(closed_loop_family(fam, (np.array([1.0]), np.array([1.0])), np.array([1.0]))[0, 0])), 12)
     0.707106781187
     """
-    s = 1j * np.asarray(omega, float)
-    G = np.polyval(controller[0], s) / np.polyval(controller[1], s)
+    G = controller_response(controller, omega, dt)
     L = G[:, None] * fam.evaluate(np.asarray(omega, float))
     with np.errstate(all="ignore"):
         return L / (1.0 + L)
@@ -48,15 +72,27 @@ def closed_loop_family(fam: Any, controller: tuple, omega: np.ndarray) -> np.nda
 def spectral_basis(omega: np.ndarray, degree: int, den: np.ndarray) -> np.ndarray:
     """``A[j, i] = omega_j^(2 i) / |D(j omega_j)|^2``: ``|F(j omega_j)|^2 = A @ r``, shape (n_omega, degree + 1).
 
+    An infinite ``omega`` (``z = -1`` of a w' prefilter) is the limit: ``r_m / d_0^2`` when
+    ``degree`` equals the degree of ``D`` (a biproper ``F``), else 0.
+
     Examples
     --------
-    >>> A = spectral_basis(np.array([0.0, 1.0]), 1, np.array([1.0, 1.0]))   # D = s + 1
+    >>> A = spectral_basis(np.array([0.0, 1.0, np.inf]), 1, np.array([1.0, 1.0]))   # D = s + 1
     >>> np.round(A, 12).tolist()
-    [[1.0, 0.0], [0.5, 0.5]]
+    [[1.0, 0.0], [0.5, 0.5], [0.0, 1.0]]
     """
     w = np.asarray(omega, float)
-    d2 = np.abs(np.polyval(den, 1j * w)) ** 2
-    return (w[:, None] ** (2 * np.arange(degree + 1))[None, :]) / d2[:, None]
+    inf = np.isinf(w)
+    wf = np.where(inf, 1.0, w)
+    d2 = np.abs(np.polyval(den, 1j * wf)) ** 2
+    A = (wf[:, None] ** (2 * np.arange(degree + 1))[None, :]) / d2[:, None]
+    if inf.any():
+        den = np.trim_zeros(np.asarray(den, float), "f")
+        lim = np.zeros(degree + 1)
+        if degree == den.size - 1:
+            lim[-1] = 1.0 / den[0] ** 2
+        A[inf] = lim
+    return A
 
 
 def numerator_basis(omega: np.ndarray, degree: int, den: np.ndarray) -> np.ndarray:
