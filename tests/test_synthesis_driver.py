@@ -89,7 +89,8 @@ def test_max_refinements_is_a_limit_for_the_whole_call(max_refinements, objectiv
                          progress=rec, options={"max_refinements": max_refinements, "verify": {"tol_db": -1.0}})
     assert res.status is Status.VERIFICATION_FAILED and not res.success
     assert res.refinements == max_refinements
-    assert rec.count("refinement ") == max_refinements
+    # the refinements announced (the heartbeats of a loaded machine also name the refinement running)
+    assert rec.count(f"(of at most {max_refinements})") == max_refinements
     assert rec.count("verifying candidate") >= 1
     assert res.to_dict()["refinements"] == max_refinements
 
