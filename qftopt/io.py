@@ -16,6 +16,9 @@ Problem file reference
     [plant]                                   # required
     expression = "k*a/(s*(s+a))"              # required; safe arithmetic in s and the
                                               # parameters: + - * / **, exp(...)
+    variable = "s"                            # optional: "s" (default) or "z": a plant given
+                                              # directly in z (pulse transfer function, e.g.
+                                              # "k*(1-a)/(z-a)"); needs [design] sample_time
     parameters = { k = [1, 10], a = [1, 10] } # name -> [lo, hi] or a fixed number
     nominal = { k = 1, a = 1 }                # optional; missing names: midpoint
     delay = [0, 0.1]                          # optional: seconds, [lo, hi] (adds the
@@ -128,6 +131,7 @@ import numpy as np
 
 from .exceptions import ExpressionError, InputError, ProblemFileError, SpecError
 from .plant import SAMPLING_METHODS, UncertainPlant
+from .sampled import SampledPlant
 from .specs import SPEC_KINDS, ClosedLoopBound, Spec, Tracking, Weight
 from .templates import TemplateSet
 
@@ -142,6 +146,7 @@ __all__ = [
     "write_json",
     "SYNTHESIS_BACKENDS",
     "SYNTHESIS_OBJECTIVES",
+    "PLANT_VARIABLES",
 ]
 
 #: Valid ``backend`` values of the ``[synthesis]`` table.
@@ -150,7 +155,9 @@ SYNTHESIS_BACKENDS: tuple[str, ...] = ("ipopt", "convex")
 SYNTHESIS_OBJECTIVES: tuple[str, ...] = ("hf_gain", "crossover", "noise")
 
 _TABLES = ("plant", "design", "specs", "controller", "prefilter", "reference", "synthesis")
-_PLANT_KEYS = ("expression", "parameters", "nominal", "delay", "sampling", "name")
+_PLANT_KEYS = ("expression", "variable", "parameters", "nominal", "delay", "sampling", "name")
+#: Valid ``variable`` values of the ``[plant]`` table: a plant in s (continuous) or given directly in z.
+PLANT_VARIABLES: tuple[str, ...] = ("s", "z")
 _DESIGN_KEYS = ("frequencies", "phase_step_deg", "name", "description", "verify_frequencies",
                 "reduce_templates", "sample_time")
 _CONTROLLER_KEYS = ("zeros", "poles", "integrators", "complex_pairs", "num", "den")
@@ -687,14 +694,16 @@ def _parse_synthesis(table: Any) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------
 
 
-def _parse_parameters(ctx: _Ctx, value: Any) -> dict[str, tuple[float, float] | float]:
+def _parse_parameters(ctx: _Ctx, value: Any, variable: str = "s") -> dict[str, tuple[float, float] | float]:
     table = _table(ctx, "parameters", value, "a table name -> [lo, hi] or a number")
     out: dict[str, tuple[float, float] | float] = {}
+    reserved = ("s", "exp") if variable == "s" else ("s", "z", "exp")
     for name, spec in table.items():
         key = f"parameters.{name}"
-        if not name.isidentifier() or keyword.iskeyword(name) or name in ("s", "exp"):
-            why = ("is reserved (the Laplace variable s / the function exp)"
-                   if name in ("s", "exp") else "is not a valid identifier")
+        if not name.isidentifier() or keyword.iskeyword(name) or name in reserved:
+            why = ("is reserved (the Laplace variable s / the function exp)" if variable == "s" else
+                   "is reserved (the variables z and s / the function exp)") if name in reserved else \
+                "is not a valid identifier"
             raise ctx.error(key, f"parameter name {name!r} {why}")
         if _is_number(spec):
             out[name] = _number(ctx, key, spec)
@@ -758,8 +767,27 @@ def _parse_nominal(ctx: _Ctx, value: Any, box: Mapping[str, Any]) -> dict[str, f
     return out
 
 
-def _parse_plant(table: Any) -> tuple[UncertainPlant, Any]:
-    """Build the plant from ``[plant]``; return it with the raw ``sampling`` value."""
+def _wrong_variable(ctx: _Ctx, variable: str, exc: ExpressionError) -> ProblemFileError | None:
+    """The error for an expression that uses the other variable (``s`` in a plant given in z, ``z`` in a
+    plant in s), naming the key and the symbol; None for any other expression error."""
+    token = getattr(exc, "token", None)
+    if variable == "z" and token == "s":
+        msg = ("'s' (the Laplace variable) in a plant given in z ([plant] variable = \"z\"): write the "
+               "expression in z (e.g. \"k*(1-a)/(z-a)\"), or drop variable = \"z\" for a plant in s")
+    elif variable == "s" and token == "z":
+        msg = ("'z' in a plant in s (the default [plant] variable = \"s\"): for a plant given directly in z "
+               "add variable = \"z\" to [plant] and [design] sample_time = T; in s, 'z' is neither s, a "
+               "parameter nor exp")
+    else:
+        return None
+    err = ctx.error("expression", msg)
+    err.token = token  # type: ignore[attr-defined]
+    return err
+
+
+def _parse_plant(table: Any, sample_time: float | None = None) -> tuple[UncertainPlant | SampledPlant, Any]:
+    """Build the plant from ``[plant]`` (a :class:`SampledPlant` for ``variable = "z"``, which needs the
+    problem's ``sample_time``); return it with the raw ``sampling`` value."""
     if not isinstance(table, Mapping):
         raise ProblemFileError(f"[plant] must be a table, got {_show(table)}", key="plant",
                                table=None)
@@ -768,7 +796,17 @@ def _parse_plant(table: Any) -> tuple[UncertainPlant, Any]:
     if "expression" not in table:
         raise ctx.missing("expression")
     expression = _string(ctx, "expression", table["expression"])
-    params = _parse_parameters(ctx, table.get("parameters", {}))
+    variable = _choice(ctx, "variable", table.get("variable", "s"), PLANT_VARIABLES, "plant variable")
+    params = _parse_parameters(ctx, table.get("parameters", {}), variable)
+    if variable == "z":
+        if "delay" in table:
+            raise ctx.error("delay", "a plant given in z has its delay in the expression (z**-k: k samples); "
+                            "[plant] delay (seconds) is for a plant in s")
+        if sample_time is None:
+            raise ProblemFileError(
+                "[design] sample_time: missing: the plant is given in z ([plant] variable = \"z\"), and a plant "
+                "in z needs the sample time T of z = exp(s T): add sample_time = T (seconds) to [design]",
+                key="sample_time", table="design")
     delay = _parse_delay(ctx, table["delay"], params) if "delay" in table else None
     box = dict(params)
     if isinstance(delay, tuple):
@@ -776,9 +814,15 @@ def _parse_plant(table: Any) -> tuple[UncertainPlant, Any]:
     nominal = _parse_nominal(ctx, table.get("nominal", {}), box)
     name = _string(ctx, "name", table["name"]) if "name" in table else None
     try:
-        plant = UncertainPlant.from_expression(expression, params, nominal, delay=delay,
-                                               name=name)
+        if variable == "z":
+            plant: UncertainPlant | SampledPlant = SampledPlant.from_expression(
+                expression, params, nominal, dt=sample_time, name=name)
+        else:
+            plant = UncertainPlant.from_expression(expression, params, nominal, delay=delay, name=name)
     except ExpressionError as exc:
+        wrong = _wrong_variable(ctx, variable, exc)
+        if wrong is not None:
+            raise wrong from None
         msg = str(exc)
         msg = msg[len("plant expression: "):] if msg.startswith("plant expression: ") else msg
         err = ctx.error("expression", msg)
@@ -789,7 +833,7 @@ def _parse_plant(table: Any) -> tuple[UncertainPlant, Any]:
     return plant, table.get("sampling")
 
 
-def _parse_sampling(ctx: _Ctx, value: Any, plant: UncertainPlant) -> dict[str, Any]:
+def _parse_sampling(ctx: _Ctx, value: Any, plant: UncertainPlant | SampledPlant) -> dict[str, Any]:
     """Validate ``[plant] sampling`` against the plant's parameter box; fill defaults."""
     if value is None:
         value = {}
@@ -1127,8 +1171,11 @@ class Problem:
 
     Parameters
     ----------
-    plant : UncertainPlant
-        The uncertain plant.
+    plant : UncertainPlant or SampledPlant
+        The uncertain plant: in s, or given directly in z (a :class:`~qftopt.sampled.SampledPlant`
+        from :meth:`~qftopt.sampled.SampledPlant.from_expression`, ``[plant] variable = "z"``; then
+        ``sample_time`` is required and must be the plant's ``dt``). A ZOH-discretized
+        ``SampledPlant`` is taken as its continuous plant with that sample time.
     omega : array_like
         Design frequencies in rad/s (positive, strictly increasing).
     specs : sequence of Spec
@@ -1176,7 +1223,7 @@ class Problem:
     ((2, 3), 361)
     """
 
-    plant: UncertainPlant
+    plant: UncertainPlant | SampledPlant
     omega: np.ndarray
     specs: tuple[Spec, ...]
     sampling: dict[str, Any] = field(default_factory=_default_sampling)
@@ -1193,8 +1240,10 @@ class Problem:
     sample_time: float | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.plant, UncertainPlant):
-            raise ProblemFileError(f"plant must be an UncertainPlant, got "
+        if isinstance(self.plant, SampledPlant):
+            self._check_sampled_plant()
+        elif not isinstance(self.plant, UncertainPlant):
+            raise ProblemFileError(f"plant must be an UncertainPlant or a SampledPlant, got "
                                    f"{type(self.plant).__name__}", key="plant", table=None)
         design = _Ctx("design")
         omega = _frequency_list(design, "frequencies", self.omega)
@@ -1246,8 +1295,31 @@ class Problem:
             if table is not None and table.dt != self.sample_time:
                 object.__setattr__(self, attr, dataclasses.replace(table, dt=self.sample_time))
 
+    def _check_sampled_plant(self) -> None:
+        """A plant given in z needs ``sample_time`` equal to its ``dt``; a ZOH-discretized one becomes its
+        continuous plant (the problem then discretizes it the same way)."""
+        plant = self.plant
+        if self.sample_time is None:
+            raise ProblemFileError(f"[design] sample_time: missing: the plant is sampled (dt = {plant.dt:g} s; "
+                                   "a plant in z needs the sample time of z = exp(s T)): give sample_time = "
+                                   f"{plant.dt!r}", key="sample_time", table="design")
+        T = _parse_sample_time(_Ctx("design"), self.sample_time)
+        if not math.isclose(T, plant.dt, rel_tol=1e-12, abs_tol=0.0):
+            raise ProblemFileError(f"[design] sample_time: {T:g} s is not the sample time of the sampled plant "
+                                   f"(dt = {plant.dt:g} s)", key="sample_time", table="design")
+        if plant.continuous is not None:
+            object.__setattr__(self, "plant", plant.continuous)
+
+    @property
+    def plant_variable(self) -> str:
+        """``"z"`` when the plant is given directly in z (``[plant] variable = "z"``), else ``"s"``."""
+        return "z" if isinstance(self.plant, SampledPlant) else "s"
+
     def __repr__(self) -> str:
-        what = self.plant.expression if self.plant.expression is not None else self.plant
+        if isinstance(self.plant, SampledPlant):
+            what = f"{self.plant.z_expression} (in z)"
+        else:
+            what = self.plant.expression if self.plant.expression is not None else self.plant
         parts = [f"plant={what!r}", f"omega={self.omega.tolist()}",
                  f"specs=[{', '.join(s.kind for s in self.specs)}]", f"sampling={self.sampling}"]
         if self.controller is not None:
@@ -1324,8 +1396,12 @@ class Problem:
         for key in ("plant", "design"):
             if key not in document:
                 raise ProblemFileError(f"missing required table [{key}]", key=key, table=None)
-        plant, sampling = _parse_plant(document["plant"])
-        design = _parse_design(document["design"])
+        raw_plant = document["plant"]
+        in_z = isinstance(raw_plant, Mapping) and raw_plant.get("variable") == "z"
+        design = _parse_design(document["design"]) if in_z else None     # a plant in z needs its sample time
+        plant, sampling = _parse_plant(raw_plant, None if design is None else design["sample_time"])
+        if design is None:
+            design = _parse_design(document["design"])
         specs = _parse_specs(document.get("specs"), design["omega"])
         dt = design["sample_time"]
         controller = (ControllerTable.from_table(document["controller"], dt=dt)
@@ -1349,7 +1425,8 @@ class Problem:
 
     @functools.cached_property
     def sampled_plant(self) -> Any:
-        """The sampled plant family ``plant.discretize(sample_time)`` (None for a continuous problem).
+        """The sampled plant family ``plant.discretize(sample_time)`` (None for a continuous problem); for
+        a plant given in z (``[plant] variable = "z"``) the plant itself.
 
         Examples
         --------
@@ -1361,6 +1438,8 @@ class Problem:
         """
         if self.sample_time is None:
             return None
+        if isinstance(self.plant, SampledPlant):          # given in z ([plant] variable = "z")
+            return self.plant
         try:
             return self.plant.discretize(self.sample_time)
         except InputError as exc:
@@ -1466,8 +1545,11 @@ class Problem:
         params: dict[str, Any] = {}
         for name, (lo, hi) in plant.bounds.items():
             params[name] = lo if lo == hi else [lo, hi]
-        plant_table: dict[str, Any] = {"expression": plant.expression, "parameters": params,
-                                       "nominal": plant.nominal}
+        if isinstance(plant, SampledPlant):
+            plant_table: dict[str, Any] = {"expression": plant.z_expression, "variable": "z",
+                                           "parameters": params, "nominal": plant.nominal}
+        else:
+            plant_table = {"expression": plant.expression, "parameters": params, "nominal": plant.nominal}
         if plant.delay_parameter is not None:
             plant_table["delay"] = plant.delay_parameter
         elif plant.fixed_delay:
