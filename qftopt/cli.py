@@ -286,11 +286,10 @@ def _reference_prefilter(problem: Any, res: Any) -> Any:
     tab = problem.reference
     if tab is None:
         return None
-    if problem.sample_time is not None:
-        print("reference prefilter: not designed: it is continuous-time only, and this problem is sampled")
-        return None
     kind = "a step" if tab.omega == 0 else f"{tab.amplitude:g} sin({tab.omega:g} t)"
-    print(f"reference prefilter: {kind}, |r - y| <= {tab.e_max:g} from t = {tab.from_time:g} s, least peak input ...")
+    T = problem.sample_time
+    print(f"reference prefilter{'' if T is None else f' in z (T = {T:g} s, at the sampling instants)'}: {kind}, "
+          f"|r - y| <= {tab.e_max:g} from t = {tab.from_time:g} s, least peak input ...")
     rres = reference_prefilter(problem.templates, res.controller, tab.e_max,
                                reference=ReferenceSignal(tab.amplitude, tab.omega), t_final=tab.t_final,
                                n_poles=tab.poles, relative_degree=tab.relative_degree, from_time=tab.from_time)

@@ -263,3 +263,112 @@ def test_cli_design_of_example2_at_1ms_writes_the_prefilter_in_z(tmp_path, capsy
     assert ex.max() <= 1e-6 and ex.max() == pytest.approx(pre["worst_margin_db"], abs=2e-3)
     assert main(["verify", str(path), "--design", str(js)]) == 0
     assert "SUCCESS" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- the reference prefilter in z
+def _zoh_polys(k: float, a: float, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """The closed-form ZOH equivalent of k a/(s(s+a)) as (num, den) in z."""
+    aT = a * T
+    E = math.exp(-aT)
+    return (k / a) * np.array([aT + math.expm1(-aT), -math.expm1(-aT) - aT * E]), np.array([1.0, -(1.0 + E), E])
+
+
+def test_reference_prefilter_in_z_checked_by_difference_equations_and_the_hybrid_loop():
+    """A step followed to 0.05 from t = 3 s by every plant of the sampled templates: the z prefilter's error at
+    every sampling instant, by the closed-form ZOH closed loops run as difference equations (scipy lfilter),
+    equals the result's and meets e_max; the hybrid loop (the continuous plants under ZOH, qftopt.hybrid)
+    gives the same samples."""
+    import scipy.signal
+
+    from qftopt.hybrid import hybrid_step
+
+    p, ts, G, _ = _small()
+    with pytest.raises(InputError, match=r"use n_poles <= 6 over this range \(\[reference\] poles = 6"):
+        qft.reference_prefilter(ts, G, 0.05, reference=qft.ReferenceSignal(1.0, 0.0), t_final=10.0, from_time=3.0,
+                                n_poles=10)
+    res = qft.reference_prefilter(ts, G, 0.05, reference=qft.ReferenceSignal(1.0, 0.0), t_final=10.0, from_time=3.0)
+    F = res.prefilter
+    assert res.success and res.dt == T_S and F.dt == T_S and "sampling instants" in res.message
+    assert len(res.poles) == 6 and "6 poles (not 10" in res.message
+    assert res.e_inf <= 0.05 and not res.pade
+    np.testing.assert_allclose(np.sort(np.abs(F.poles())), np.sort(np.exp(-np.array(res.poles) * T_S)), rtol=1e-9)
+    n = int(math.floor(10.0 / T_S + 1e-9))              # the instants up to t_final
+    k = np.arange(n + 1)
+    r = np.ones(n + 1)
+    gn, gd = np.asarray(G.num[0][0], float), np.asarray(G.den[0][0], float)
+    fn, fd = np.asarray(F.num[0][0], float), np.asarray(F.den[0][0], float)
+    errs, peaks = [], []
+    for kk, aa in ts.samples.values:
+        pn, pd = _zoh_polys(kk, aa, T_S)
+        char = np.polyadd(np.polymul(gd, pd), np.polymul(gn, pn))
+        assert np.max(np.abs(np.roots(char))) < 1.0
+        yn, un = np.polymul(np.polymul(gn, pn), fn), np.polymul(np.polymul(gn, pd), fn)
+        den = np.polymul(char, fd)
+        lf = lambda num: scipy.signal.lfilter(np.r_[np.zeros(den.size - num.size), num], den, r)  # noqa: E731
+        y, u = lf(yn), lf(un)
+        errs.append(np.max(np.abs(1 - y[k * T_S >= 3.0 - 1e-12])))
+        peaks.append(np.max(np.abs(u)))
+    assert max(errs) <= 0.05 * (1 + 1e-9)
+    assert max(errs) == pytest.approx(res.e_inf, rel=1e-6) and max(peaks) == pytest.approx(res.u_inf, rel=1e-6)
+    # the hybrid loop: continuous plants, ZOH, G and F in z; its samples are the sampled loop's
+    params = {name: ts.samples.values[:, j] for j, name in enumerate(ts.samples.names)}
+    h = hybrid_step(p.rational_models(params), G, F, t_end=10.0, points_per_sample=10)
+    ys = h.y_samples[:, : n + 1]
+    assert np.max(np.abs(1 - ys[:, k * T_S >= 3.0 - 1e-12])) == pytest.approx(res.e_inf, rel=1e-6)
+
+
+def test_reference_prefilter_in_z_refuses_mixed_time_bases_and_unrepresentable_poles():
+    p, ts, G, _ = _small()
+    step = qft.ReferenceSignal(1.0, 0.0)
+    with pytest.raises(InputError, match=r"controller is continuous but the plants are discrete \(dt = 0.06 s\)"):
+        qft.reference_prefilter(ts, control.tf([1.0, 1.0], [0.1, 1.0]), 0.05, reference=step, from_time=3.0)
+    tsc = qft.TemplateSet.from_plant(p, [0.1, 1.0], points=3)
+    with pytest.raises(InputError, match=r"controller is discrete \(dt = 0.06 s\) but the plants are continuous"):
+        qft.reference_prefilter(tsc, G, 0.05, reference=step, from_time=3.0)
+    mixed = [control.tf([1.0], [1.0, 1.0, 0.0]), control.c2d(control.tf([1.0], [1.0, 1.0, 0.0]), T_S)]
+    with pytest.raises(InputError, match="the plants mix time bases"):
+        qft.reference_prefilter(mixed, G, 0.05, reference=step, from_time=3.0)
+    with pytest.raises(InputError, match="shorter than 10 sample periods"):
+        qft.reference_prefilter(ts, G, 0.05, reference=step, t_final=0.5, from_time=0.1)
+    # ten poles over five decades at T = 1 ms: the coefficients of F(z) cannot hold the poles near z = 1
+    prob = load_problem_text(_ex2_problem())
+    with pytest.raises(InputError, match=r"not representable by the coefficients of a transfer function in z.*"
+                                         r"use n_poles <= 4"):
+        qft.reference_prefilter(prob.templates, G_EX2, 0.02, reference=step, t_final=5.0, from_time=1.0, n_poles=10)
+    with pytest.raises(InputError, match="give fewer poles or a narrower range"):
+        qft.reference_prefilter(prob.templates, G_EX2, 0.02, reference=step, t_final=5.0, from_time=1.0,
+                                poles=np.geomspace(0.05, 4000, 8))
+
+
+def test_cli_reference_prefilter_of_a_sampled_problem_is_designed_in_z(capsys):
+    from qftopt.cli import _reference_prefilter
+
+    text = """
+[plant]
+expression = "k*a/(s*(s+a))"
+parameters = { k = [1, 3], a = [2, 5] }
+nominal = { k = 1, a = 2 }
+sampling = { method = "grid", points = 5 }
+[design]
+frequencies = [0.1, 0.5, 1, 3, 10, 30]
+sample_time = 0.06
+[[specs]]
+kind = "robust_stability"
+bound = 1.5
+[controller]
+zeros = 1
+poles = 1
+[reference]
+e_max = 0.05
+t_final = 10.0
+from_time = 3.0
+poles = 6
+"""
+    prob = load_problem_text(text)
+    _, _, G, _ = _small()
+    rres = _reference_prefilter(prob, SimpleNamespace(controller=G))
+    out = capsys.readouterr().out
+    assert "reference prefilter in z (T = 0.06 s, at the sampling instants): a step" in out
+    assert rres.success and rres.prefilter.dt == 0.06
+    doc = rres.to_dict()
+    assert doc["dt"] == 0.06 and doc["prefilter"]["dt"] == 0.06

@@ -662,9 +662,15 @@ def _cost_step(rows: _Rows, structure: PrefilterStructure, band: tuple, objectiv
     """With the poles found, the least cost at margin fraction ``min(margin_fraction, 0.9 t)``:
     ``(F, t_used, cost)`` (the margin design when the cost LP fails)."""
     t_req = min(float(opts["margin_fraction"]), 0.9 * t)
-    out, _ = _solve_pole_set(rows, D, structure.zeros, objective, t_req,
-                             _costs(objective, fam, ctrl, band, structure.zeros, D, plane),
-                             _pos_grid(plane.band(band)))
+    costs, pos = _costs(objective, fam, ctrl, band, structure.zeros, D, plane), _pos_grid(plane.band(band))
+    out, _ = _solve_pole_set(rows, D, structure.zeros, objective, t_req, costs, pos)
+    if not out.ok:
+        # ``t`` of the root refinement is a fraction of the room in dB; the LP's is linear in |F|^2, smaller
+        # where the room is wide: retry at the LP's own margin fraction for these poles
+        best, _ = _solve_pole_set(rows, D, structure.zeros, "margin", None, None, pos)
+        if best.ok and best.t > 0:
+            t_req = min(float(opts["margin_fraction"]), 0.9 * best.t)
+            out, _ = _solve_pole_set(rows, D, structure.zeros, objective, t_req, costs, pos)
     if not out.ok:
         return None, t, math.nan
     return _factor(out, D), t_req, out.value

@@ -14,6 +14,13 @@ cascade and one copy of the loop per basis element form one autonomous
 linear system ``x' = A x`` started from rest, ``x(t_j) = expm(A (t_j -
 t_{j-1})) x(t_{j-1})``, and the ``k``-th derivative of an output ``C x`` is
 ``C A^k x``.
+
+**Sampled loops** (a discrete loop with sample time ``T``): the cascade basis in z,
+``B_0 = 1``, ``B_i(z) = prod_{j <= i} (1 - q_j) / (z - q_j)`` with ``q_j = exp(-p_j T)``
+(the poles ``-p_j`` mapped by ``z = exp(s T)``; every ``B_i`` has unit DC gain and relative
+degree ``i`` in z), :func:`cascade_prefilter_z`; :func:`sampled_reference_responses` gives
+the responses of a discrete loop at the sampling instants ``t_k = k T``, exactly (the
+difference equations, second-order sections), to the sampled reference ``r(k T)``.
 """
 
 from __future__ import annotations
@@ -32,7 +39,8 @@ from ..exceptions import InputError
 if TYPE_CHECKING:                     # python-control imports matplotlib.pyplot: import it lazily
     import control
 
-__all__ = ["ReferenceSignal", "cascade_prefilter", "reference_responses"]
+__all__ = ["ReferenceSignal", "cascade_prefilter", "reference_responses", "cascade_prefilter_z",
+           "sampled_reference_responses", "z_poles"]
 
 
 @dataclass(frozen=True)
@@ -236,3 +244,120 @@ def reference_responses(loop: Any, poles: Sequence[float], t: Any, reference: Re
         out[:, k] = (Ck @ X).reshape(n_out, n_b, tt.size)
         Ck = Ck @ A
     return out
+
+
+# ----------------------------------------------------------------------------- sampled loops
+def z_poles(poles: Sequence[float], dt: float) -> np.ndarray:
+    """The z-plane poles ``q_j = exp(-p_j dt)`` of the basis poles ``-p_j`` (rad/s, ``p_j > 0``).
+
+    Examples
+    --------
+    >>> z_poles([1.0, 10.0], 0.1).round(6).tolist()
+    [0.904837, 0.367879]
+    """
+    from ..zoh import check_sample_time
+
+    return np.exp(-_check_poles(poles) * check_sample_time(dt, "dt"))
+
+
+def cascade_prefilter_z(coefficients: Sequence[float], poles: Sequence[float], dt: float
+                        ) -> control.TransferFunction:
+    """``F(z) = sum_i n_i B_i(z)`` of the cascade basis in z (module docstring), ``dt`` the sample time.
+
+    Parameters
+    ----------
+    coefficients : sequence of float
+        ``n_0 .. n_n``.
+    poles : sequence of float
+        ``p_1 .. p_n`` (rad/s, > 0): the poles of ``F`` are ``q_j = exp(-p_j dt)``.
+    dt : float
+        Sample time (s).
+
+    Examples
+    --------
+    >>> F = cascade_prefilter_z([0.0, 1.0], [np.log(2.0)], 1.0)     # B_1 = (1 - 0.5)/(z - 0.5)
+    >>> F.num[0][0].round(12).tolist(), F.den[0][0].round(12).tolist(), F.dt
+    ([0.5], [1.0, -0.5], 1.0)
+    """
+    import control
+
+    q = z_poles(poles, dt)
+    c = np.asarray(coefficients, float)
+    if c.shape != (q.size + 1,) or not np.all(np.isfinite(c)):
+        raise InputError(f"need {q.size + 1} finite coefficients for {q.size} poles, got {c.size}")
+    den = np.poly(q)
+    num = np.zeros(q.size + 1)
+    for i in range(q.size + 1):
+        term = np.prod(1.0 - q[:i]) * np.poly(q[i:])      # B_i * den
+        num = np.polyadd(num, c[i] * term)
+    num = np.trim_zeros(num, "f")
+    return control.tf(num if num.size else [0.0], den, float(dt))
+
+
+def _sos(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, int]:
+    """``(sos, d)``: second-order sections of ``z^d num(z)/den(z)`` (biproper) and the delay ``d`` (the
+    relative degree in z) of a causal ``num(z)/den(z)`` (coefficients in z, highest power first).
+
+    Examples
+    --------
+    >>> sos, d = _sos(np.array([2.0]), np.array([1.0, -0.5]))          # 2/(z - 0.5) = z^-1 2/(1 - 0.5 z^-1)
+    >>> d, sos.round(12).tolist()
+    (1, [[2.0, 0.0, 0.0, 1.0, -0.5, 0.0]])
+    """
+    import scipy.signal
+
+    num = np.trim_zeros(np.asarray(num, float), "f")
+    den = np.trim_zeros(np.asarray(den, float), "f")
+    if num.size == 0:
+        return np.array([[0.0, 0.0, 0.0, 1.0, 0.0, 0.0]]), 0
+    if num.size > den.size:
+        raise InputError(f"the loop is not causal (numerator degree {num.size - 1} > denominator degree "
+                         f"{den.size - 1} in z)")
+    if den.size == 1:
+        return np.array([[num[0] / den[0], 0.0, 0.0, 1.0, 0.0, 0.0]]), 0
+    zeros = np.roots(num) if num.size > 1 else np.zeros(0)
+    # zpk2sos pads the missing zeros at z = 0: the sections are z^d num/den, biproper
+    return scipy.signal.zpk2sos(zeros, np.roots(den), num[0] / den[0]), den.size - num.size
+
+
+def sampled_reference_responses(loop: tuple[Any, Any], poles: Sequence[float], n_steps: int, dt: float,
+                                reference: ReferenceSignal = ReferenceSignal()) -> np.ndarray:
+    """Responses at ``t_k = k dt`` (``k = 0 .. n_steps``) of a discrete loop to ``B_i r`` for every basis
+    prefilter ``B_i`` of :func:`cascade_prefilter_z`, from rest, ``r`` sampled: ``r_k = r(k dt)``.
+
+    Parameters
+    ----------
+    loop : (num, den)
+        Coefficients in z (highest power first) of the causal loop from the filtered reference.
+    poles : sequence of float
+        ``p_1 .. p_n`` (rad/s): the basis poles ``exp(-p_j dt)``.
+    n_steps : int
+    dt : float
+    reference : ReferenceSignal
+
+    Returns
+    -------
+    ndarray, shape (n + 1, n_steps + 1)
+        ``[i, k]``: the output at ``t_k`` when the prefilter is ``B_i``.
+
+    Examples
+    --------
+    >>> R = sampled_reference_responses(([1.0], [1.0]), [np.log(2.0)], 3, 1.0)   # loop 1, B_1 = 0.5/(z - 0.5)
+    >>> R[1].round(12).tolist()                                                     # 1 - 0.5^k
+    [0.0, 0.5, 0.75, 0.875]
+    """
+    import scipy.signal
+
+    q = z_poles(poles, dt)
+    if not (isinstance(n_steps, (int, np.integer)) and n_steps >= 1):
+        raise InputError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+    r = reference.values(np.arange(n_steps + 1) * float(dt))
+    basis = np.empty((q.size + 1, n_steps + 1))
+    basis[0] = r
+    for i, qi in enumerate(q):
+        basis[i + 1] = scipy.signal.lfilter([0.0, 1.0 - qi], [1.0, -qi], basis[i])
+    sos, d = _sos(*loop)
+    y = scipy.signal.sosfilt(sos, basis, axis=-1)
+    if d:                                   # the relative degree: d samples of delay (from rest)
+        y = np.concatenate([np.zeros((y.shape[0], min(d, y.shape[1]))), y[:, :max(y.shape[1] - d, 0)]], axis=1)
+    return y
