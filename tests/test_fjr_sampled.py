@@ -59,8 +59,9 @@ def test_sampled_simulation_converges_to_the_continuous_one_as_T_shrinks():
 
 # ------------------------------------------------------------- independent period-by-period solve_ivp
 
-def _hand_law_rhs(p: FJRParameters, n: FJRParameters, u0: float, ref):
-    """Spong's robot in (q1, q1', q2, q2') closed by the composite law with a held u0, by hand."""
+def _hand_law_rhs(p: FJRParameters, n: FJRParameters, u0: float, ref, du0: float = 0.0, ddu0: float = 0.0):
+    """Spong's robot in (q1, q1', q2, q2') closed by the composite law with a held u0 (and the law's held
+    u0', u0''), by hand."""
     gc = n.m * n.g * n.L / n.I
     S = 1 / n.I + 1 / n.J
     Bh = 1 / n.J
@@ -72,8 +73,8 @@ def _hand_law_rhs(p: FJRParameters, n: FJRParameters, u0: float, ref):
         dz = p.k * (dq - dq2)
         ddq = -(mgl * np.sin(q) + z) / p.I
         h0 = -(gc * np.sin(q) + Bh * u0) / S
-        dh0 = -(gc * np.cos(q) * dq) / S                  # u0' = 0 between the samples
-        ddh0 = -(gc * (np.cos(q) * ddq - np.sin(q) * dq ** 2)) / S
+        dh0 = -(gc * np.cos(q) * dq + Bh * du0) / S
+        ddh0 = -(gc * (np.cos(q) * ddq - np.sin(q) * dq ** 2) + Bh * ddu0) / S
         u = (z - h0) + (dz - dh0) + u0 + (1 / n.k) * (-ddh0 / Bh)
         return [dq, ddq, dq2, (z + u) / p.J, (ref(t) - q) ** 2]
 
@@ -102,6 +103,7 @@ def _difference_equation(G: control.TransferFunction):
 @pytest.mark.parametrize("params, derivatives, t_final", [
     (FJRParameters(), "impulsive", 0.6),
     (MISMATCH, "held", 0.3),
+    (MISMATCH, "differences", 0.6),
 ])
 def test_sampled_simulation_against_solve_ivp_period_by_period(params, derivatives, t_final):
     """Nominal robot with the impulsive jump (z += dh0, derived by hand), a mismatched one held."""
@@ -114,7 +116,7 @@ def test_sampled_simulation_against_solve_ivp_period_by_period(params, derivativ
     ctrl, pre = _difference_equation(Gd), _difference_equation(Fd)
     ref = lambda t: np.sin(8 * t)  # noqa: E731
     x = np.zeros(5)
-    u_prev = 0.0
+    u_prev = u_prev2 = 0.0
     q_inst = []
     n = int(round(t_final / T))
     for k in range(n):
@@ -123,11 +125,12 @@ def test_sampled_simulation_against_solve_ivp_period_by_period(params, derivativ
         if derivatives == "impulsive" and k > 0:
             dh0 = -(1 / nom.J) * (u0 - u_prev) / (1 / nom.I + 1 / nom.J)
             x[2] -= dh0 / params.k                        # the spring torque follows the manifold
-        sol = solve_ivp(_hand_law_rhs(params, nom, u0, ref), (k * T, (k + 1) * T), x, method="DOP853",
+        d1, d2 = ((u0 - u_prev) / T, (u0 - 2 * u_prev + u_prev2) / T**2) if derivatives == "differences" else (0, 0)
+        sol = solve_ivp(_hand_law_rhs(params, nom, u0, ref, d1, d2), (k * T, (k + 1) * T), x, method="DOP853",
                         rtol=1e-12, atol=1e-14)
         assert sol.status == 0
         x = sol.y[:, -1]
-        u_prev = u0
+        u_prev, u_prev2 = u0, u_prev
     q_ref = np.array(q_inst)
     dev = np.max(np.abs(_at_instants(sim, T, n) - q_ref))
     print(f"{derivatives}: max |q1 - q1_solve_ivp| = {dev:.2e} rad over {n} periods; e2 {sim.e2_quadrature:.8f} "
@@ -187,6 +190,39 @@ def test_held_linear_loop_is_the_zoh_of_the_held_plant():
     assert np.max(np.abs(np.linalg.eigvals(np.asarray(ss.A)))) < 1.0
 
 
+@pytest.mark.parametrize("mismatch, sensing", [(False, "torque"), (True, "torque"), (True, "encoders")])
+def test_differences_linear_loop_is_the_zoh_of_three_held_inputs(mismatch, sensing):
+    """g = 0, derivatives="differences": q = (w0 u0 + w1 u0' + w2 u0'')/den(s) with the three inputs held and
+    u0' = (u0[k] - u0[k-1])/T, u0'' = (u0[k] - 2 u0[k-1] + u0[k-2])/T^2 (w0 = kp B/S + 1, w1 = kd B/S,
+    w2 = eps/S: the numerator of q/u0)."""
+    T, n = 1e-3, 1000
+    nom = FJRParameters(g=0.0)
+    p = nom.perturbed(I=0.1, J=-0.1, eps=0.1) if mismatch else nom
+    P = composite_slow_plant(p, nom, sensing=sensing)
+    S = 1 / nom.I + 1 / nom.J
+    w = np.array([nom.eps / S, (1 / nom.J) / S, (1 / nom.J) / S + 1.0])      # s^2, s, 1 (kp = kd = 1)
+    np.testing.assert_allclose(np.asarray(P.num[0][0], float) / P.den[0][0][0], w / P.den[0][0][0], rtol=1e-12)
+    ss = control.ss(control.tf([1.0], P.den[0][0]))
+    Ad, Bd, Cd, _, _ = cont2discrete((np.asarray(ss.A), np.asarray(ss.B), np.asarray(ss.C), np.asarray(ss.D)),
+                                     T, "zoh")
+    Gd = discretize_controller(G_AUTO, T, "tustin")
+    Fd = discretize_controller(F3, T, "zoh")
+    ctrl, pre = _difference_equation(Gd), _difference_equation(Fd)
+    x = np.zeros(Ad.shape[0])
+    u1 = u2 = 0.0
+    y = np.zeros(n)
+    for k in range(n):
+        y[k] = (Cd @ x).item()
+        u = ctrl(pre(np.sin(8 * k * T)) - y[k])
+        v = w[2] * u + w[1] * (u - u1) / T + w[0] * (u - 2 * u1 + u2) / T**2
+        x = Ad @ x + Bd.ravel() * v
+        u1, u2 = u, u1
+    sim = simulate(Gd, Fd, "sin8", params=p, nominal=nom, t_final=n * T, sensing=sensing, derivatives="differences")
+    dev = np.max(np.abs(_at_instants(sim, T, n) - y))
+    print(f"differences, mismatch={mismatch}, {sensing}: max |q1 - ZOH loop| = {dev:.2e}")
+    assert dev < 1e-7
+
+
 # ------------------------------------------------------------- the jump at an instant
 
 @pytest.mark.parametrize("sensing", ["torque", "encoders"])
@@ -206,7 +242,7 @@ def test_impulsive_jump_is_the_limit_of_a_smoothed_jump(sensing, coordinates):
     robot = _sampled_robot(MISMATCH, FJRParameters(), "derived", 1.0, 1.0, coordinates, "true", True, sensing,
                            "impulsive")
     x_rest = np.zeros(4)               # at rest with u0 = 0, both coordinates
-    np.testing.assert_allclose(sim.states[2:4, -1], x_rest[2:] + D * robot.jump[2:], rtol=2e-3)
+    np.testing.assert_allclose(sim.states[2:4, -1], x_rest[2:] + D * robot.jump_impulsive[2:], rtol=2e-3)
     assert np.all(np.abs(sim.states[:2, -1]) < 1e-5)
 
 
@@ -353,7 +389,9 @@ def test_lowest_rate_search_doubles_then_bisects(monkeypatch):
         def __init__(self, ok):
             self.success = ok
             self.hf_gain = 1000.0 if ok else None
-            self.status = type("S", (), {"value": "verified" if ok else "not_found"})()
+            self.status = type("S", (), {"value": "verified" if ok else "infeasible"})()
+            self.message = "verified" if ok else "no feasible 2/2 controller found: ...\nbinding: ..."
+            self.proof = ""
 
     calls = []
     monkeypatch.setattr(fs, "z_domain_design", lambda T, inputs: calls.append(T) or _Res(T < 0.023))
@@ -363,6 +401,7 @@ def test_lowest_rate_search_doubles_then_bisects(monkeypatch):
     assert rs.lowest_T < 0.023 < rs.first_failed_T and rs.first_failed_T / rs.lowest_T == pytest.approx(2 ** (1 / 16))
     assert [r["status"] for r in rs.tried].count("verified") == 3 + sum(c < 0.023 for c in calls[4:])
     assert "| 40 | 25 |" in rs.to_markdown()
+    assert rs.tried[3]["status"] == "infeasible (no proof)" and rs.tried[3]["message"].startswith("no feasible")
 
 
 def test_fjr_cli_sample_time_bad_values_exit_2(capsys):
@@ -406,7 +445,7 @@ def test_sampled_study_at_1khz(study_1khz):
     T = 1e-3
     assert [d.name for d in st.designs][:2] == ["z-domain 2/2", "qftopt 2/2, zoh"] and len(st.designs) == 9
     z = st.z_design
-    assert z.status == "verified" and z.controller.dt == T and z.metrics is not None
+    assert z.status == "verified" and z.controller.dt == T and z.metrics["differences"] is not None
     # independent: |T| <= 1.2 on a dense grid of (0, pi/T] and closed-loop roots in |z| < 1, 833 sampled fits
     vts = sampled_ltie_templates(sampled_design_frequencies(T), T, continuous=inputs.verification)
     om = np.concatenate([np.geomspace(1e-3, np.pi / T, 3000), [np.pi / T]])
@@ -418,10 +457,13 @@ def test_sampled_study_at_1khz(study_1khz):
     tus = next(d for d in st.designs if d.name == "qftopt 2/2, tustin")
     assert tus.status == "violated" and 0.01 < tus.worst_margin_db < 0.3
     assert tus.nyquist_gain == pytest.approx(2840.4476557084295, rel=1e-9)
-    # the sin(8t) metrics approach the continuous ones at 1 kHz (the hold's half-period lag)
-    assert tus.metrics["e2"] == pytest.approx(st.continuous["qftopt 2/2"]["e2"], rel=5e-3)
+    # the sin(8t) error norms approach the continuous ones at 1 kHz (the hold's half-period lag); the torque
+    # with the differences is finite and of the continuous loop's order, the impulsive loop's regular part is not
+    for mode in ("differences", "impulsive"):
+        assert tus.metrics[mode]["e2"] == pytest.approx(st.continuous["qftopt 2/2"]["e2"], rel=5e-3)
+    assert 0.5 < tus.metrics["differences"]["u_inf"] / st.continuous["qftopt 2/2"]["u_inf"] < 2
     md = st.to_markdown()
-    assert "| z-domain 2/2 | z-domain | verified |" in md and "\\|G(-1)\\|" in md
+    assert "| z-domain 2/2 | verified |" in md and "\\|G(-1)\\|" in md
     import json
 
     from qftopt.io import to_jsonable

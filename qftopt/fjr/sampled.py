@@ -478,9 +478,13 @@ class SampledDesign:
         :func:`nyquist_cost`.
     noise_rms_gain : float
         :func:`qftopt.discretize.noise_rms_gain` of ``G_d``.
-    metrics : dict or None
-        ``{"e2", "e_inf", "u_inf", "spring_torque_jump"}`` of the nominal sin(8t) run
-        (:func:`qftopt.fjr.simulate`, impulsive derivatives), ``None`` if it diverged.
+    metrics : dict
+        The Table-1 metrics of the nominal sin(8t) run (:func:`qftopt.fjr.simulate`, 5 s, from
+        rest) for each way the law differentiates the held ``u0``: ``{"differences": {"e2",
+        "e_inf", "u_inf"}, "impulsive": {"e2", "e_inf", "u_inf", "spring_torque_jump"}}``, a
+        ``None`` entry if that run diverged. ``"differences"`` has a finite torque (``u_inf`` is
+        the whole torque); ``"impulsive"`` is the loop the sampled templates describe (its
+        ``u_inf`` is the regular part of the torque, the impulses are measured by the jump).
     message : str
         The verification's (or synthesis') message; the simulation error if it diverged.
     info : dict
@@ -499,7 +503,7 @@ class SampledDesign:
     nyquist_gain: float
     nyquist_gain_what: str
     noise_rms_gain: float
-    metrics: dict | None
+    metrics: dict
     message: str
     info: dict
 
@@ -586,26 +590,33 @@ class SampledStudy:
         L += [f"Design frequencies below pi/T: {', '.join(f'{w:g}' for w in self.omega)} rad/s; "
               f"{self.designs[0].info.get('n_verify_plants', 833)} sampled LTIE plants in the verification; "
               f"sin(8t) prefilter: {self.prefilter['how']}.", ""]
-        L += ["| design | method | status | worst margin (dB) | \\|G(-1)\\| (dB) | noise RMS gain | "
-              "‖e‖₂ | ‖e‖∞ | ‖u‖∞ (regular part) | max spring-torque jump (N m) |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+        L += ["Metrics: sin(8t), nominal robot, from rest, 5 s. *Differences*: the law is fed backward differences "
+              "of u0 (finite torque, ‖u‖∞ the whole torque). *Impulsive*: the law differentiates the held u0 exactly "
+              "(the loop the sampled templates describe; ‖u‖∞ is the regular part, the impulses show as the jump of "
+              "the spring torque at the instants).", "",
+              "| design | status | worst margin (dB) | \\|G(-1)\\| (dB) | noise RMS gain | "
+              "‖e‖₂ | ‖e‖∞ | ‖u‖∞ | impulsive ‖e‖₂ | impulsive ‖e‖∞ | impulsive ‖u‖∞ | spring-torque jump (N m) |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for d in self.designs:
-            m = d.metrics
             cost = "n/a" if not np.isfinite(d.nyquist_gain) else f"{20 * np.log10(d.nyquist_gain):.2f}"
             if d.nyquist_gain_what != "|G(-1)|":
                 cost += " (w' k_hf)"
-            met = ["diverged"] * 4 if m is None else [_fmt(m["e2"]), _fmt(m["e_inf"]), _fmt(m["u_inf"]),
-                                                       _fmt(m["spring_torque_jump"])]
             if d.controller is None:
-                met = ["—"] * 4
-            L.append(f"| {d.name} | {d.method or 'z-domain'} | {d.status} | {_fmt(d.worst_margin_db)} | {cost} | "
+                met = ["—"] * 7
+            else:
+                md, mi = d.metrics.get("differences"), d.metrics.get("impulsive")
+                met = (["diverged"] * 3 if md is None else [_fmt(md["e2"]), _fmt(md["e_inf"]), _fmt(md["u_inf"])])
+                met += (["diverged"] * 4 if mi is None else [_fmt(mi["e2"]), _fmt(mi["e_inf"]), _fmt(mi["u_inf"]),
+                                                             _fmt(mi["spring_torque_jump"])])
+            L.append(f"| {d.name} | {d.status} | {_fmt(d.worst_margin_db)} | {cost} | "
                      f"{_fmt(d.noise_rms_gain)} | " + " | ".join(met) + " |")
         for name, m in self.continuous.items():
-            L.append(f"| {name} (continuous, F3) | — | — | — | — | — | {_fmt(m['e2'])} | {_fmt(m['e_inf'])} | "
-                     f"{_fmt(m['u_inf'])} | — |")
+            L.append(f"| {name} (continuous, F3) | — | — | — | — | {_fmt(m['e2'])} | {_fmt(m['e_inf'])} | "
+                     f"{_fmt(m['u_inf'])} | — | — | — | — |")
         held = self.designs[0].info.get("held")
         if held is not None:
-            L += ["", f"The z-domain design with the law fed the held u0 without its jumps' impulses "
-                      f"(`derivatives=\"held\"`): {held}."]
+            L += ["", f"The z-domain design with the law fed the held u0 alone (u0' = u0'' = 0, "
+                      f"`derivatives=\"held\"`): {held}."]
         if self.fit_error is not None:
             f = self.fit_error
             L += ["", f"Sampled fits against the exact ZOH equivalent of the LTIE responses (aliasing sum, "
@@ -639,7 +650,8 @@ def _sine_metrics(G: Any, F: Any, sensing: str, derivatives: str = "impulsive") 
     except SimulationError as exc:
         return None, str(exc)
     m = sim.metrics()
-    m["spring_torque_jump"] = sim.stats["max_spring_torque_jump"]
+    if derivatives == "impulsive":
+        m["spring_torque_jump"] = sim.stats["max_spring_torque_jump"]
     return m, ""
 
 
@@ -650,7 +662,12 @@ def _row(name: str, kind: str, method: str | None, Gd: Any, vts: TemplateSet, sp
 
     v = verify(vts, specs, Gd)
     cost, what = nyquist_cost(Gd)
-    metrics, err = _sine_metrics(Gd, Fd, sensing)
+    metrics, errs = {}, []
+    for mode in ("differences", "impulsive"):
+        metrics[mode], err = _sine_metrics(Gd, Fd, sensing, mode)
+        if err:
+            errs.append(f"{mode}: {err}")
+    err = "; ".join(errs)
     info = {**info, "n_verify_plants": v.n_plants, "max_pole_magnitude": float(np.max(v.max_pole_magnitude))
             if v.max_pole_magnitude is not None else None}
     return SampledDesign(name=name, kind=kind, method=method, controller=Gd, status=_status(v),
@@ -708,7 +725,8 @@ def sampled_study(T: float, inputs: ContinuousInputs | None = None, *, fit_error
       RMS gain, the verification status and worst margin, and the Table-1 sin(8t) metrics on
       the nonlinear nominal robot (:func:`qftopt.fjr.simulate` with the discrete controller and
       the discrete prefilter, 5 s, from rest; the composite law's fast PD and corrective term
-      continuous, the derivatives of the held ``u0`` impulsive).
+      continuous), with the law fed backward differences of ``u0`` and with the exact
+      (impulsive) derivatives of the held ``u0`` (:func:`qftopt.fjr.simulate.simulate_sampled`).
 
     The sin(8t) prefilter is the paper's F3 by the bilinear map prewarped at 8 rad/s (so that
     ``F_d(exp(j 8 T)) = F3(8 j)``): ``qft.synthesize_prefilter`` designs continuous prefilters
@@ -772,7 +790,7 @@ def sampled_study(T: float, inputs: ContinuousInputs | None = None, *, fit_error
         rows.append(SampledDesign(name=f"z-domain {inputs.structure.label}", kind="z-domain", method=None,
                                   controller=None, status=res.status.value, worst_margin_db=float("nan"),
                                   stable=None, nyquist_gain=float("nan"), nyquist_gain_what="|G(-1)|",
-                                  noise_rms_gain=float("nan"), metrics=None, message=res.message,
+                                  noise_rms_gain=float("nan"), metrics={}, message=res.message,
                                   info={"synthesis_s": timings["z_domain_synthesis"]}))
     progress(f"  z-domain design: {rows[0].status}, |G(-1)| = {_fmt(rows[0].nyquist_gain)}")
     t1 = time.perf_counter()
@@ -789,8 +807,9 @@ def sampled_study(T: float, inputs: ContinuousInputs | None = None, *, fit_error
             Gd = discretize_controller(G, T, method, **kw)
             row = _row(f"{name}, {method}", "discretized", method, Gd, vts, specs, Fd, inputs.sensing, info)
             rows.append(row)
-            progress(f"  {row.name}: {row.status} (worst margin {row.worst_margin_db:+.4g} dB), "
-                     f"sin(8t) e2 = {_fmt(row.metrics['e2']) if row.metrics else 'diverged'}")
+            md = row.metrics["differences"]
+            progress(f"  {row.name}: {row.status} (worst margin {row.worst_margin_db:+.4g} dB), sin(8t) "
+                     + ("diverged" if md is None else f"e2 = {_fmt(md['e2'])}, u_inf = {_fmt(md['u_inf'])}"))
     timings["discretized"] = time.perf_counter() - t1
     rep = None
     if fit_error:
@@ -830,7 +849,9 @@ class RateSearch:
     Attributes
     ----------
     tried : tuple of dict
-        ``{"T", "rate_hz", "status", "hf_gain", "n_omega", "seconds"}`` in the order tried.
+        ``{"T", "rate_hz", "status", "hf_gain", "n_omega", "seconds", "message", "proof"}`` in the
+        order tried (``status`` ``"infeasible (no proof)"``: the synthesis found no feasible
+        point, which proves nothing; ``proof`` names a proof of infeasibility when there is one).
     lowest_T : float or None
         The largest ``T`` with a verified design (the lowest rate).
     first_failed_T : float or None
@@ -876,14 +897,18 @@ def lowest_rate(inputs: ContinuousInputs, *, T_start: float = 5e-3, factor: floa
 
     def attempt(T: float) -> bool:
         t0 = time.perf_counter()
+        message, proof = "", ""
         try:
             res = z_domain_design(T, inputs)
             ok, status, k = res.success, res.status.value, (res.hf_gain if res.success else None)
+            message, proof = str(res.message).splitlines()[0], str(getattr(res, "proof", "") or "")
+            if not ok and status == "infeasible" and not proof:
+                status = "infeasible (no proof)"    # the solver found no feasible point: nothing is proven
         except InputError as exc:          # e.g. no design frequency left below pi/T
-            ok, status, k = False, f"impossible: {exc}", None
+            ok, status, k, message = False, "impossible", None, str(exc)
         n = int(np.sum(DESIGN_FREQUENCIES < np.pi / T))
         tried.append({"T": T, "rate_hz": 1.0 / T, "status": status, "hf_gain": k, "n_omega": n,
-                      "seconds": time.perf_counter() - t0})
+                      "seconds": time.perf_counter() - t0, "message": message, "proof": proof})
         progress(f"  T = {T * 1e3:.4g} ms ({1 / T:.4g} Hz): z-domain 2/2 {status}"
                  + (f", k at Nyquist {20 * np.log10(k):.2f} dB" if k else ""))
         return ok
@@ -932,12 +957,9 @@ class SampledReport:
     def to_markdown(self) -> str:
         L = ["# Flexible-joint robot under a sampled slow controller", "",
              "The slow controller and the prefilter run at the sampling instants; the robot (nonlinear), the fast "
-             "PD and the integral-manifold corrective term stay continuous, and the corrective term differentiates "
-             "the held u0 exactly (impulsive derivatives, the loop the sampled LTIE templates describe; "
-             "`derivatives=\"impulsive\"`). Verification: the sampled loop at the sampling instants, 833 sampled LTIE "
-             "plants, robust stability on (0, pi/T], tracking at the design frequencies below pi/T. Metrics: "
-             "sin(8t), nominal robot, from rest, 5 s; ‖u‖∞ is the regular part of the torque (the impulses at the "
-             "instants are not in it; their size is the spring-torque jump).", "",
+             "PD and the integral-manifold corrective term stay continuous. Verification: the sampled loop at the "
+             "sampling instants, 833 sampled LTIE plants, robust stability on (0, pi/T], tracking at the design "
+             "frequencies below pi/T.", "",
              f"Continuous automatic design: {self.inputs.get('automatic')}; sensing: {self.inputs.get('sensing')}.", ""]
         if self.search is not None:
             s = self.search

@@ -1159,7 +1159,7 @@ def simulate_rigid(controller: control.TransferFunction | float,
 # ---------------------------------------------------------------------------
 
 #: How the composite law differentiates the held slow control (see :func:`simulate_sampled`).
-DERIVATIVES = ("impulsive", "held")
+DERIVATIVES = ("impulsive", "differences", "held")
 _SAMPLED_METHODS = ("cvodes", "idas")
 #: Points per sampling period of the output grid are at least this many.
 _MIN_POINTS_PER_SAMPLE = 4
@@ -1231,29 +1231,33 @@ def _prefilter_samples(num: np.ndarray, den: np.ndarray, r: np.ndarray) -> np.nd
 class _SampledRobot:
     """The robot closed by the continuous part of the composite law, with the slow control held."""
 
-    rhs: Any            # casadi Function (x[4], u0) -> x' (u0' = u0'' = 0 between samples)
-    out: Any            # casadi Function (x[4], u0) -> [q1, u, u0, eta, eps_u1, u_f, z, q2]
-    manifold: Any       # casadi Function (x[4], u0) -> [h0, h0']
-    jump: np.ndarray    # state jump per unit jump of u0 at a sampling instant
+    rhs: Any              # casadi Function (x[4], u0, u0', u0'') -> x'
+    out: Any              # casadi Function (x[4], u0, u0', u0'') -> [q1, u, u0, eta, eps_u1, u_f, z, q2]
+    manifold: Any         # casadi Function (x[4], u0, u0') -> [h0, h0']
+    jump_impulsive: Any   # state jump per unit jump of u0 with impulsive derivatives
+    jump_u: np.ndarray    # coordinate jump per unit jump of u0, the physical state continuous
     coordinates: str
 
 
 def _sampled_robot(params: FJRParameters, nominal: FJRParameters, convention: Convention, kp: float,
                    kd: float, coordinates: str, acceleration: str, corrective: bool, sensing: str,
                    derivatives: str) -> _SampledRobot:
-    """The robot and the continuous fast PD + corrective term, driven by a held ``u0``.
+    """The robot and the continuous fast PD + corrective term, driven by a held ``u0`` (and ``u0', u0''``).
 
-    The right-hand side is that of :func:`_build_loop` with ``u0, u0', u0''`` free symbols
-    instead of the continuous controller's outputs. Between the samples the held ``u0`` has
-    ``u0' = u0'' = 0``. At an instant where it jumps by ``Delta``:
+    The right-hand side is that of :func:`_build_loop` with the law's ``u0, u0', u0''`` free
+    inputs instead of the continuous controller's outputs. The manifold coordinates are
+    ``eta = z - h0(q, u0)`` and its time derivative ``eta' = z' - dh0/dq q'`` (the held ``u0``
+    is constant between the instants, whatever ``u0'`` the law is fed). At an instant where
+    ``u0`` jumps by ``Delta``:
 
-    * ``derivatives="impulsive"``: the law differentiates the staircase exactly, ``u0' =
-      Delta delta``, ``u0'' = Delta delta'``. They enter only the last state equation, as
-      ``x4' = f(x, u0) + a1 u0' + a2 u0''`` with ``x3' = x4`` (checked), ``a1, a2`` and
-      ``c = df4/dx4`` constant (checked), hence the distributional jump
-      ``x3 += a2 Delta``, ``x4 += (a1 + c a2) Delta``;
-    * ``derivatives="held"``: no impulse; the physical state is continuous, and the manifold
-      coordinate ``eta = z - h0(q, u0)`` jumps by ``-dh0/du0 Delta``.
+    * the physical state is continuous (``"held"``, ``"differences"``); in manifold
+      coordinates ``eta`` jumps by ``-dh0/du0 Delta`` (``jump_u``);
+    * ``"impulsive"``: the law differentiates the staircase exactly, ``u0' = Delta delta``,
+      ``u0'' = Delta delta'`` (zero between the instants). They enter only the last state
+      equation, as ``x4' = f(x, u0) + a1 u0' + a2 u0''`` with ``x3' = x4`` (checked), ``a1,
+      a2`` and ``c = df4/dx4`` constant (checked), hence the distributional jump
+      ``x3 += a2 Delta``, ``x4 += (a1 + c a2) Delta`` (``jump_impulsive``; in manifold
+      coordinates it includes the move of ``h0``).
     """
     import casadi as ca  # the CVODES integrator and its symbolic model
 
@@ -1266,17 +1270,19 @@ def _sampled_robot(params: FJRParameters, nominal: FJRParameters, convention: Co
             f"coordinates must be 'auto', 'manifold' or 'physical', got {coordinates!r}")
     x = ca.SX.sym("x", 4)
     u0 = ca.SX.sym("u0")
-    du0 = ca.SX.sym("du0")
+    du0 = ca.SX.sym("du0")            # the law's u0' and u0''
     ddu0 = ca.SX.sym("ddu0")
+    du0c = ca.SX.sym("du0c")          # the time derivatives of the held u0 (0 between the instants)
+    ddu0c = ca.SX.sym("ddu0c")
     q, dq = x[0], x[1]
-    h0, dh0, _ = _manifold(nominal, q, dq, None, u0, du0, None, convention, ca.sin, ca.cos)
+    h0, dh0c, _ = _manifold(nominal, q, dq, None, u0, du0c, None, convention, ca.sin, ca.cos)
     if coordinates == "physical":
         q2, dq2 = x[2], x[3]
         z = params.k * (q - q2)
         dz = params.k * (dq - dq2)
     else:
         z = x[2] + h0
-        dz = x[3] + dh0
+        dz = x[3] + dh0c
         q2 = q - z / params.k
     if sensing == "torque":
         z_s, dz_s = z, dz
@@ -1291,62 +1297,69 @@ def _sampled_robot(params: FJRParameters, nominal: FJRParameters, convention: Co
     if coordinates == "physical":
         xdot = ca.vertcat(dq, ddq, x[3], ddq2)
     else:
-        _, _, ddh0 = _manifold(nominal, q, dq, ddq, u0, du0, ddu0, convention, ca.sin, ca.cos)
-        xdot = ca.vertcat(dq, ddq, x[3], params.k * (ddq - ddq2) - ddh0)
-    def at_rest(expr: Any) -> Any:
-        return ca.substitute(ca.substitute(expr, du0, ca.SX(0.0)), ddu0, ca.SX(0.0))
+        _, _, ddh0c = _manifold(nominal, q, dq, ddq, u0, du0c, ddu0c, convention, ca.sin, ca.cos)
+        xdot = ca.vertcat(dq, ddq, x[3], params.k * (ddq - ddq2) - ddh0c)
 
-    rhs = ca.Function("sampled_rhs", [x, u0], [at_rest(xdot)])
+    def held(expr: Any) -> Any:         # between the instants the held u0 has zero derivatives
+        return ca.substitute(ca.substitute(expr, du0c, ca.SX(0.0)), ddu0c, ca.SX(0.0))
+
+    rhs = ca.Function("sampled_rhs", [x, u0, du0, ddu0], [held(xdot)])
     outs = [q, law["u"], u0, law["eta"], law["eps_u1"], law["u_f"], z, q2]
-    out = ca.Function("sampled_out", [x, u0], [at_rest(ca.vertcat(*outs))])
-    manifold = ca.Function("sampled_h", [x, u0], [at_rest(ca.vertcat(h0, dh0))])
-    jump = np.zeros(4)
+    out = ca.Function("sampled_out", [x, u0, du0, ddu0], [held(ca.vertcat(*outs))])
+    _, dh0_law, _ = _manifold(nominal, q, dq, None, u0, du0, None, convention, ca.sin, ca.cos)
+    manifold = ca.Function("sampled_h", [x, u0, du0], [ca.vertcat(h0, dh0_law, held(dh0c))])
+    allsym = ca.vertcat(x, u0, du0, ddu0, du0c, ddu0c)
+    jump_u = np.zeros(4)
+    if coordinates == "manifold":
+        dh = ca.jacobian(held(ca.vertcat(h0, dh0c)), u0)
+        if ca.depends_on(dh, allsym):
+            raise RuntimeError("internal error: the manifold is not affine in u0")
+        jump_u[2:] = -np.asarray(ca.evalf(dh)).ravel()
+    jump_imp = jump_u.copy()
     if derivatives == "impulsive":
-        a1 = ca.jacobian(xdot, du0)
-        a2 = ca.jacobian(xdot, ddu0)
-        c = ca.jacobian(xdot[3], x[3])
-        allsym = ca.vertcat(x, u0, du0, ddu0)
+        # the exact law: its u0', u0'' are the distributional derivatives of the held u0
+        same = ca.substitute(ca.substitute(xdot, du0c, du0), ddu0c, ddu0)
+        a1 = ca.jacobian(same, du0)
+        a2 = ca.jacobian(same, ddu0)
+        c = ca.jacobian(same[3], x[3])
         structure = (not any(ca.depends_on(v, allsym) for v in (a1, a2, c))
-                     and not ca.depends_on(xdot[2] - x[3], allsym))
+                     and not ca.depends_on(same[2] - x[3], allsym))
         a1v = np.asarray(ca.evalf(a1)).ravel()
         a2v = np.asarray(ca.evalf(a2)).ravel()
         if not structure or np.any(a1v[:3] != 0) or np.any(a2v[:3] != 0):
             raise RuntimeError("internal error: the derivatives of u0 do not enter the robot's last "
                                "state equation linearly with constant coefficients")
         cv = float(ca.evalf(c))
-        jump[2] = a2v[3]
-        jump[3] = a1v[3] + cv * a2v[3]
-    elif coordinates == "manifold":
-        dh = ca.jacobian(at_rest(ca.vertcat(h0, dh0)), u0)
-        if ca.depends_on(dh, ca.vertcat(x, u0)):
-            raise RuntimeError("internal error: the manifold is not affine in u0")
-        jump[2:] = -np.asarray(ca.evalf(dh)).ravel()
-    return _SampledRobot(rhs, out, manifold, jump, coordinates)
+        jump_imp = np.array([0.0, 0.0, a2v[3], a1v[3] + cv * a2v[3]])
+    return _SampledRobot(rhs, out, manifold, jump_imp, jump_u, coordinates)
 
 
 def _period_step(robot: _SampledRobot, reference: Reference, Ac: np.ndarray, Bc: np.ndarray,
-                 Cc: np.ndarray, Dc: float, h: float, m: int, rtol: float, atol: float, method: str,
-                 max_steps: int) -> Any:
-    """One sampling period as a CasADi function ``(X, P) -> (X_next, Y, U0)``.
+                 Cc: np.ndarray, Dc: float, T: float, h: float, m: int, rtol: float, atol: float,
+                 method: str, max_steps: int, derivatives: str) -> Any:
+    """One sampling period as a CasADi function ``(X, P) -> (X_next, Y, U)``.
 
-    ``X = [robot state just before the instant (4), controller state (nc), previous u0,
-    int e^2 dt]``, ``P = [r_f[k], t_k, jump flag]``; ``Y`` is the robot state just after the
+    ``X = [robot state just before the instant (4), controller state (nc), u0[k-1], u0[k-2],
+    int e^2 dt]``, ``P = [r_f[k], t_k, impulsive flag]`` (the
+    flag is 0 at ``k = 0``: no impulse at the start); ``Y`` is the robot state just after the
     instant and at the ``m`` points ``t_k + h j/m`` (the last one just before the next
-    instant), ``U0`` the held ``u0[k]``. The period of length ``h`` is one integrator call.
+    instant), ``U = [u0[k], u0'[k], u0''[k]]`` as the law sees them on the period (``h = T``,
+    or a last partial period). The period is one integrator call. ``derivatives="differences"``:
+    ``u0' = (u0[k] - u0[k-1])/T``, ``u0'' = (u0[k] - 2 u0[k-1] + u0[k-2])/T^2``; else zero.
     """
     import casadi as ca  # the CVODES integrator and its symbolic model
 
     nc = Ac.shape[0]
     tau = ca.SX.sym("tau")
     t0s = ca.SX.sym("t0")
-    us = ca.SX.sym("u0")
+    us = ca.SX.sym("u", 3)
     xs = ca.SX.sym("x", 4)
     ref_sym = _reference_expr(reference, t0s + tau)
     if ref_sym is None:
         raise InputError(
             "the reference callable could not be traced by CasADi (write it with numpy ufuncs or "
             "casadi functions); a sampled simulation integrates with SUNDIALS only")
-    dae = {"x": xs, "t": tau, "p": ca.vertcat(us, t0s), "ode": robot.rhs(xs, us),
+    dae = {"x": xs, "t": tau, "p": ca.vertcat(us, t0s), "ode": robot.rhs(xs, us[0], us[1], us[2]),
            "quad": (ref_sym[0] - xs[0]) ** 2}
     # the quadrature is error-controlled: each period restarts the integrator, and without the
     # control its first steps (order 1, chosen for the state only) cost 5e-6 relative in ||e||_2
@@ -1358,9 +1371,10 @@ def _period_step(robot: _SampledRobot, reference: Reference, Ac: np.ndarray, Bc:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         F = ca.integrator("period", method, dae, 0.0, grid, opts)
-    X = ca.MX.sym("X", 4 + nc + 2)
+    X = ca.MX.sym("X", 4 + nc + 3)
     P = ca.MX.sym("P", 3)
-    xr, xc, u_prev, quad = X[:4], X[4:4 + nc], X[4 + nc], X[5 + nc]
+    xr, xc = X[:4], X[4:4 + nc]
+    u_prev, u_prev2, quad = X[4 + nc], X[5 + nc], X[6 + nc]
     e = P[0] - xr[0]
     if nc:
         u0 = ca.mtimes(ca.DM(Cc.reshape(1, -1)), xc) + Dc * e
@@ -1368,11 +1382,19 @@ def _period_step(robot: _SampledRobot, reference: Reference, Ac: np.ndarray, Bc:
     else:
         u0 = Dc * e
         xc_next = ca.MX(0, 1)
-    x_plus = xr + P[2] * ca.DM(robot.jump) * (u0 - u_prev)
-    res = F(x0=x_plus, p=ca.vertcat(u0, P[1]))
+    if derivatives == "differences":
+        du0 = (u0 - u_prev) / T
+        ddu0 = (u0 - 2 * u_prev + u_prev2) / T ** 2
+    else:
+        du0 = ddu0 = ca.MX(0.0)
+    flag = P[2]
+    jump = flag * ca.DM(robot.jump_impulsive) + (1 - flag) * ca.DM(robot.jump_u)
+    x_plus = xr + jump * (u0 - u_prev)
+    res = F(x0=x_plus, p=ca.vertcat(u0, du0, ddu0, P[1]))
     xf, qf = res["xf"], res["qf"]
-    X_next = ca.vertcat(xf[:, -1], xc_next, u0, quad + qf[0, -1])
-    return ca.Function("sampled_period", [X, P], [X_next, ca.horzcat(x_plus, xf), u0])
+    X_next = ca.vertcat(xf[:, -1], xc_next, u0, u_prev, quad + qf[0, -1])
+    return ca.Function("sampled_period", [X, P], [X_next, ca.horzcat(x_plus, xf),
+                                                  ca.vertcat(u0, du0, ddu0)])
 
 
 def simulate_sampled(controller: control.TransferFunction | float,
@@ -1387,7 +1409,7 @@ def simulate_sampled(controller: control.TransferFunction | float,
                      kp: float = 1.0, kd: float = 1.0, corrective: bool = True,
                      coordinates: Literal["auto", "manifold", "physical"] = "auto",
                      acceleration: Literal["model", "true"] = "true",
-                     derivatives: Literal["impulsive", "held"] = "impulsive",
+                     derivatives: Literal["impulsive", "differences", "held"] = "impulsive",
                      points_per_sample: int | None = None, dt: float = 1e-3,
                      sample_time: float | None = None, max_steps: int = 5_000,
                      max_angle: float = _BLOWUP_RAD, sensing: Sensing = "torque") -> FJRSimulation:
@@ -1407,20 +1429,26 @@ def simulate_sampled(controller: control.TransferFunction | float,
     of :func:`simulate`.
 
     **The derivatives of the held u0.** The corrective term ``eps u1 = -eps h0''/B`` and the
-    PD's ``h0'`` contain ``u0'`` and ``u0''``. Between the samples the held ``u0`` has
-    ``u0' = u0'' = 0``. At an instant where it jumps by ``Delta``:
+    PD's ``h0'`` contain ``u0'`` and ``u0''``; the held ``u0`` is a staircase:
 
     * ``derivatives="impulsive"`` (default): the law differentiates the staircase exactly,
-      as the ideal continuous law would (an impulse ``Delta delta`` in ``u0'`` and a doublet
-      in ``u0''``); the robot's state jumps accordingly (the motor angle and velocity; for
-      the nominal robot the spring torque follows the jump of ``h0`` exactly and ``eta`` is
+      as the ideal continuous law would: ``u0' = u0'' = 0`` between the instants, an impulse
+      ``Delta delta`` in ``u0'`` and a doublet in ``u0''`` at an instant where ``u0`` jumps by
+      ``Delta``; the robot's state jumps accordingly (the motor angle and velocity; for the
+      nominal robot the spring torque follows the jump of ``h0`` exactly and ``eta`` is
       continuous). This is the loop whose linearization is the zero-order-hold equivalent of
       the LTIE plant (:func:`qftopt.fjr.sampled.sampled_ltie_templates`). The torque
       impulses are not in ``u`` (``u`` is its regular part); ``stats`` reports the largest
-      jump of the spring torque, ``max_spring_torque_jump``.
-    * ``derivatives="held"``: no impulse (a finite torque); the spring torque is continuous
-      and every jump of ``u0`` moves the manifold ``h0`` away from it, which the fast PD
-      then sees as ``eta``.
+      jump of the spring torque, ``max_spring_torque_jump`` (a jump ``Delta z`` takes a
+      motor-angle jump ``Delta z / k``).
+    * ``derivatives="differences"``: a finite torque. The digital controller also outputs
+      backward differences, held like ``u0``: ``u0' = (u0[k] - u0[k-1])/T``,
+      ``u0'' = (u0[k] - 2 u0[k-1] + u0[k-2])/T^2`` (``u0[j] = 0`` for ``j < 0``); the physical
+      state is continuous and every jump of ``u0`` moves the manifold ``h0`` away from the
+      spring torque, which the fast PD then sees as ``eta``.
+    * ``derivatives="held"``: ``u0' = u0'' = 0`` throughout (the law sees the held ``u0``
+      alone): a finite torque, but the corrective term loses ``u0''`` and the loop is not the
+      one the LTIE describes (unstable for the FJR designs, ``docs/fjr.md``).
 
     Parameters
     ----------
@@ -1433,13 +1461,13 @@ def simulate_sampled(controller: control.TransferFunction | float,
     params, nominal, t_final, rtol, atol, convention, initial, kp, kd, corrective, coordinates,
     acceleration, max_steps, max_angle, sensing
         As in :func:`simulate`. ``initial`` sets the robot's state when ``u0[0]`` is applied
-        (no jump is applied at ``t = 0``): ``"rest"``, or ``"manifold"`` (the sensed spring
-        torque on ``h0(0, u0[0])``).
+        (no impulse is applied at ``t = 0``): ``"rest"``, or ``"manifold"`` (the sensed spring
+        torque and its rate on ``h0, h0'`` of ``u0[0]`` and the law's ``u0'[0]``).
     method : {"cvodes", "idas"}
         SUNDIALS integrator; each sampling period is one integrator call, the periods are
         folded in CasADi (``mapaccum``) in chunks of about 0.25 s, between which divergence
         is checked.
-    derivatives : {"impulsive", "held"}
+    derivatives : {"impulsive", "differences", "held"}
         See above.
     points_per_sample : int, optional
         Output points per period (besides the instant itself); default
@@ -1552,32 +1580,35 @@ def simulate_sampled(controller: control.TransferFunction | float,
     t_k = T * np.arange(n_per)
     r_k = _reference_numeric(reference, t_k)[0]
     rf_k = _prefilter_samples(num_f, den_f, r_k)
-    u00 = Dc * rf_k[0]                               # u0[0]: controller at rest, q1(0) = 0
+    # before t = 0 the robot is at rest with u0 = u0' = 0 (then eta = z - h0 = 0 too: q = 0);
+    # the first period's update moves the coordinates by jump_u u0[0]
     x0 = np.zeros(4)
-    h, dh = (float(v) for v in np.asarray(robot.manifold(x0, u00)).ravel())
-    if robot.coordinates == "manifold":
-        x0[2], x0[3] = -h, -dh                       # at rest: z = z' = 0
     if initial == "manifold":
+        u00 = Dc * rf_k[0]                           # u0[0]: controller at rest, q1(0) = 0
+        du00 = u00 / T if derivatives == "differences" else 0.0
+        h, dh, dh_c = (float(v) for v in np.asarray(robot.manifold(x0, u00, du00)).ravel())
         rho = sensing_gain(params, nominal, sensing) if sensing != "torque" else 1.0
-        if robot.coordinates == "physical":          # q2 such that the sensed rho z = h0
+        if robot.coordinates == "physical":          # q2 such that the sensed rho z, rho z' = h0, h0'
             x0[2], x0[3] = -h / (rho * params.k), -dh / (rho * params.k)
-        else:                                        # eta = z - h0 with z = h0 / rho
-            x0[2], x0[3] = h / rho - h, dh / rho - dh
+        else:                                        # eta = z - h0, eta' = z' - h0'_held, just after t = 0
+            x0[2], x0[3] = h / rho - h, dh / rho - dh_c
+            x0 -= robot.jump_u * u00
     flags = np.ones(n_per)
     flags[0] = 0.0
     P_all = np.vstack([rf_k, t_k, flags])
 
     wall0 = time.perf_counter()
-    step = _period_step(robot, reference, Ac, Bc, Cc, Dc, T, m, rtol, atol, method, max_steps)
+    step = _period_step(robot, reference, Ac, Bc, Cc, Dc, T, T, m, rtol, atol, method, max_steps, derivatives)
     chunk = max(1, int(round(_SEGMENT_S / T)))
     folded: dict[int, Any] = {}
-    X = np.concatenate([x0, np.zeros(nc), [u00, 0.0]])
+    X = np.concatenate([x0, np.zeros(nc), [0.0, 0.0, 0.0]])
     Xs, Ys, Us = [], [], []
     k = 0
     while k < n_per:
         last = rest > 0 and k == n_full
         if last:
-            fun = _period_step(robot, reference, Ac, Bc, Cc, Dc, rest, m, rtol, atol, method, max_steps)
+            fun = _period_step(robot, reference, Ac, Bc, Cc, Dc, T, rest, m, rtol, atol, method, max_steps,
+                               derivatives)
             n = 1
         else:
             n = min(chunk, n_full - k)
@@ -1591,7 +1622,7 @@ def simulate_sampled(controller: control.TransferFunction | float,
                 f"{method} failed between t = {t_k[k]:g} s and t = {t_k[k] + n * T:g} s: more than "
                 f"max_steps={max_steps} steps between two output times, or a convergence failure "
                 f"(an unstable closed loop). |q1| = {abs(X[0]):.3g} rad at t = {t_k[k]:g} s") from exc
-        Xa, Ya, Ua = np.asarray(Xa), np.asarray(Ya), np.asarray(Ua).ravel()
+        Xa, Ya, Ua = np.asarray(Xa), np.asarray(Ya), np.asarray(Ua).reshape(3, -1)
         if not (np.all(np.isfinite(Xa)) and np.all(np.isfinite(Ya))):
             raise SimulationError(f"non-finite state between t = {t_k[k]:g} s and "
                                   f"{t_k[k] + n * T:g} s")
@@ -1607,8 +1638,9 @@ def simulate_sampled(controller: control.TransferFunction | float,
     wall = time.perf_counter() - wall0
     Xs_all = np.hstack(Xs)
     states = np.hstack(Ys)
-    u0_k = np.concatenate(Us)
-    quad = float(X[5 + nc])
+    U_k = np.hstack(Us)
+    u0_k = U_k[0]
+    quad = float(X[6 + nc])
     lengths = np.full(n_per, T)
     if rest > 0:
         lengths[-1] = rest
@@ -1616,8 +1648,8 @@ def simulate_sampled(controller: control.TransferFunction | float,
     t = t_k[:, None] + lengths[:, None] * frac[None, :]
     t[:, -1] = np.append(t_k[1:], t_final)            # the next instant exactly: t is monotone
     t = t.ravel()
-    u0_cols = np.repeat(u0_k, m + 1)
-    outs = np.asarray(robot.out.map(t.size)(states, u0_cols.reshape(1, -1)))
+    U_cols = np.repeat(U_k, m + 1, axis=1)
+    outs = np.asarray(robot.out.map(t.size)(states, U_cols[0:1], U_cols[1:2], U_cols[2:3]))
     if not np.all(np.isfinite(outs)):
         raise SimulationError("non-finite outputs (torque) in the simulation")
     q1, u, u0, eta, eps_u1, u_f, z, q2 = outs
