@@ -149,6 +149,19 @@ def test_band_less_spec_holds_on_the_whole_interval_up_to_z_minus_1():
     assert abs(complex(F(-1.0))) > 0.1
 
 
+def test_counterexamples_in_z_join_the_fit():
+    """A coarse LP grid (2 rows a decade of nu) misses the tolerances between its rows; the verification's
+    counterexamples (physical omega, on (0, pi/T]) join the rows and the refit is verified, checked by numpy."""
+    _, ts, G, spec = _small()
+    res = qft.synthesize_prefilter(ts, G, spec, qft.PrefilterStructure(2, 2), options={"per_decade": 2})
+    assert res.success and res.refinements >= 1
+    nyq = math.pi / T_S
+    w = np.r_[np.geomspace(1e-3, nyq, 3000), nyq]
+    ex = _tracking_excess_db(G, res.prefilter, T_S, TL_S, TU_S, w, np.linspace(1, 3, 21), np.linspace(2, 5, 21),
+                             at_nyquist=True)
+    assert ex.max() <= 1e-6
+
+
 def test_obstruction_at_z_minus_1_names_the_nyquist_frequency():
     """z = -1 is the w' limit nu -> inf: a prefilter with fewer zeros than poles vanishes there, below the
     finite |Tl(j pi/T)|; a controller with G(-1) = 0 makes every T_k(-1) = 0, so no prefilter can."""
