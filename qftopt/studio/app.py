@@ -20,6 +20,12 @@ markers; the pole-zero map; the bounds) and the Python side of every interaction
 Nothing here computes QFT quantities: bounds, loops, verification, synthesis and the family's
 responses all come from the library (see :mod:`qftopt.studio.views` for the drawing data).
 
+A sampled problem (``[design] sample_time = T``) is shaped in z: the loop is ``L0 = G P0`` at
+``z = exp(j omega T)`` up to ``pi/T``; the elements are the DC-normalized factors of G in the w' plane
+(as ``ControllerStructure(dt=T)`` has them), evaluated at ``nu = warp(omega, T)`` and mapped to the
+discrete controller by :func:`qftopt.wplane.tf_from_w` (:meth:`Studio.tf`, :meth:`Studio.shape_of`);
+the optimizer and the sweep use discrete structures; the prefilter synthesis (continuous only) is refused.
+
 Examples
 --------
 >>> import qftopt as qft
@@ -30,6 +36,7 @@ Examples
 """
 from __future__ import annotations
 
+import dataclasses
 import html
 import json
 import math
@@ -193,11 +200,11 @@ def _same_problem(a: Any, b: Any) -> bool:
         return False
 
 
-def _tf_dict(shape: Shape | None) -> dict[str, list] | None:
-    if shape is None:
+def _tf_dict(G: Any) -> dict[str, list] | None:
+    if G is None:
         return None
-    num, den = shape.num_den()
-    return {"num": [float(x) for x in num], "den": [float(x) for x in den]}
+    num, den = (np.trim_zeros(np.atleast_1d(np.asarray(c[0][0], float)), "f") for c in (G.num, G.den))
+    return {"num": [float(x) for x in num / den[0]], "den": [float(x) for x in den / den[0]]}
 
 
 def _default_element(kind: str, omega: np.ndarray) -> Any:
@@ -249,7 +256,9 @@ class Studio:
         self.bounds = compute_bounds(self.templates, problem.specs, phases_deg=problem.phases_deg,
                                      raise_on_infeasible=False)
         self.colors = views.frequency_hex(self.templates.omega)
-        self.grid = views.loop_grid(self.omega)
+        #: the sample time of a sampled problem (None: continuous); its elements are then factors in w'
+        self.dt = getattr(problem, "sample_time", None)
+        self.grid = views.loop_grid(self.omega, dt=self.dt)
         self.runner = runner if runner is not None else JobRunner()
         self._own_runner = runner is None
         self.debounce_s = float(debounce_s)
@@ -291,9 +300,35 @@ class Studio:
         """The state shown."""
         return self.history.current
 
-    @staticmethod
-    def _as_shape(x: Any) -> Shape:
-        return x if isinstance(x, Shape) else shape_from_tf(x)
+    def _as_shape(self, x: Any) -> Shape:
+        return x if isinstance(x, Shape) else self.shape_of(x)
+
+    # ------------------------------------------------------------------ the plane of the elements
+    def nu(self, omega: Any) -> np.ndarray:
+        """The elements' frequency at ``omega`` (rad/s): ``omega``, or ``warp(omega, T)`` (w') when sampled."""
+        return views.element_frequency(omega, self.dt)
+
+    def tf(self, shape: Shape | None) -> Any:
+        """The transfer function of a shape (None: None): continuous, or for a sampled problem the
+        discrete one of its w' form (:func:`qftopt.wplane.tf_from_w`, as ``ControllerStructure(dt=T)``)."""
+        if shape is None:
+            return None
+        if self.dt is None:
+            return shape.tf()
+        from ..wplane import tf_from_w
+
+        return tf_from_w(shape.tf(), self.dt)
+
+    def shape_of(self, G: Any) -> Shape:
+        """The shape (elements) of a transfer function: a discrete ``G`` of a sampled problem is taken to
+        the w' plane first (:func:`qftopt.wplane.tf_to_w`), a time base that does not fit is refused."""
+        if self.dt is not None and not isinstance(G, (int, float)):
+            from ..timebase import check_timebase
+            from ..wplane import tf_to_w
+
+            check_timebase(G, self.dt, "the controller", "the problem")
+            G = tf_to_w(G)
+        return shape_from_tf(G)
 
     def commit(self, *, controller: Shape | None = None, prefilter: Any = "keep", label: str = "") -> DesignState:
         """Push a new state (if the design changed), redraw, and schedule its verification."""
@@ -442,7 +477,7 @@ class Studio:
             "mcontours": views.mcontour_data(window),
             "ft": ColumnDataSource({"omega": [], "max": [], "min": [], "tl": [], "tu": []}),
             "fmarkers": ColumnDataSource({"omega": [], "x": [], "y": [], "drag": [], "ty": []}),
-            "T": ColumnDataSource({"omega": [], "max": [], "min": []}),
+            "T": ColumnDataSource({"omega": [], "max": [], "min": [], "nu": []}),
             "S": ColumnDataSource({"omega": [], "max": [], "min": []}),
             "step": ColumnDataSource({"xs": [], "ys": []}),
             "step_tol": ColumnDataSource({"t": [], "lower": [], "upper": []}),
@@ -477,14 +512,14 @@ class Studio:
 
         ph = np.asarray(self.templates.phase_deg, float)
         lo, hi = float(np.nanmin(ph)), float(np.nanmax(ph))
-        _, lph = loop_response(self.templates, self.state.controller.tf(), self.grid)
+        _, lph = loop_response(self.templates, self.tf(self.state.controller), self.grid)
         band = (self.grid >= self.omega.min()) & (self.grid <= self.omega.max())
         lo, hi = min(lo, float(np.min(lph[band]))), max(hi, float(np.max(lph[band])))
         return min(-360.0, 90.0 * math.floor((lo - 5.0) / 90.0)), max(0.0, 90.0 * math.ceil((hi + 5.0) / 90.0))
 
     def loop_now(self) -> dict[str, list]:
         """The nominal loop of the current controller on the loop grid (library: ``loop_response``)."""
-        return views.loop_data(self.templates, self.state.controller.tf(), self.grid)
+        return views.loop_data(self.templates, self.tf(self.state.controller), self.grid)
 
     def _set(self, name: str, data: dict[str, list]) -> None:
         self._pushing = True
@@ -538,7 +573,7 @@ class Studio:
             inside = (xs >= xr.start) & (xs <= xr.end) & (ys >= yr.start) & (ys <= yr.end)
             if inside.all():
                 continue
-            top = max(1.5 * float(self.omega.max()), 1.3 * float(np.max(np.hypot(xs, ys))))
+            top = max(1.5 * float(self.nu(self.omega).max()), 1.3 * float(np.max(np.hypot(xs, ys))))
             xr.start, xr.end = -top, 0.1 * top + max(0.0, 1.3 * float(xs.max()))
             half = max(0.6 * top, 1.3 * float(np.max(np.abs(ys))))
             yr.start, yr.end = -half, half
@@ -546,11 +581,12 @@ class Studio:
     def state_json(self) -> dict[str, Any]:
         """``{"version", "controller": {"num", "den"}, "prefilter": {"num", "den"} | None}`` (``qs-state``)."""
         st = self.state
-        return {"version": st.version, "controller": _tf_dict(st.controller), "prefilter": _tf_dict(st.prefilter)}
+        return {"version": st.version, "controller": _tf_dict(self.tf(st.controller)),
+                "prefilter": _tf_dict(self.tf(st.prefilter))}
 
     def _push_frequency_views(self) -> None:
         st = self.state
-        grid = views.loop_grid(self.omega, points=300)
+        grid = views.loop_grid(self.omega, points=300, dt=self.dt)
         Fv = None if st.prefilter is None else st.prefilter.value
         try:
             d = views.closed_loop_data(self.templates, st.controller.value, Fv, grid)
@@ -596,17 +632,18 @@ class Studio:
         selected), else the selected element retargeted (:func:`elements.retarget_info`)."""
         w = float(self.omega[j])
         P0 = complex(self.templates.nominal_response([w])[0][0])
+        wn = float(self.nu(w)[()])                      # the elements' frequency (w' for a sampled loop)
         shape = self.state.controller
         if element is None:
             sel = list(self.sources["elements"].selected.indices)
             element = sel[0] if sel else None
         try:
             if element is None or element == 0 or isinstance(shape[element], (Gain, Integrator, Differentiator)):
-                new = gain_for(shape, P0, mag_db, omega=w)
+                new = gain_for(shape, P0, mag_db, omega=wn)
                 label = f"gain: |L0| = {mag_db:.2f} dB at {w:g} rad/s"
             else:
                 target = 10.0 ** (mag_db / 20.0) * np.exp(1j * math.radians(phase_deg))
-                info = retarget_info(shape, element, w, complex(target), P0_value=P0)
+                info = retarget_info(shape, element, wn, complex(target), P0_value=P0)
                 new = info.shape
                 label = f"{shape[element].label} moved: L0({w:g} rad/s) -> {info.status}"
                 if info.message:
@@ -732,7 +769,7 @@ class Studio:
 
     def add_element(self, kind: str, *, prefilter: bool = False) -> DesignState:
         """Append a default element of ``kind`` (at the middle of the design band)."""
-        el = _default_element(kind, self.omega)
+        el = _default_element(kind, self.nu(self.omega))
         if prefilter:
             base = self.state.prefilter if self.state.prefilter is not None else Shape((Gain(1.0),))
             return self.commit(prefilter=base.insert(el), label=f"prefilter: {el.label} added")
@@ -771,11 +808,11 @@ class Studio:
             return
         st = self.state
         self.runner.set_current(version)
-        self._submit("verify", _verify_job, self.problem, st.controller.tf(),
-                           None if st.prefilter is None else st.prefilter.tf(), tag=version, supersede=True,
+        self._submit("verify", _verify_job, self.problem, self.tf(st.controller),
+                           self.tf(st.prefilter), tag=version, supersede=True,
                            handler=self._verified)
-        self._submit("analysis", _step_job, self.problem, st.controller.tf(),
-                           None if st.prefilter is None else st.prefilter.tf(), tag=version, supersede=True,
+        self._submit("analysis", _step_job, self.problem, self.tf(st.controller),
+                           self.tf(st.prefilter), tag=version, supersede=True,
                            handler=self._analysed)
 
     def _verified(self, res: Any) -> None:
@@ -828,19 +865,19 @@ class Studio:
             if structure.strip():
                 z, p = (int(x) for x in structure.strip().split("/"))
                 _, _, n = st.controller.counts()
-                struct = ControllerStructure(z, p, integrators=max(n, 0))
+                struct = ControllerStructure(z, p, integrators=max(n, 0), dt=self.dt)
             else:
-                struct = st.controller.structure()
+                struct = dataclasses.replace(st.controller.structure(), dt=self.dt)   # in w' when sampled
                 table = self.problem.controller
                 if struct.zeros == 0 and struct.poles == 0 and struct.integrators == 0 and table is not None:
                     # a pure gain: the problem file's structure, warm-started from the gain
                     struct = ControllerStructure(table.zeros, table.poles, integrators=table.integrators,
-                                                 complex_pairs=table.complex_pairs)
+                                                 complex_pairs=table.complex_pairs, dt=self.dt)
         except (InputError, ValueError) as exc:
             self.message(f"optimize: {exc}", error=True)
             return None
         self._text("progress", f"optimizing {struct.label} from v{st.version} ...")
-        job = self._submit("synthesize", _synthesize_job, self.problem, struct, st.controller.tf(), tag=st.version,
+        job = self._submit("synthesize", _synthesize_job, self.problem, struct, self.tf(st.controller), tag=st.version,
                                  handler=self._optimized,
                                  on_progress=lambda msg: self._soon(lambda: self._progress(msg)))
         self._jobs["optimize"] = job
@@ -863,7 +900,7 @@ class Studio:
             return
         self._text("progress", f"optimizer: {r.status.value}, k_hf = {r.hf_gain_db:.2f} dB "
                                f"({r.timings.get('total_s', float('nan')):.1f} s)")
-        self.commit(controller=shape_from_tf(r.controller), label=f"optimized from v{res.tag}")
+        self.commit(controller=self.shape_of(r.controller), label=f"optimized from v{res.tag}")
 
     def cancel(self, *_: Any) -> None:
         """Cancel the running optimizer / sweep / prefilter design."""
@@ -905,8 +942,8 @@ class Studio:
         if p.controller is None:
             self.message(f"sweep point {p.label} has no design", error=True)
             return None
-        G = control.tf(p.controller["num"], p.controller["den"])
-        return self.commit(controller=shape_from_tf(G), label=f"sweep point {p.label}")
+        G = control.tf(p.controller["num"], p.controller["den"], *(() if self.dt is None else (self.dt,)))
+        return self.commit(controller=self.shape_of(G), label=f"sweep point {p.label}")
 
     def design_prefilter(self, *_: Any) -> str | None:
         """:func:`qftopt.synthesize_prefilter` for the current controller (the problem's
@@ -914,8 +951,12 @@ class Studio:
         if not self.problem.tracking:
             self.message("design prefilter: the problem has no tracking spec", error=True)
             return None
+        if self.dt is not None:
+            self.message("design prefilter: the prefilter synthesis is continuous-time only and this problem is "
+                         f"sampled (sample_time = {self.dt:g} s): shape F by hand (its elements are in w')", error=True)
+            return None
         self._text("progress", "designing the prefilter ...")
-        job = self._submit("prefilter", _prefilter_job, self.problem, self.state.controller.tf(),
+        job = self._submit("prefilter", _prefilter_job, self.problem, self.tf(self.state.controller),
                                  tag=self.state.version,
                                  handler=self._prefiltered)
         self._jobs["prefilter"] = job
@@ -937,7 +978,7 @@ class Studio:
             self.message(f"prefilter designed for v{res.tag}, the design is now v{self.state.version}: discarded")
             return
         self._text("progress", f"prefilter: {r.status.value}")
-        self.commit(prefilter=shape_from_tf(r.prefilter), label="prefilter designed")
+        self.commit(prefilter=self.shape_of(r.prefilter), label="prefilter designed")
 
     # ------------------------------------------------------------------ files
     def document(self, fmt: str) -> str:
@@ -947,8 +988,8 @@ class Studio:
         from ..io import to_jsonable
 
         st = self.state
-        G = st.controller.tf()
-        F = None if st.prefilter is None else st.prefilter.tf()
+        G = self.tf(st.controller)
+        F = self.tf(st.prefilter)
         if fmt == "toml":
             return files.problem_with_design(self.problem, G, F)
         if fmt == "json":
@@ -992,8 +1033,8 @@ class Studio:
         if not _same_problem(problem, self.problem) and self.on_open is not None:   # another problem: a new page
             self.on_open(problem, G, F)
             return None
-        st = self.commit(controller=shape_from_tf(G) if G is not None else None,
-                         prefilter=shape_from_tf(F) if F is not None else "keep", label=f"loaded {path}")
+        st = self.commit(controller=self.shape_of(G) if G is not None else None,
+                         prefilter=self.shape_of(F) if F is not None else "keep", label=f"loaded {path}")
         self.message(f"loaded {path} as v{st.version}")
         return st
 
@@ -1032,7 +1073,7 @@ class Studio:
                          error=True)
             return problem
         st = self.state
-        self.on_open(problem, st.controller.tf(), None if st.prefilter is None else st.prefilter.tf())
+        self.on_open(problem, self.tf(st.controller), self.tf(st.prefilter))
         return problem
 
     def load_bytes(self, data: bytes | None, filename: str | None) -> DesignState | None:
@@ -1079,7 +1120,7 @@ def _verify_job(problem: Any, G: Any, F: Any) -> tuple[Any, list[str]]:
     from ..synthesis.diagnostics import design_warnings
     from ..verify import verify
 
-    v = verify(problem.plant, problem.specs, G, prefilter=F, design_omega=problem.omega,
+    v = verify(problem.design_plant, problem.specs, G, prefilter=F, design_omega=problem.omega,
                extra_omega=problem.verify_omega)
     wc = v.nominal_margins.crossover if v.nominal_margins is not None else None
     return v, design_warnings(problem.templates, G, crossover=wc)

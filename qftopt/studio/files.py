@@ -37,20 +37,28 @@ __all__ = ["problem_with_design", "design_json", "python_snippet", "load_design"
            "tf_coefficients"]
 
 
-def tf_coefficients(G: Any, what: str = "controller") -> tuple[list[float], list[float]]:
-    """``(num, den)`` of a SISO continuous transfer function as float lists (leading zeros dropped).
+def tf_coefficients(G: Any, what: str = "controller", dt: float | None = None) -> tuple[list[float], list[float]]:
+    """``(num, den)`` of a SISO transfer function as float lists (leading zeros dropped): continuous, or
+    discrete with the sample time ``dt`` of a sampled problem (coefficients in z).
 
     Examples
     --------
     >>> import control
     >>> tf_coefficients(control.tf([0.0, 2.0], [1.0, 1.0]))
     ([2.0], [1.0, 1.0])
+    >>> tf_coefficients(control.tf([0.5], [1.0, -0.5], 0.1), dt=0.1)
+    ([0.5], [1.0, -0.5])
     """
     try:
         if G.ninputs != 1 or G.noutputs != 1:
             raise InputError(f"the {what} must be SISO, got {G.noutputs}x{G.ninputs}")
-        if G.dt not in (0, None):
-            raise InputError(f"the {what} must be continuous-time (dt = {G.dt}); problem files hold those")
+        if dt is None and G.dt not in (0, None):
+            raise InputError(f"the {what} must be continuous-time for a continuous problem (dt = {G.dt}); a "
+                             "sampled problem ([design] sample_time) holds discrete ones")
+        if dt is not None:
+            from ..timebase import check_timebase
+
+            check_timebase(G, dt, f"the {what}", "the problem")
         num = np.trim_zeros(np.atleast_1d(np.asarray(G.num[0][0], float)), "f")
         den = np.trim_zeros(np.atleast_1d(np.asarray(G.den[0][0], float)), "f")
     except AttributeError:
@@ -65,9 +73,10 @@ def tf_coefficients(G: Any, what: str = "controller") -> tuple[list[float], list
 def _controller_table(problem: Any, G: Any) -> dict[str, Any]:
     from ..io import ControllerTable
 
-    num, den = tf_coefficients(G, "controller")
+    dt = getattr(problem, "sample_time", None)
+    num, den = tf_coefficients(G, "controller", dt)
     pairs = problem.controller.complex_pairs if problem.controller is not None else True
-    return ControllerTable.from_table({"num": num, "den": den, "complex_pairs": pairs}).to_dict()
+    return ControllerTable.from_table({"num": num, "den": den, "complex_pairs": pairs}, dt=dt).to_dict()
 
 
 def _prefilter_table(problem: Any, F: Any) -> dict[str, Any] | None:
@@ -81,13 +90,14 @@ def _prefilter_table(problem: Any, F: Any) -> dict[str, Any] | None:
         d.pop("num", None)
         d.pop("den", None)
         return d
-    num, den = tf_coefficients(F, "prefilter")
+    dt = getattr(problem, "sample_time", None)
+    num, den = tf_coefficients(F, "prefilter", dt)
     table: dict[str, Any] = {"num": num, "den": den}
     if old is not None:
         table["objective"] = old.objective
         if old.bandwidth is not None:
             table["bandwidth"] = old.bandwidth
-    return PrefilterTable.from_table(table).to_dict()
+    return PrefilterTable.from_table(table, dt=dt).to_dict()
 
 
 def problem_with_design(problem: Any, controller_tf: Any, prefilter_tf: Any = None) -> str:
@@ -134,10 +144,21 @@ def problem_with_design(problem: Any, controller_tf: Any, prefilter_tf: Any = No
     return text
 
 
-def _structure(G: Any) -> Any:
+def _plane_coefficients(G: Any, dt: float | None) -> tuple[list[float], list[float]]:
+    """``(num, den)`` in the controller's plane: s, or w' for a discrete ``G`` (its structure and its
+    high-frequency gain are those of the w' form, as for ``ControllerStructure(dt=T)``)."""
+    if dt is None:
+        return tf_coefficients(G)
+    from ..wplane import tf_to_w
+
+    tf_coefficients(G, dt=dt)
+    return tf_coefficients(tf_to_w(G))
+
+
+def _structure(G: Any, dt: float | None = None) -> Any:
     from ..controllers import ControllerStructure
 
-    num, den = tf_coefficients(G)
+    num, den = _plane_coefficients(G, dt)
     integ = 0
     while integ < len(den) - 1 and den[len(den) - 1 - integ] == 0.0:
         integ += 1
@@ -145,16 +166,17 @@ def _structure(G: Any) -> Any:
     pp = int(np.sum(np.roots(den[: len(den) - integ]).imag > 0)) if len(den) - integ > 1 else 0
     try:
         return ControllerStructure(len(num) - 1, len(den) - 1 - integ, integrators=integ, zero_pairs=zp,
-                                   pole_pairs=pp)
+                                   pole_pairs=pp, dt=dt)
     except InputError:
-        return ControllerStructure(len(num) - 1, len(den) - 1 - integ, integrators=integ)
+        return ControllerStructure(len(num) - 1, len(den) - 1 - integ, integrators=integ, dt=dt)
 
 
 def _controller_result(problem: Any, G: Any, v: Any, seconds: float) -> Any:
     from ..synthesis import Status, SynthesisResult
     from ..synthesis.diagnostics import design_warnings
 
-    num, den = tf_coefficients(G)
+    dt = getattr(problem, "sample_time", None)
+    num, den = _plane_coefficients(G, dt)             # discrete: k_hf of the w' form (|G(-1)| at degree 0)
     r = len(den) - len(num)
     k = num[0] / den[0]
     wc = math.nan
@@ -165,7 +187,7 @@ def _controller_result(problem: Any, G: Any, v: Any, seconds: float) -> Any:
     return SynthesisResult(
         success=bool(v.success), status=Status.VERIFIED if v.success else Status.VERIFICATION_FAILED,
         message=f"a design from qftopt studio, verified by qftopt.verify: {first}", controller=G,
-        structure=_structure(G), params=None, hf_gain=float(k),
+        structure=_structure(G, dt), params=None, hf_gain=float(k),
         hf_gain_db=20 * math.log10(k) if k > 0 else math.nan, relative_degree=r, crossover=wc,
         objective="hf_gain", objective_value=float(k), verification=v, backend="studio",
         timings={"build_s": 0.0, "solve_s": 0.0, "verify_s": seconds, "total_s": seconds}, warnings=warnings)
@@ -175,7 +197,7 @@ def _prefilter_result(problem: Any, F: Any, v: Any, seconds: float) -> Any:
     from ..prefilter import PrefilterResult, PrefilterStructure
     from ..synthesis import Status
 
-    num, den = tf_coefficients(F, "prefilter")
+    num, den = tf_coefficients(F, "prefilter", getattr(problem, "sample_time", None))
     rows = [c for c in v.specs if c.kind == "tracking"]
     worst = max((c.worst_margin_db for c in rows), default=math.nan)
     ok = bool(rows) and all(c.ok for c in rows) and v.prefilter_stable is not False
@@ -219,9 +241,10 @@ def design_json(problem: Any, controller_tf: Any, prefilter_tf: Any = None, *, v
     """
     from ..io import to_jsonable
 
-    tf_coefficients(controller_tf)
+    dt = getattr(problem, "sample_time", None)
+    tf_coefficients(controller_tf, dt=dt)
     if prefilter_tf is not None:
-        tf_coefficients(prefilter_tf, "prefilter")
+        tf_coefficients(prefilter_tf, "prefilter", dt)
     t0 = time.perf_counter()
     v = verification if verification is not None else verify_design(problem, controller_tf, prefilter_tf)
     seconds = time.perf_counter() - t0
@@ -246,14 +269,16 @@ def python_snippet(controller_tf: Any, prefilter_tf: Any = None, *, title: str |
     >>> ns["F"].den[0][0].tolist()
     [1.0, 4.0]
     """
-    gn, gd = tf_coefficients(controller_tf)
+    dt = None if controller_tf.dt in (0, None) else float(controller_tf.dt)
+    gn, gd = tf_coefficients(controller_tf, dt=dt)
+    tail = "" if dt is None else f", {dt!r}"            # a discrete design: coefficients in z, sample time dt
     lines = [f'"""{title or "A QFT design saved by qftopt studio"}: controller G and prefilter F."""',
-             "import control", "", f"G = control.tf({_list(gn)}, {_list(gd)})"]
+             "import control", "", f"G = control.tf({_list(gn)}, {_list(gd)}{tail})"]
     if prefilter_tf is None:
         lines.append("F = None")
     else:
-        fn, fd = tf_coefficients(prefilter_tf, "prefilter")
-        lines.append(f"F = control.tf({_list(fn)}, {_list(fd)})")
+        fn, fd = tf_coefficients(prefilter_tf, "prefilter", dt)
+        lines.append(f"F = control.tf({_list(fn)}, {_list(fd)}{tail})")
     return "\n".join(lines) + "\n"
 
 

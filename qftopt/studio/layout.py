@@ -210,7 +210,7 @@ def _pzmap(st: Any) -> Any:
 
     from . import views
 
-    fig, r = views.pzmap_figure(st.sources["pz"], st.omega)
+    fig, r = views.pzmap_figure(st.sources["pz"], st.nu(st.omega), "s" if st.dt is None else "w'")
     st.pz_ranges["pz"] = (fig.x_range, fig.y_range)
     st.fit_pz_ranges()
     tool = PointDrawTool(renderers=[r], add=False, description="drag a pole or zero")
@@ -227,7 +227,7 @@ def _prefilter_pzmap(st: Any) -> Any:
 
     from . import views
 
-    fig, r = views.pzmap_figure(st.sources["fpz"], st.omega)
+    fig, r = views.pzmap_figure(st.sources["fpz"], st.nu(st.omega), "s" if st.dt is None else "w'")
     st.pz_ranges["fpz"] = (fig.x_range, fig.y_range)
     st.fit_pz_ranges()
     fig.height, fig.width = 300, 360
@@ -316,7 +316,9 @@ def page(st: Any) -> Any:
                     w["undo"], w["redo"], w["keys"])
     left = pn.Column(pn.Column(pn.pane.Bokeh(fig), css_classes=["qs-nichols"]), _toggles(st, rend), w["badge"],
                      w["message"], w["warnings"], w["state"], width=790)
-    elements = pn.Column("### Controller G (type to edit; select a row to drag that element)",
+    plane = "" if st.dt is None else (f" (sampled, T = {st.dt:g} s: the elements are factors in w' = "
+                                      "(2/T)(z-1)/(z+1), evaluated at nu = (2/T) tan(omega T/2))")
+    elements = pn.Column(f"### Controller G (type to edit; select a row to drag that element){plane}",
                          table_pane,
                          pn.Row(w["add_kind"], w["add"], w["remove"]), _pzmap(st))
     optimize = pn.Column("### Optimizer", pn.Row(w["structure"], w["optimize"], w["cancel"]), w["progress"],
@@ -333,8 +335,9 @@ def page(st: Any) -> Any:
     # 8 figures took 2.9 s from the URL to the loop drawn, on 2 cores (browser tests, 2026-12-22)
     views_below = pn.Tabs(("Analysis: |T|, |S|, steps", _analysis(st)), ("Prefilter F", prefilter),
                           ("Order sweep", _sweep_chart(st)),
-                          ("Plant", pn.Column("The plant as in a problem file: the expression in s and the "
-                                              "parameters, read by the problem files' safe parser.",
+                          ("Plant", pn.Column("The plant as in a problem file: the expression in s (in z with "
+                                              "variable = \"z\") and the parameters, read by the problem "
+                                              "files' safe parser.",
                                               w["plant_text"], w["plant_apply"])),
                           dynamic=True, css_classes=["qs-views"])
     return pn.Column(header, pn.Row(left, pn.Column(elements, optimize, files)), verification, views_below,

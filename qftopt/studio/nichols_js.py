@@ -9,7 +9,10 @@ dragging: Bokeh's ``PointDrawTool`` syncs its source at the release only, and th
 then computes the authoritative new controller (:func:`elements.gain_for`,
 :func:`elements.retarget`, or the dragged root), pushes a new state and verifies it.
 
-The parameters ``p1, p2, p3`` of each kind are in the order of :data:`PARAMS`.
+The parameters ``p1, p2, p3`` of each kind are in the order of :data:`PARAMS`.  The elements are
+evaluated at ``s = j nu`` with ``nu`` the ``p0`` (and ``T``) source's column of that name: the
+frequency itself for a continuous problem, the w' frequency ``warp(omega, T)`` for a sampled one
+(whose elements are factors in w').
 The phase of ``G`` is the sum of the factors' phases (each continuous); the loop's phase is
 shifted by the multiple of 360 degrees that keeps it on the branch of the loop last drawn by
 the server (:func:`qftopt.templates.loop_response`).
@@ -70,10 +73,10 @@ function qs_controller(el, w, skip, alt) {   // G(j w) [dB, deg]; element `skip`
   return [m, p];
 }
 function qs_redraw(p0, el, loop, markers, emit) {
-  const om = p0.data.omega, pm = p0.data.mag_db, pp = p0.data.phase_deg;
+  const om = p0.data.omega, nu = p0.data.nu, pm = p0.data.mag_db, pp = p0.data.phase_deg;
   const n = om.length, x = new Array(n), y = new Array(n);
   for (let i = 0; i < n; i++) {
-    const g = qs_controller(el, om[i], -1, null);
+    const g = qs_controller(el, nu[i], -1, null);
     y[i] = pm[i] + g[0]; x[i] = pp[i] + g[1];
   }
   const lx = loop.data.x, ly = loop.data.y;      // in place: nothing is sent to the server
@@ -163,7 +166,6 @@ if (sel.length === 0) {                        // not a drag (a push from the se
 }
 if (hover != null && hover.active) hover.active = false;   // no hit-testing of the loop while dragging
 const j = sel[0];
-const w = markers.data.omega[j];
 // the pointer: the tool adds each move to the marker, which we put back on the loop after every move
 let st = window.qs_drag;
 if (st != null && st.j === j && markers.data.x[j] === st.sx && markers.data.y[j] === st.sy) return;
@@ -172,8 +174,9 @@ st.tx += markers.data.x[j] - st.sx; st.ty += markers.data.y[j] - st.sy;
 const tx = st.tx, ty = st.ty;
 // where the loop is now at w (before this move)
 let best = 0;
-const om = p0.data.omega;
-for (let i = 1; i < om.length; i++) if (Math.abs(om[i] - w) < Math.abs(om[best] - w)) best = i;
+const om = p0.data.omega, mw = markers.data.omega[j];
+for (let i = 1; i < om.length; i++) if (Math.abs(om[i] - mw) < Math.abs(om[best] - mw)) best = i;
+const w = p0.data.nu[best];                    // the elements' frequency there (w' for a sampled loop)
 const g = qs_controller(el, w, -1, null);
 const shift = 360 * Math.round((loop.data.x[best] - (p0.data.phase_deg[best] + g[1])) / 360);
 const P0m = p0.data.mag_db[best], P0p = p0.data.phase_deg[best] + shift;
@@ -263,9 +266,9 @@ if (last != null && last.j === j && pz.data.x[j] === last.x && pz.data.y[j] === 
 const keep = [pz.data.x[j], pz.data.y[j]];
 if (!qs_move_root(el, pz, j)) return;
 // |F T| over the plants: F is common to them, so its envelope is the |T| envelope shifted by |F| (dB)
-const om = T.data.omega;
-for (let i = 0; i < om.length; i++) {
-  const f = qs_controller(el, om[i], -1, null)[0];
+const nu = T.data.nu;
+for (let i = 0; i < nu.length; i++) {
+  const f = qs_controller(el, nu[i], -1, null)[0];
   ft.data.max[i] = T.data.max[i] + f; ft.data.min[i] = T.data.min[i] + f;
 }
 ft.change.emit();

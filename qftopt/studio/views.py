@@ -23,27 +23,53 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["LOOP_POINTS", "loop_grid", "frequency_hex", "bound_data", "mcontour_data", "template_data",
-           "nominal_plant_data", "loop_data", "marker_data", "bound_columns", "nichols_figure", "pzmap_figure", "pz_data",
+__all__ = ["LOOP_POINTS", "NYQUIST_FRACTION", "loop_grid", "element_frequency", "frequency_hex", "bound_data",
+           "mcontour_data", "template_data", "nominal_plant_data", "loop_data", "marker_data", "bound_columns",
+           "nichols_figure", "pzmap_figure", "pz_data",
            "closed_loop_data", "bode_figure", "step_data", "step_figure", "sweep_figure"]
 
 #: Points of the dense loop grid sent to the browser (the design frequencies come on top).
 LOOP_POINTS = 400
 
 
-def loop_grid(omega: Sequence[float], points: int = LOOP_POINTS) -> np.ndarray:
+#: A sampled loop's grid ends this fraction below pi/T (z = -1, where the w' frequency is infinite).
+NYQUIST_FRACTION = 0.999
+
+
+def loop_grid(omega: Sequence[float], points: int = LOOP_POINTS, dt: float | None = None) -> np.ndarray:
     """The loop's frequency grid: ``points`` log-spaced from a decade below the lowest to a decade
-    above the highest design frequency, plus the design frequencies themselves (rad/s).
+    above the highest design frequency, plus the design frequencies themselves (rad/s); for a sampled
+    loop (``dt = T``) it ends at :data:`NYQUIST_FRACTION` ``* pi/T`` at the latest.
 
     Examples
     --------
     >>> g = loop_grid([1.0, 10.0], points=5)
     >>> g.size, float(g[0]), float(g[-1])
     (7, 0.1, 100.0)
+    >>> round(float(loop_grid([1.0, 10.0], points=5, dt=0.1)[-1]), 4)     # 0.999 pi/T
+    31.3845
     """
     w = np.asarray(omega, dtype=float)
-    dense = np.logspace(math.log10(w.min() / 10.0), math.log10(w.max() * 10.0), points)
+    top = w.max() * 10.0 if dt is None else min(w.max() * 10.0, NYQUIST_FRACTION * math.pi / dt)
+    dense = np.logspace(math.log10(w.min() / 10.0), math.log10(top), points)
     return np.union1d(dense, w)
+
+
+def element_frequency(omega: Any, dt: float | None = None) -> np.ndarray:
+    """The frequency at which the studio's elements are evaluated: ``omega`` itself (``s = j omega``), or
+    for a sampled problem the w' frequency ``nu = warp(omega, T)`` (the elements of a discrete controller
+    are factors in w', as :class:`qftopt.ControllerStructure` with ``dt = T`` has them).
+
+    Examples
+    --------
+    >>> element_frequency([1.0]).tolist(), element_frequency([1.0], 0.1).round(6).tolist()
+    ([1.0], [1.000834])
+    """
+    if dt is None:
+        return np.asarray(omega, float)
+    from ..wplane import warp
+
+    return np.asarray(warp(np.asarray(omega, float), dt), float)
 
 
 def frequency_hex(omega: Sequence[float]) -> dict[float, str]:
@@ -147,7 +173,8 @@ def template_data(templates: Any, colors: dict[float, str]) -> dict[str, list]:
 
 def nominal_plant_data(templates: Any, grid: np.ndarray) -> dict[str, list]:
     """The nominal plant's response on ``grid``, sent to the browser once: ``omega``, ``mag_db``,
-    ``phase_deg`` (continuous, :meth:`TemplateSet.nominal_response`).
+    ``phase_deg`` (continuous, :meth:`TemplateSet.nominal_response`), and ``nu``, the frequency the
+    browser evaluates the elements at (:func:`element_frequency` of the templates' ``dt``).
 
     Examples
     --------
@@ -160,7 +187,8 @@ def nominal_plant_data(templates: Any, grid: np.ndarray) -> dict[str, list]:
     vals, ph = templates.nominal_response(grid)
     with np.errstate(divide="ignore"):
         mag = 20.0 * np.log10(np.abs(vals))
-    return {"omega": np.asarray(grid, float).tolist(), "mag_db": mag.tolist(), "phase_deg": np.asarray(ph).tolist()}
+    return {"omega": np.asarray(grid, float).tolist(), "mag_db": mag.tolist(), "phase_deg": np.asarray(ph).tolist(),
+            "nu": element_frequency(grid, getattr(templates, "dt", None)).tolist()}
 
 
 def loop_data(templates: Any, controller: Any, grid: np.ndarray) -> dict[str, list]:
@@ -277,21 +305,22 @@ def pz_data(roots: Sequence[tuple[int, str, complex]]) -> dict[str, list]:
             "marker": ["x" if w == "pole" else "circle" for _, w, _ in roots]}
 
 
-def pzmap_figure(source: Any, omega: Sequence[float]) -> tuple[Any, Any]:
-    """The controller's pole-zero map (poles x, zeros o) around the design band; returns
-    ``(figure, renderer)`` (the renderer is what a ``PointDrawTool`` drags)."""
+def pzmap_figure(source: Any, omega: Sequence[float], variable: str = "s") -> tuple[Any, Any]:
+    """The controller's pole-zero map (poles x, zeros o) around the design band (``omega``: in the
+    plane's frequency, ``variable`` ``"s"`` or ``"w'"``); returns ``(figure, renderer)`` (the renderer
+    is what a ``PointDrawTool`` drags)."""
     from bokeh.models import HoverTool, Range1d, Span
     from bokeh.plotting import figure
 
     top = 1.5 * float(max(omega))
-    fig = figure(width=420, height=360, x_axis_label="Re s (rad/s)", y_axis_label="Im s (rad/s)",
+    fig = figure(width=420, height=360, x_axis_label=f"Re {variable} (rad/s)", y_axis_label=f"Im {variable} (rad/s)",
                  tools="pan,wheel_zoom,reset", active_scroll="wheel_zoom",
                  x_range=Range1d(-top, 0.1 * top), y_range=Range1d(-0.6 * top, 0.6 * top))
     fig.add_layout(Span(location=0, dimension="width", line_color="#999999", line_width=1))
     fig.add_layout(Span(location=0, dimension="height", line_color="#999999", line_width=1))
     r = fig.scatter("x", "y", source=source, marker="marker", size=13, line_width=2.5, line_color="#1f4e9e",
                     fill_color="white")
-    fig.add_tools(HoverTool(renderers=[r], tooltips=[("", "@what (element @element)"), ("s", "@x{0.000g} + @y{0.000g}j")]))
+    fig.add_tools(HoverTool(renderers=[r], tooltips=[("", "@what (element @element)"), (variable, "@x{0.000g} + @y{0.000g}j")]))
     return fig, r
 
 
@@ -299,7 +328,8 @@ def closed_loop_data(templates: Any, controller_value: Any, prefilter_value: Any
     """Bode magnitudes of the closed-loop family on ``grid`` from the plants' responses
     (:meth:`TemplateSet.response`): envelopes (min/max over plants, dB) of ``|T|``, ``|S|`` and
     ``|F T|``; ``controller_value``/``prefilter_value`` are callables ``s -> G(s)``/``F(s)`` (F may
-    be None).
+    be None), called at ``s = j nu`` with ``nu`` the :func:`element_frequency` (for sampled templates
+    the w' frequency: the shapes of a discrete design are in w'); ``T`` also holds ``nu``.
 
     Examples
     --------
@@ -310,7 +340,8 @@ def closed_loop_data(templates: Any, controller_value: Any, prefilter_value: Any
     >>> round(d["T"]["max"][0], 3)          # |2/(j + 3)| in dB: the plant k = 2
     -3.979
     """
-    s = 1j * np.asarray(grid, float)
+    nu = element_frequency(grid, getattr(templates, "dt", None))
+    s = 1j * nu
     P = np.asarray(templates.response(grid), complex)
     G = np.asarray(controller_value(s), complex)[:, None]
     L = G * P
@@ -322,6 +353,7 @@ def closed_loop_data(templates: Any, controller_value: Any, prefilter_value: Any
         for name, X in (("T", T), ("S", S), ("FT", F * T)):
             db = 20.0 * np.log10(np.abs(X))
             out[name] = {"omega": grid.tolist(), "max": np.max(db, axis=1).tolist(), "min": np.min(db, axis=1).tolist()}
+    out["T"]["nu"] = nu.tolist()
     return out
 
 
@@ -336,7 +368,8 @@ def bode_figure(title: str, y_label: str = "Magnitude (dB)") -> Any:
 def step_data(templates: Any, controller_tf: Any, prefilter_tf: Any, t: np.ndarray,
               max_plants: int = 60) -> dict[str, list]:
     """Step responses of ``F T`` over (up to ``max_plants`` of) the template plants with rational
-    models, as multi-line columns ``xs``, ``ys``; empty without models.
+    models, as multi-line columns ``xs``, ``ys``; empty without models.  Sampled templates (a
+    discrete controller and prefilter): the responses at the sampling instants of ``t``'s span.
 
     Examples
     --------
@@ -356,11 +389,14 @@ def step_data(templates: Any, controller_tf: Any, prefilter_tf: Any, t: np.ndarr
     pick = np.unique(np.linspace(0, n - 1, min(n, max_plants)).round().astype(int))
     xs, ys = [], []
     F = 1 if prefilter_tf is None else prefilter_tf
+    dt = getattr(templates, "dt", None)
+    if dt is not None:                        # the sampling instants (every k-th shown: at most 1000)
+        t = np.arange(0.0, float(t[-1]) + 0.5 * dt, dt * max(1, math.ceil(float(t[-1]) / dt / 1000)))
     for k in pick:
-        if np.any(np.asarray(models.delay)[k] != 0):
+        if dt is None and np.any(np.asarray(models.delay)[k] != 0):
             continue
         P = control.tf(np.trim_zeros(np.asarray(models.num[k], float), "f"),
-                       np.trim_zeros(np.asarray(models.den[k], float), "f"))
+                       np.trim_zeros(np.asarray(models.den[k], float), "f"), *(() if dt is None else (dt,)))
         T = control.feedback(controller_tf * P, 1) * F
         with np.errstate(all="ignore"):                # an unstable loop's response grows: clipped below
             resp = control.step_response(T, T=t)
