@@ -144,6 +144,19 @@ def _c2d(T: float, pr: Any, sampled: Any, omega: np.ndarray, designs: dict) -> l
     return rows
 
 
+def _w_cost(r: dict) -> tuple[float, int | None]:
+    """The w' high-frequency gain ``lim nu^r |G_w(j nu)|`` (dB) and the w' relative degree ``r`` of a row's
+    controller (``|G(-1)|`` itself when ``r = 0``), from its recorded z coefficients."""
+    c = r.get("controller")
+    if not c:
+        return math.nan, None
+    from qftopt.wplane import z_to_w
+
+    nw, dw = z_to_w(c["num"], c["den"], c["dt"])
+    nw, dw = np.trim_zeros(nw[0], "f"), np.trim_zeros(dw[0], "f")
+    return _db(abs(nw[0] / dw[0])), int(dw.size - nw.size)
+
+
 def _fmt(x: Any, digits: int = 3) -> str:
     if x is None:
         return "-"
@@ -168,19 +181,23 @@ def _markdown(rows: list[dict], cont: list[dict], meta: dict) -> str:
         lines.append(f"| {c['structure']} | {_fmt(c['hf_gain_db'], 5)} | {_fmt(c['crossover'], 4)} | "
                      f"{_fmt(c['time_s'], 3)} |")
     lines += ["", "| T (s) | pi/T (rad/s) | design | verified | closed loops (max \\|z\\|) | worst margin (dB) | "
-              "\\|G(-1)\\| (dB) | noise RMS \\|\\|G S\\|\\|2 nominal / worst vertex | crossover (rad/s) | time (s) |",
-              "|---|---:|---|---|---|---:|---:|---:|---:|---:|"]
+              "\\|G(-1)\\| (dB) | w' k_hf (dB), r | noise RMS \\|\\|G S\\|\\|2 nominal / worst vertex | crossover (rad/s) | time (s) |",
+              "|---|---:|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
+        wk, wr = _w_cost(r)
         stab = "-" if r["stable"] is None else (("stable" if r["stable"] else "**unstable**") +
                                                 f" ({_fmt(r['max_pole_magnitude'], 4)})")
         margin = _fmt(r["worst_margin_db"], 4) if r["stable"] is not False else "- (unstable)"
         knyq = "0 (zero at z = -1)" if r["k_nyquist_db"] == -math.inf or (
             isinstance(r["k_nyquist_db"], float) and r["k_nyquist_db"] < -200) else _fmt(r["k_nyquist_db"], 4)
         lines.append(f"| {r['T']:g} | {math.pi / r['T']:.4g} | {r['design']} | {_fmt(r['verified'])} | "
-                     f"{stab} | {margin} | {knyq} | "
+                     f"{stab} | {margin} | {knyq} | {_fmt(wk, 4)}{'' if wr is None else f', r = {wr}'} | "
                      f"{_fmt(r['noise_rms_nominal'])} / {_fmt(r['noise_rms_worst_vertex'])} | "
                      f"{_fmt(r['crossover'], 4)} | {_fmt(r['time_s'], 3)} |")
-    lines += ["", "A failed direct design's worst margin is the least violation its synthesis reports "
+    lines += ["", "|G(-1)| is the gain at the Nyquist frequency; a controller with w' relative degree r >= 1 has r "
+              "zeros at z = -1 (|G(-1)| = 0) and its cost is the w' high-frequency gain lim nu^r |G_w(j nu)| "
+              "(the synthesis objective), equal to |G(-1)| when r = 0.", "",
+              "A failed direct design's worst margin is the least violation its synthesis reports "
               "(its best candidate); |G(-1)| and the noise gains are given for verified or stable controllers."]
     return "\n".join(lines) + "\n"
 
@@ -188,14 +205,22 @@ def _markdown(rows: list[dict], cont: list[dict], meta: dict) -> str:
 def _figure(rows: list[dict]) -> None:
     from qftopt.plotting import plot_discrete_benchmark, save_figure
 
-    fig = plot_discrete_benchmark(rows)
+    fig = plot_discrete_benchmark([dict(r, cost_db=_w_cost(r)[0]) for r in rows])
     save_figure(fig, FIGURE)
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="T = 0.01 s only")
+    ap.add_argument("--tables", action="store_true", help="rewrite the markdown and the figure from the JSON")
     args = ap.parse_args(argv)
+    if args.tables:
+        doc = json.loads((RESULTS / "discrete.json").read_text())
+        md = _markdown(doc["rows"], doc["continuous"], doc["meta"])
+        (RESULTS / "discrete.md").write_text(md)
+        _figure(doc["rows"])
+        print(md)
+        return
     t_all = time.perf_counter()
     pr = qft.load_problem(qft.examples.path("benchmark_ex2"))
     plant = pr.templates.plant

@@ -1669,14 +1669,16 @@ def plot_order_sweep(points: Sequence[Mapping[str, Any]], asymptote: Sequence[Ma
 
 
 def plot_discrete_benchmark(rows: Sequence[Mapping[str, Any]], axes: Any = None) -> Any:
-    """Sampled designs against the sample time: the gain at the Nyquist frequency ``|G(-1)|`` (left)
-    and the worst spec margin (right) of each design kind (the direct z designs, and each c2d method
-    of a continuous design), filled where the design is verified, hollow where it is not.
+    """Sampled designs against the sample time: the cost of feedback (left: the w' high-frequency gain,
+    which is the gain at the Nyquist frequency ``|G(-1)|`` for a w' relative degree 0) and the worst spec
+    margin (right) of each design kind (the direct z designs, and each c2d method of a continuous
+    design); filled where the design is verified in z, hollow where it is not; a closed loop unstable for
+    some plant is a cross on the "unstable" line above the margins.
 
     Parameters
     ----------
     rows : sequence of dict
-        Rows of ``benchmarks/discrete.py`` (``T``, ``design``, ``verified``, ``k_nyquist_db``,
+        Rows of ``benchmarks/discrete.py`` (``T``, ``design``, ``verified``, ``stable``, ``cost_db``,
         ``worst_margin_db``).
     axes : pair of matplotlib Axes, optional
 
@@ -1687,9 +1689,9 @@ def plot_discrete_benchmark(rows: Sequence[Mapping[str, Any]], axes: Any = None)
     Examples
     --------
     >>> import matplotlib; matplotlib.use("Agg")
-    >>> rows = [{"T": 0.01, "design": "z design 1/2", "verified": True, "k_nyquist_db": 40.0,
+    >>> rows = [{"T": 0.01, "design": "z design 1/2", "verified": True, "stable": True, "cost_db": 40.0,
     ...          "worst_margin_db": -0.1}, {"T": 0.1, "design": "z design 1/2", "verified": False,
-    ...          "k_nyquist_db": 20.0, "worst_margin_db": 3.0}]
+    ...          "stable": False, "cost_db": 20.0, "worst_margin_db": 3.0}]
     >>> fig = plot_discrete_benchmark(rows)
     >>> len(fig.axes)
     2
@@ -1697,30 +1699,41 @@ def plot_discrete_benchmark(rows: Sequence[Mapping[str, Any]], axes: Any = None)
     import matplotlib.pyplot as plt
 
     if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
+        fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.4))
     else:
         fig = axes[0].figure
+
+    def val(r: Mapping[str, Any], key: str) -> float:
+        v = r.get(key)
+        return float(v) if v is not None and np.isfinite(float(v)) else np.nan
+
+    stable_m = [val(r, "worst_margin_db") for r in rows if r.get("stable") is not False]
+    top = (np.nanmax(stable_m) if np.any(np.isfinite(stable_m)) else 1.0) * 1.15 + 1.0
     kinds = sorted({str(r["design"]) for r in rows})
     for i, kind in enumerate(kinds):
         rk = sorted((r for r in rows if r["design"] == kind), key=lambda r: r["T"])
-        color = f"C{i % 10}"
-        for ax, key in zip(axes, ("k_nyquist_db", "worst_margin_db")):
-            pts = [(float(r["T"]), float(r[key]), bool(r["verified"])) for r in rk
-                   if r.get(key) is not None and np.isfinite(float(r[key]))]
-            if not pts:
-                continue
-            t, y, ok = (np.array(v) for v in zip(*pts))
-            ax.plot(t, y, "-", color=color, alpha=0.5, gid=f"qft-discrete:{kind}")
-            ax.scatter(t[ok], y[ok], color=color, label=kind if key == "k_nyquist_db" else None)
-            ax.scatter(t[~ok], y[~ok], facecolors="none", edgecolors=color)
+        color, style = f"C{i % 10}", ("-" if kind.startswith("z design") else "--")
+        t = np.array([float(r["T"]) for r in rk])
+        ok = np.array([bool(r.get("verified")) for r in rk])
+        unstable = np.array([r.get("stable") is False for r in rk])
+        cost = np.array([val(r, "cost_db") for r in rk])
+        margin = np.array([top if u else val(r, "worst_margin_db") for r, u in zip(rk, unstable)])
+        for ax, y in ((axes[0], cost), (axes[1], margin)):
+            ax.plot(t, y, style, color=color, alpha=0.6, gid=f"qft-discrete:{kind}", label=kind)
+            ax.scatter(t[ok], y[ok], color=color, zorder=3)
+            ax.scatter(t[~ok & ~unstable], y[~ok & ~unstable], facecolors="none", edgecolors=color, zorder=3)
+        axes[1].scatter(t[unstable], margin[unstable], marker="x", color=color, zorder=3)
     for ax in axes:
         ax.set_xscale("log")
         ax.set_xlabel("sample time T (s)")
         ax.grid(True, alpha=0.3)
-    axes[0].set_ylabel("|G(-1)|, gain at the Nyquist frequency (dB)")
+    axes[0].set_ylabel("w' high-frequency gain = |G(-1)| at r = 0 (dB)")
     axes[1].set_ylabel("worst spec margin (dB; > 0: violated)")
     axes[1].axhline(0.0, color="k", lw=0.8)
-    axes[0].legend(fontsize=7, loc="best")
-    axes[0].set_title("filled: verified in z; hollow: not", fontsize=9)
+    axes[1].axhline(top, color="0.6", lw=0.8, ls=":")
+    axes[1].annotate("unstable for some plant", (0.02, top), xycoords=("axes fraction", "data"),
+                     xytext=(0, 3), textcoords="offset points", fontsize=8, color="0.4")
+    axes[1].legend(fontsize=7, loc="center left")
+    axes[0].set_title("filled: verified in z; hollow: not; x: unstable", fontsize=9)
     fig.tight_layout()
     return fig
