@@ -2,7 +2,7 @@
 z = exp(j omega T) up to pi/T, the elements of G in the w' plane (the DC-normalized factors of
 ControllerStructure(dt=T), mapped to z by qftopt.wplane.tf_from_w), the browser's redraw at the w'
 frequency nu = warp(omega) (node), released drags, verification through qft.verify in z, the optimizer
-and the order sweep with discrete structures, the prefilter refusal, save and load in z.
+and the order sweep with discrete structures, the prefilter designed in z, save and load in z.
 
 The references are computed independently: the plant in closed form k (1 - a)/(z - a), the elements
 evaluated at w = (2/T)(z - 1)/(z + 1) directly, closed-loop polynomials multiplied out by numpy, step
@@ -334,19 +334,31 @@ def test_the_order_sweep_with_discrete_structures(problem):
         st.close()
 
 
-def test_prefilter_design_is_refused_and_a_typed_prefilter_is_discrete():
+def test_prefilter_design_and_a_typed_prefilter_in_z():
+    """'Design prefilter' on the sampled family (qft.synthesize_prefilter in w'): F in z opens as its w'
+    elements and meets the tracking tolerances, checked by the closed form on the 16 plants."""
     p = qft.load_problem(ZFILE + TRACKING)
     st = Studio(p, controller=G_PASS, verify_on_start=False)
     try:
-        assert st.design_prefilter() is None
-        assert "continuous-time only" in st.messages[-1] and "sample_time = 0.1 s" in st.messages[-1]
-        st.add_element("real_pole", prefilter=True)
+        st.add_element("real_pole", prefilter=True)               # typed by hand: in w', evaluated in z
         num, den = _state_tf(st, "prefilter")
         nu = (2 / T) * math.tan(1.0 * T / 2)
-        F = st.state.prefilter
-        assert _eval(num, den, 1.0) == pytest.approx(complex(F.value(1j * nu)), rel=1e-10)
-        assert st.wait_idle(120) and st.last_verification is not None      # verified with F in z
-        assert st.last_verification.prefilter_stable is True
+        assert _eval(num, den, 1.0) == pytest.approx(complex(st.state.prefilter.value(1j * nu)), rel=1e-10)
+        assert st.design_prefilter() is not None and st.wait_idle(300)
+        r = st.last_result["prefilter"]
+        assert r.success and r.prefilter.dt == T and st.state.label == "prefilter designed"
+        num, den = _state_tf(st, "prefilter")
+        np.testing.assert_allclose(num * r.prefilter.den[0][0][0], np.trim_zeros(r.prefilter.num[0][0], "f"),
+                                   rtol=1e-8, atol=1e-12)
+        w = np.array([0.5, 2.0])
+        k, a = p.templates.parameters[:, 0], p.templates.parameters[:, 1]
+        L = _eval([0.09, 0.0], [1.0, -1.0], w)[:, None] * _P(w[:, None], k, a)
+        FT = np.abs(_eval(num, den, w)[:, None] * L / (1 + L))
+        lo = np.abs(0.25 / ((1j * w) ** 2 + 1j * w + 0.25))[:, None]
+        up = np.abs(4 / (1j * w + 4))[:, None]
+        assert np.all(FT >= lo * (1 - 1e-6)) and np.all(FT <= up * (1 + 1e-6))
+        assert st.wait_idle(120) and st.last_verification.prefilter_stable is True
+        assert "PASS v" in st.w["badge"].object
     finally:
         st.close()
 

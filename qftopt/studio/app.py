@@ -24,7 +24,8 @@ A sampled problem (``[design] sample_time = T``) is shaped in z: the loop is ``L
 ``z = exp(j omega T)`` up to ``pi/T``; the elements are the DC-normalized factors of G in the w' plane
 (as ``ControllerStructure(dt=T)`` has them), evaluated at ``nu = warp(omega, T)`` and mapped to the
 discrete controller by :func:`qftopt.wplane.tf_from_w` (:meth:`Studio.tf`, :meth:`Studio.shape_of`);
-the optimizer and the sweep use discrete structures; the prefilter synthesis (continuous only) is refused.
+the optimizer, the sweep and the prefilter design work on the sampled family (discrete structures, F in
+z designed in w' by :func:`qftopt.synthesize_prefilter`).
 
 Examples
 --------
@@ -950,10 +951,6 @@ class Studio:
         ``[prefilter]`` structure, default 0/2) in the background."""
         if not self.problem.tracking:
             self.message("design prefilter: the problem has no tracking spec", error=True)
-            return None
-        if self.dt is not None:
-            self.message("design prefilter: the prefilter synthesis is continuous-time only and this problem is "
-                         f"sampled (sample_time = {self.dt:g} s): shape F by hand (its elements are in w')", error=True)
             return None
         self._text("progress", "designing the prefilter ...")
         job = self._submit("prefilter", _prefilter_job, self.problem, self.tf(self.state.controller),
