@@ -453,6 +453,22 @@ def test_sampled_study_at_1khz(study_1khz):
     print(f"z-domain design: max |T| {worst_t:.6f}, max closed-loop |z| {worst_root:.6f}; "
           f"|G(-1)| {z.nyquist_gain:.1f}")
     assert worst_t <= 1.2 * (1 + 1e-5) and worst_root < 1.0
+    # its own prefilter in z meets the absolute tolerances on the tracking band for every sampled plant
+    pf = z.info["prefilter"]
+    assert pf["status"] == "verified"
+    F = control.tf(pf["num"], pf["den"], T)
+    band = np.geomspace(0.1, 1000.0, 400)
+    zz = np.exp(1j * band * T)
+    Fv = np.polyval(pf["num"], zz) / np.polyval(pf["den"], zz)
+    Gv = np.polyval(np.asarray(z.controller.num[0][0], float), zz) / np.polyval(np.asarray(z.controller.den[0][0], float), zz)
+    P = vts.models.freqresp(band)
+    FT = np.abs(Fv[:, None] * Gv[:, None] * P / (1 + Gv[:, None] * P))
+    from qftopt.fjr.paper import tolerance_lower, tolerance_upper
+
+    lo, hi = np.abs(tolerance_lower()(1j * band)), np.abs(tolerance_upper()(1j * band))
+    print(f"prefilter {pf['structure']}: min |FT|/|Tl| {np.min(FT / lo[:, None]):.6f}, max |FT|/|Tu| "
+          f"{np.max(FT / hi[:, None]):.6f}")
+    assert np.all(FT >= lo[:, None] * (1 - 1e-5)) and np.all(FT <= hi[:, None] * (1 + 1e-5)) and F.dt == T
     # the discretized automatic design misses the specs it was designed at the limit of (0.08 dB at 1 kHz)
     tus = next(d for d in st.designs if d.name == "qftopt 2/2, tustin")
     assert tus.status == "violated" and 0.01 < tus.worst_margin_db < 0.3

@@ -34,7 +34,7 @@ from .paper import DESIGN_FREQUENCIES, tolerance_lower, tolerance_upper
 __all__ = ["sampled_design_frequencies", "sampled_paper_specs", "sampled_ltie_templates",
            "sampled_paper_problem", "aliased_zoh_response", "SampledFitReport", "sampled_fit_error", "RATES_HZ",
            "ContinuousInputs", "continuous_inputs", "nyquist_cost", "SampledDesign", "SampledStudy", "z_domain_design",
-           "sampled_study", "RateSearch", "lowest_rate", "SampledReport", "run_sampled_report"]
+           "sampled_study", "z_domain_prefilter", "RateSearch", "lowest_rate", "SampledReport", "run_sampled_report"]
 
 #: The sampled templates' dense phase-unwrapping grid stops this fraction below pi/T.
 _TOP = 0.999
@@ -330,6 +330,10 @@ RATES_HZ = (1000.0, 500.0, 200.0)
 SINE_T_FINAL = 5.0
 #: The prefilter of every sin(8t) run: the paper's F3 by the bilinear map prewarped at the reference's 8 rad/s.
 PREFILTER_PREWARP = 8.0
+#: Structures (zeros, poles) tried in turn for the z-domain design's own prefilter (``qft.synthesize_prefilter``
+#: in z): the first verified one is kept (a 0/4 one like the paper's F1 cannot meet the tolerances on 0.1 to
+#: 1000 rad/s with the automatic loops, continuous or sampled).
+PREFILTER_STRUCTURES = ((2, 4), (3, 5), (4, 6))
 
 
 def _quiet(message: str) -> None:
@@ -613,6 +617,13 @@ class SampledStudy:
         for name, m in self.continuous.items():
             L.append(f"| {name} (continuous, F3) | — | — | — | — | {_fmt(m['e2'])} | {_fmt(m['e_inf'])} | "
                      f"{_fmt(m['u_inf'])} | — | — | — | — |")
+        pf = self.designs[0].info.get("prefilter")
+        if pf is not None:
+            L += ["", f"The z-domain design's own prefilter (`qft.synthesize_prefilter` in z, structures "
+                      f"{', '.join(f'{z}/{p}' for z, p in PREFILTER_STRUCTURES)} in turn): "
+                      + (f"{pf['structure']}, {pf['status']} with the controller on the sampled family (absolute "
+                         f"tolerances, worst margin {_fmt(pf['worst_margin_db'])} dB)." if pf["structure"] else
+                         f"none found ({pf['message']}).")]
         held = self.designs[0].info.get("held")
         if held is not None:
             L += ["", f"The z-domain design with the law fed the held u0 alone (u0' = u0'' = 0, "
@@ -710,13 +721,53 @@ def z_domain_design(T: float, inputs: ContinuousInputs, *, templates: TemplateSe
                       verification=vts, progress=progress)
 
 
+def z_domain_prefilter(templates: TemplateSet, verification: TemplateSet, specs: list, controller: Any) -> dict:
+    """The z-domain design's own prefilter: ``qft.synthesize_prefilter`` in z for the tracking tolerances.
+
+    The structures :data:`PREFILTER_STRUCTURES` are tried in turn; the first verified one is
+    kept and verified with the controller on ``verification`` (``qft.verify`` with the
+    prefilter: the absolute tolerances ``|Tl| <= |F T| <= |Tu|`` on the sampled family).
+
+    Returns
+    -------
+    dict
+        ``structure``, ``status`` (``"verified"``, or the last failure), ``worst_margin_db``,
+        ``num``, ``den`` (in z), ``message``.
+
+    Examples
+    --------
+    >>> z_domain_prefilter(ts, vts, specs, Gz)["structure"]         # doctest: +SKIP
+    '3/5'
+    """
+    from ..prefilter import PrefilterStructure, synthesize_prefilter
+    from ..verify import verify
+
+    tracking = next(sp for sp in specs if isinstance(sp, Tracking))
+    out: dict[str, Any] = {"structure": None, "status": "not found", "worst_margin_db": float("nan"),
+                           "num": None, "den": None, "message": ""}
+    for z, p in PREFILTER_STRUCTURES:
+        res = synthesize_prefilter(templates, controller, tracking, PrefilterStructure(z, p), raise_on_failure=False)
+        out["message"] = str(res.message).splitlines()[0]
+        if not res.success:
+            continue
+        F = res.prefilter
+        v = verify(verification, specs, controller, prefilter=F)
+        out.update({"structure": f"{z}/{p}", "status": _status(v), "worst_margin_db": float(v.worst_margin_db),
+                    "num": np.asarray(F.num[0][0], float).tolist(), "den": np.asarray(F.den[0][0], float).tolist(),
+                    "message": v.message})
+        if v.success:
+            break
+    return out
+
+
 def sampled_study(T: float, inputs: ContinuousInputs | None = None, *, fit_error: bool = True,
                   held: bool = True, progress: Callable[[str], None] = _quiet) -> SampledStudy:
     """The FJR under a slow controller sampled at ``T``: z-domain design against discretized continuous designs.
 
     At the rate ``1/T``:
 
-    * the z-domain design (:func:`z_domain_design`), verified on the 833 sampled LTIE plants;
+    * the z-domain design (:func:`z_domain_design`), verified on the 833 sampled LTIE plants, and
+      its own prefilter in z (:func:`z_domain_prefilter`, for the tracking tolerances);
     * the continuous automatic design of ``qftopt fjr`` and the paper's ``G``, each discretized
       by the four methods of :func:`qftopt.discretize_controller` (``tustin_prewarp`` at the
       design's nominal crossover, or ``0.9 pi/T`` if that is higher), each verified on the same
@@ -729,8 +780,10 @@ def sampled_study(T: float, inputs: ContinuousInputs | None = None, *, fit_error
       (impulsive) derivatives of the held ``u0`` (:func:`qftopt.fjr.simulate.simulate_sampled`).
 
     The sin(8t) prefilter is the paper's F3 by the bilinear map prewarped at 8 rad/s (so that
-    ``F_d(exp(j 8 T)) = F3(8 j)``): ``qft.synthesize_prefilter`` designs continuous prefilters
-    only, and one prefilter for every controller of a rate keeps the comparison on the loops.
+    ``F_d(exp(j 8 T)) = F3(8 j)``), the same for every controller of a rate (Table 1's F3 row;
+    the comparison stays on the loops). The z-domain design's own prefilter, synthesized in z
+    for the tracking tolerances (:func:`z_domain_prefilter`, the paper's F1 role), is reported
+    with its verification.
 
     Parameters
     ----------
@@ -780,6 +833,10 @@ def sampled_study(T: float, inputs: ContinuousInputs | None = None, *, fit_error
     if res.success:
         info: dict[str, Any] = {"hf_gain": res.hf_gain, "structure": res.structure.label,
                                 "synthesis_s": timings["z_domain_synthesis"]}
+        t1 = time.perf_counter()
+        info["prefilter"] = z_domain_prefilter(ts, vts, specs, res.controller)
+        timings["z_domain_prefilter"] = time.perf_counter() - t1
+        progress(f"  z-domain prefilter: {info['prefilter']['structure'] or 'none'} {info['prefilter']['status']}")
         if held:
             m, err = _sine_metrics(res.controller, Fd, inputs.sensing, "held")
             info["held"] = (f"diverged ({err})" if m is None else
