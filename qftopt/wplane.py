@@ -165,7 +165,21 @@ def z_to_w(num: ArrayLike, den: ArrayLike, T: float) -> tuple[np.ndarray, np.nda
     n_arr, d_arr = _pad(n_arr, width), _pad(d_arr, width)
     if n_arr.shape[0] != d_arr.shape[0]:
         raise InputError(f"num has {n_arr.shape[0]} rows, den {d_arr.shape[0]}")
-    deg = width - 1
+    # each row at its own degree: a row padded with leading zeros multiplied by (1 - w T/2)^width
+    # would carry a common factor (1 - w T/2) in num and den, a spurious pole at w = 2/T
+    nz_any = n_arr != 0
+    own = width - np.minimum(np.argmax((d_arr != 0) | nz_any, axis=1), width - 1)     # own width per row
+    nw, dw = np.zeros((n_arr.shape[0], width)), np.zeros((n_arr.shape[0], width))
+    for w_i in np.unique(own):
+        rows = np.flatnonzero(own == w_i)
+        bn, bd = _z_to_w_block(n_arr[rows, width - w_i:], d_arr[rows, width - w_i:], int(w_i) - 1, t, rows)
+        nw[rows, width - w_i:], dw[rows, width - w_i:] = bn, bd
+    return nw, dw
+
+
+def _z_to_w_block(n_arr: np.ndarray, d_arr: np.ndarray, deg: int, t: float,
+                  rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`z_to_w` of rows of one common degree ``deg`` (``rows``: their indices, for messages)."""
     # in the dimensionless u = w T/2 (z = (1 + u)/(1 - u)) the cancellation noise is relative to the
     # z coefficients; only then scale to w
     basis = _binomial_products(deg, (1.0, 1.0), (-1.0, 1.0))    # row k: z^k
@@ -177,7 +191,7 @@ def z_to_w(num: ArrayLike, den: ArrayLike, T: float) -> tuple[np.ndarray, np.nda
     lead_d = np.argmax(du_ != 0, axis=1)
     lead_n = np.where(np.any(nu_ != 0, axis=1), np.argmax(nu_ != 0, axis=1), deg)
     if np.any(lead_n < lead_d):
-        i = int(np.flatnonzero(lead_n < lead_d)[0])
+        i = int(rows[np.flatnonzero(lead_n < lead_d)[0]])
         raise InputError(f"z_to_w: row {i} has a pole at z = -1 (w = infinity): its w' form is improper")
     scale = _powers(deg, t / 2.0)
     nw, dw = nu_ * scale, du_ * scale

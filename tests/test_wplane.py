@@ -99,3 +99,20 @@ def test_timebase_checks() -> None:
         check_timebase(control.tf([1], [1, -0.5], 0.2), 0.1, "prefilter", "the templates")
     with pytest.raises(InputError, match="unspecified"):
         timebase_of(control.tf([1], [1, -0.5], True))
+
+
+def test_rows_of_lower_degree_get_no_spurious_pole_at_2_over_T() -> None:
+    # a delay-free plant padded to the width of a delayed one (SampledModels rows share a width): its
+    # w' form must keep its own degree, not gain the common factor (1 - w T/2) (a pole at w = +2/T)
+    T = 0.005
+    num = np.array([[0.0, 0.0, -4.708e-4, 5.2036e-4], [0.0, -9.883e-5, -2.6323e-4, 4.1162e-4]])
+    den = np.array([[0.0, 1.0, -1.9827018, 0.98265224], [1.0, -1.9827018, 0.98265224, 0.0]])
+    nw, dw = z_to_w(num, den, T)
+    poles0 = np.roots(np.trim_zeros(dw[0], "f"))
+    assert poles0.size == 2 and not np.any(np.isclose(poles0, 2 / T, rtol=1e-6))
+    assert np.trim_zeros(dw[1], "f").size == 4          # the delayed row keeps its degree 3
+    omega = np.array([0.5, 20.0, 300.0])
+    z = np.exp(1j * omega * T)
+    for i in range(2):
+        np.testing.assert_allclose(np.polyval(nw[i], 1j * warp(omega, T)) / np.polyval(dw[i], 1j * warp(omega, T)),
+                                   np.polyval(num[i], z) / np.polyval(den[i], z), rtol=1e-9)
