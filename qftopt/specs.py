@@ -28,6 +28,8 @@ absolute tolerance ``|T_l| <= |F T_k| <= |T_u|``.
 
 from __future__ import annotations
 
+import copy
+
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Sequence
 
@@ -38,6 +40,7 @@ from .exceptions import SpecError
 __all__ = [
     "Weight",
     "Spec",
+    "check_elements",
     "ClosedLoopBound",
     "RobustStability",
     "Sensitivity",
@@ -190,6 +193,49 @@ class Weight:
         return {"num": np.asarray(num, float).tolist(), "den": np.asarray(den, float).tolist()}
 
 
+_MATRIX_NAME = {"1": "S", "L": "T", "P": "PS", "G": "GS"}
+"""The MIMO closed-loop matrix a ClosedLoopBound numerator names: S = (I+PG)^-1, T = S P G, P S, G S."""
+
+
+def _as_element(element: Any, kind: str) -> tuple[int, int] | None:
+    """``None`` or a validated 1-based ``(i, j)`` pair."""
+    if element is None:
+        return None
+    if isinstance(element, (str, bytes)) or not hasattr(element, "__len__") or len(element) != 2:
+        raise SpecError(f"{kind}: element must be a pair [i, j] of 1-based indices, got {element!r}")
+    out = []
+    for v in element:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise SpecError(f"{kind}: element indices are integers >= 1 (1-based, as s_ij), got {list(element)!r}")
+        out.append(int(v))
+    return (out[0], out[1])
+
+
+def check_elements(specs: Any, n: int | None) -> None:
+    """Raise :class:`SpecError` for an element spec on a SISO plant (``n is None``) or an element index
+    outside an ``n x n`` plant matrix.
+
+    Examples
+    --------
+    >>> check_elements([Sensitivity(2.0, element=(1, 1))], 2)
+    >>> try:
+    ...     check_elements([Sensitivity(2.0, element=(3, 1))], 2)
+    ... except SpecError as err:
+    ...     print(err)
+    spec 1 (sensitivity): element (3, 1) is outside the 2 x 2 plant matrix
+    """
+    for k, spec in enumerate(specs):
+        el = getattr(spec, "element", None)
+        if el is None:
+            continue
+        if n is None:
+            raise SpecError(f"spec {k + 1} ({spec.kind}): element {list(el)} is given but the plant is SISO "
+                            "(element specs need a plant matrix)")
+        if not (1 <= el[0] <= n and 1 <= el[1] <= n):
+            raise SpecError(f"spec {k + 1} ({spec.kind}): element ({el[0]}, {el[1]}) is outside the {n} x {n} "
+                            "plant matrix")
+
+
 @dataclass(frozen=True, eq=False)
 class Spec:
     """Base class of QFT specifications.
@@ -204,10 +250,29 @@ class Spec:
     """
 
     omega: Any = None
+    element: Any = None
     kind: ClassVar[str] = "spec"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "omega", _as_omega(self.omega, self.kind))
+        object.__setattr__(self, "element", _as_element(self.element, self.kind))
+
+    def at_element(self, i: int, j: int) -> "Spec":
+        """A copy of the spec on element ``(i, j)`` (1-based) of a MIMO closed loop.
+
+        Examples
+        --------
+        >>> Sensitivity(1.8).at_element(1, 2).element
+        (1, 2)
+        """
+        out = copy.copy(self)
+        object.__setattr__(out, "element", _as_element((i, j), self.kind))
+        return out
+
+    @property
+    def element_label(self) -> str:
+        """``""`` for a SISO spec, ``" on (i,j)"`` for an element spec."""
+        return "" if self.element is None else f" on ({self.element[0]},{self.element[1]})"
 
     # -- band ---------------------------------------------------------------
     def applies(self, omega: Any, *, design: bool = True) -> np.ndarray:
@@ -260,8 +325,11 @@ class Spec:
         return self.kind
 
     def to_dict(self) -> dict:
-        """JSON-ready description."""
-        return {"kind": self.kind, "omega": None if self.omega is None else self.omega.tolist()}
+        """JSON-ready description (with ``"element": [i, j]`` for an element spec)."""
+        d = {"kind": self.kind, "omega": None if self.omega is None else self.omega.tolist()}
+        if self.element is not None:
+            d["element"] = list(self.element)
+        return d
 
 
 def _broadcast_inputs(omega: Any, loop: Any, plant: Any, controller: Any):
@@ -307,8 +375,9 @@ class ClosedLoopBound(Spec):
     numerator: ClassVar[str] = "L"
     label: ClassVar[str] = "|L/(1+L)|"
 
-    def __init__(self, bound: Any, omega: Any = None):
+    def __init__(self, bound: Any, omega: Any = None, *, element: Any = None):
         object.__setattr__(self, "omega", omega)
+        object.__setattr__(self, "element", element)
         object.__setattr__(self, "bound", bound)
         self.__post_init__()
 
@@ -398,6 +467,9 @@ class ClosedLoopBound(Spec):
         w = self.bound
         wtxt = f"{w.value:g}" if w.kind == "scalar" else ("W(s)" if w.kind == "tf" else "W(omega)")
         band = "all omega" if self.omega is None else _band_text(self.omega)
+        if self.element is not None:
+            i, j = self.element
+            return f"{self.kind}: |{_MATRIX_NAME.get(self.numerator, 'N')}_{i}{j}| <= {wtxt} ({band})"
         return f"{self.kind}: {self.label} <= {wtxt} ({band})"
 
     def to_dict(self) -> dict:
@@ -519,8 +591,9 @@ class Tracking(Spec):
     upper: Any = None
     kind: ClassVar[str] = "tracking"
 
-    def __init__(self, lower: Any, upper: Any, omega: Any = None):
+    def __init__(self, lower: Any, upper: Any, omega: Any = None, *, element: Any = None):
         object.__setattr__(self, "omega", omega)
+        object.__setattr__(self, "element", element)
         object.__setattr__(self, "lower", lower)
         object.__setattr__(self, "upper", upper)
         self.__post_init__()
@@ -612,6 +685,9 @@ class Tracking(Spec):
         'tracking spread: max|T|/min|T| <= |Tu/Tl| (omega = 1)'
         """
         band = "all omega" if self.omega is None else _band_text(self.omega)
+        if self.element is not None:
+            i = self.element[0]
+            return f"tracking: |Tl| <= |(T F)_{i}{i}| <= |Tu| ({band})"
         if spread:
             return f"tracking spread: max|T|/min|T| <= |Tu/Tl| ({band})"
         return f"tracking: |Tl| <= |F T| <= |Tu| ({band})"
@@ -658,8 +734,8 @@ class TrackingError(ClosedLoopBound):
     label: ClassVar[str] = "|1 - F T|"
     needs_reference: ClassVar[bool] = True
 
-    def __init__(self, error: Any, omega: Any = None):
-        super().__init__(error, omega)
+    def __init__(self, error: Any, omega: Any = None, *, element: Any = None):
+        super().__init__(error, omega, element=element)
         if self.omega is None:
             raise SpecError("tracking_error: give the reference frequencies (omega=[...])")
 
