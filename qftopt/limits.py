@@ -229,7 +229,10 @@ def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: 
     dict
         ``{"0": margins, "inf": margins}``, arrays over the plants (a
         tracking spread without prefilter gives the same value for every
-        plant).  ``+inf`` means violated without bound.
+        plant).  ``+inf`` means violated without bound.  An empty dict for a
+        :class:`~qftopt.bilinear.BilinearBound` (numerator ``"AB"``): its
+        coefficients are a callable, not rational functions, so its limits
+        are not analysed (the verification grid covers it alone).
 
     Examples
     --------
@@ -251,6 +254,8 @@ def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: 
     """
     from .specs import Tracking
 
+    if getattr(spec, "numerator", None) == "AB":
+        return {}
     nc, dc = (np.asarray(c, float) for c in controller)
     num, den, delay = _stack(rows)
     parts = _closed_loop_parts(nc, dc, num, den)
@@ -355,7 +360,9 @@ def structural_violations(specs: Sequence[Any], rows: Sequence[tuple], structure
     1`` with an integrator in the loop, ``|P/(1+L)| -> |P|`` for a strictly
     proper loop, ``|G/(1+L)| -> 1/|P|`` with the integrator in the
     controller), the limit margin is fixed and, when positive, no controller
-    of the structure can meet the spec.
+    of the structure can meet the spec.  A
+    :class:`~qftopt.bilinear.BilinearBound` is not analysed (its coefficients
+    are not rational functions): it never appears here.
 
     Examples
     --------
@@ -378,7 +385,7 @@ def structural_violations(specs: Sequence[Any], rows: Sequence[tuple], structure
     r_g = int(structure.relative_degree)
     i_g = int(structure.integrators)
     for k, spec in enumerate(specs):
-        if getattr(spec, "omega", None) is not None or not hasattr(spec, "numerator"):
+        if getattr(spec, "omega", None) is not None or getattr(spec, "numerator", "AB") == "AB":
             continue
         for end in _ENDS:
             m, why = _forced_limit(spec, num, den, delay, end, r_g, i_g, n, nyquist)

@@ -34,6 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .bilinear import BilinearRows, bilinear_closed_loop_db, numerator_sq, numerator_sq_derivatives
 from .controllers import ControllerStructure
 from .exceptions import InputError, SpecError
 from .specs import ClosedLoopBound, RobustStability, Spec, Tracking, TrackingError
@@ -41,7 +42,8 @@ from .templates import TemplateSet
 from .verify import log_grid
 
 __all__ = ["ConstraintPool", "DesignProblem", "OBJECTIVES", "routh_first_column", "shift_scale_matrix",
-           "tracking_backoff", "tracking_scale", "weight_rows", "point_weights", "RollOff"]
+           "tracking_backoff", "tracking_scale", "weight_rows", "point_weights", "RollOff", "is_bilinear",
+           "pool_bilinear"]
 
 OBJECTIVES = ("hf_gain", "crossover", "noise")
 DB = 20.0 / math.log(10.0)
@@ -69,6 +71,11 @@ class ConstraintPool:
     extra_specs : tuple of Spec
         Rows the pool adds to the problem's specs (:class:`RollOff`); their
         ``applies``, ``weight_log`` and ``delta_db`` come last.
+    bilinear : tuple or None
+        Per spec, the :class:`~qftopt.bilinear.BilinearRows` of a
+        :class:`~qftopt.bilinear.BilinearBound` on ``omega`` x plants (``alpha = 1,
+        beta = 0`` where it does not apply), ``None`` for other specs; ``None``
+        when no spec is bilinear.
     """
 
     omega: np.ndarray
@@ -79,6 +86,7 @@ class ConstraintPool:
     weight_log: list
     delta_db: list
     extra_specs: tuple = ()
+    bilinear: tuple | None = None
 
     @property
     def n_omega(self) -> int:
@@ -189,7 +197,7 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
     i0 = int(np.flatnonzero(is_design)[0])
     ref = np.radians(templates.phase_deg[templates.index_of(omega[i0])])
     ph += 2 * np.pi * np.round((ref - ph[i0]) / (2 * np.pi))[None, :]
-    applies, wlog, delta = [], [], []
+    applies, wlog, delta, bil = [], [], [], []
     # (a sampled pool reaches the Nyquist frequency: there is no frequency above it for a crossover to hide at)
     extra = (RollOff(),) if roll_off and dt is None and dense.size and any(spec.omega is None for spec in specs) \
         else ()
@@ -215,6 +223,18 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
                 w[m] = np.log(spec.weight(omega[m]))[:, None] - np.log(np.maximum(dev, 1e-300))
             wlog.append(np.minimum(w, 690.0))
             delta.append(None)
+        elif isinstance(spec, ClosedLoopBound) and spec.numerator == "AB":
+            # |(alpha + beta L)/(1 + L)| <= W: the coefficients at the pool points where it applies
+            w = np.full(omega.size, np.nan)
+            w[m] = np.log(spec.weight(omega[m]))
+            wlog.append(w)
+            delta.append(None)
+            a = np.ones(vals.shape, dtype=complex)
+            b = np.zeros(vals.shape, dtype=complex)
+            if np.any(m):
+                a[m], b[m] = spec.coefficients_at(omega[m], vals.shape[1])
+            bil.append(BilinearRows(a, b, spec.worst_phase))
+            continue
         elif isinstance(spec, ClosedLoopBound):
             w = np.full(omega.size, np.nan)
             w[m] = np.log(spec.weight(omega[m]))
@@ -222,7 +242,9 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
             delta.append(None)
         else:
             raise SpecError(f"synthesis does not support spec kind {spec.kind!r}")
-    return ConstraintPool(omega, is_design, np.log(np.abs(vals)), ph, applies, wlog, delta, extra)
+        bil.append(None)
+    return ConstraintPool(omega, is_design, np.log(np.abs(vals)), ph, applies, wlog, delta, extra,
+                          tuple(bil) if any(b is not None for b in bil) else None)
 
 
 def weight_rows(wl: np.ndarray, rows: Any, cols: Any = None) -> np.ndarray:
@@ -246,6 +268,26 @@ def point_weights(wl: np.ndarray, fi: np.ndarray, pi: np.ndarray) -> np.ndarray:
     """``ln W`` at the pool points ``(fi[j], pi[j])``."""
     wl = np.asarray(wl)
     return wl[fi] if wl.ndim == 1 else wl[fi, pi]
+
+
+def is_bilinear(spec: Any) -> bool:
+    """Whether ``spec`` is a :class:`~qftopt.bilinear.BilinearBound` (numerator ``"AB"``).
+
+    Examples
+    --------
+    >>> import qftopt as qft
+    >>> is_bilinear(qft.Sensitivity(2.0)), is_bilinear(qft.Tracking(0.9, 1.1))
+    (False, False)
+    """
+    return getattr(spec, "numerator", None) == "AB"
+
+
+def pool_bilinear(pool: "ConstraintPool", i: int) -> BilinearRows:
+    """The bilinear coefficients of spec ``i`` of ``pool`` (an :class:`InputError` if it has none)."""
+    rows = None if pool.bilinear is None else pool.bilinear[i]
+    if rows is None:
+        raise InputError(f"spec {i} of the constraint pool has no bilinear coefficients")
+    return rows
 
 
 # ------------------------------------------------------------------ loop formulas
@@ -509,11 +551,18 @@ class DesignProblem:
         _, mag, cos_p, sin_p = self._pool_trig()
         out = []
         with np.errstate(all="ignore"):
-            for spec, m, wl, dl in zip(self.specs, pool.applies, pool.weight_log, pool.delta_db):
+            for i, (spec, m, wl, dl) in enumerate(zip(self.specs, pool.applies, pool.weight_log, pool.delta_db)):
                 if design_only:
                     m = m & pool.is_design
                 M = np.full((pool.n_omega, pool.n_plants), np.nan)
-                hl = _loop_terms(lg[m], pg[m], mag[m], cos_p[m], sin_p[m])[-1]
+                u, c, sn, _, hl = _loop_terms(lg[m], pg[m], mag[m], cos_p[m], sin_p[m])
+                if is_bilinear(spec):
+                    br = pool_bilinear(pool, i).take(m)
+                    n2 = numerator_sq(np, br.A, br.B, br.cpsi, br.spsi, u, c, sn, br.worst_phase)
+                    M[m] = 0.5 * DB * np.log(n2) + hl - DB * weight_rows(wl, m)
+                    M[~np.isfinite(M) & ~np.isnan(M)] = np.inf
+                    out.append(M)
+                    continue
                 cl, cp, cgain = _NUMERATOR["L" if isinstance(spec, Tracking) else spec.numerator]
                 lp = pool.log_mag[m]
                 val = DB * (cl * (lg[m, None] + lp) + cp * lp + cgain * lg[m, None]) + hl
@@ -598,6 +647,18 @@ class DesignProblem:
                     a1, b1 = d_dlg_dpg(r, kmax)
                     a0, b0 = d_dlg_dpg(r, kmin)
                     gl, gp = (a1 - a0) * sc, (b1 - b0) * sc
+                elif is_bilinear(spec):
+                    br = pool_bilinear(pool, i).take(idx, None if plants is None else cols)
+                    n2, dn_l, dn_p = numerator_sq_derivatives(br.A, br.B, br.cpsi, br.spsi, u[r], c[r], sn[r],
+                                                              br.worst_phase)
+                    M = (0.5 * DB * np.log(n2) + hl[r]
+                         - DB * weight_rows(wl, idx, None if plants is None else cols))
+                    k = np.argmax(np.where(np.isnan(M), -np.inf, M), axis=1)
+                    rows = np.arange(idx.size)
+                    v = M[rows, k]
+                    a1, b1 = d_dlg_dpg(r, k)
+                    gl = 0.5 * DB * dn_l[rows, k] / n2[rows, k] + a1
+                    gp = 0.5 * DB * dn_p[rows, k] / n2[rows, k] + b1
                 else:
                     cl, cp, cgain = _NUMERATOR[spec.numerator]
                     M = (DB * (cl * (lg[idx, None] + lp) + cp * lp + cgain * lg[idx, None]) + hl[r]
@@ -788,7 +849,7 @@ class DesignProblem:
         lgk = lg[None, :] + np.asarray(gains, float)[:, None]               # (gains, n_d)
         tot = np.zeros(np.size(gains))
         with np.errstate(all="ignore"):
-            for spec, m, wl, dl in zip(self.specs, pool.applies, pool.weight_log, pool.delta_db):
+            for i, (spec, m, wl, dl) in enumerate(zip(self.specs, pool.applies, pool.weight_log, pool.delta_db)):
                 sel = m[dsg]
                 if not sel.any():
                     continue
@@ -797,6 +858,11 @@ class DesignProblem:
                 if isinstance(spec, Tracking):
                     t = closed_loop_db(np, *args, _NUMERATOR["L"])
                     M = t.max(axis=2) - t.min(axis=2) - dl[rows][None]
+                elif is_bilinear(spec):
+                    br = pool_bilinear(pool, i).take(rows)
+                    c = bilinear_closed_loop_db(np, *args, br.A[None], br.B[None], br.cpsi[None], br.spsi[None],
+                                                br.worst_phase) - DB * weight_rows(wl, rows)[None]
+                    M = np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=2)
                 else:
                     c = closed_loop_db(np, *args, _NUMERATOR[spec.numerator]) - DB * weight_rows(wl, rows)[None]
                     M = np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=2)

@@ -49,7 +49,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..problem import _NUMERATOR, DB, DesignProblem, _hurwitz_shifted, tracking_backoff, weight_rows
+from ..bilinear import numerator_sq
+from ..problem import (_NUMERATOR, DB, DesignProblem, _hurwitz_shifted, is_bilinear, pool_bilinear, tracking_backoff,
+                       weight_rows)
 from ..specs import Tracking
 from .context import RunContext, variant_label
 
@@ -238,11 +240,14 @@ class GainScan:
         c = self.plants
         self.lp, self.cos_p, self.sin_p = pool.log_mag[f][:, c], cos_p[f][:, c], sin_p[f][:, c]
         self.specs = []
-        for spec, m, wl, dl in zip(problem.specs, pool.applies, pool.weight_log, pool.delta_db):
+        for i, (spec, m, wl, dl) in enumerate(zip(problem.specs, pool.applies, pool.weight_log, pool.delta_db)):
             sel = np.flatnonzero(m[f])
             if sel.size == 0:
                 continue
-            if isinstance(spec, Tracking):
+            if is_bilinear(spec):       # |alpha + beta L|: the coefficients of the scanned rows and plants
+                bound = DB * weight_rows(wl, f[sel], c) - backoff_db
+                self.specs.append(("ab", sel, pool_bilinear(problem.pool, i).take(f[sel], c), bound))
+            elif isinstance(spec, Tracking):
                 bound = dl[f][sel] - tracking_backoff(backoff_db, dl[f][sel])
                 self.specs.append(("track", sel, _NUMERATOR["L"], bound[:, None]))
             else:
@@ -262,9 +267,14 @@ class GainScan:
         cg, sg = np.cos(pg), np.sin(pg)
         out = []
         with np.errstate(all="ignore"):
-            for kind, sel, (cl, cp, cgn), bound in self.specs:
+            for kind, sel, coef, bound in self.specs:
                 l1 = lg[:, sel, None] + self.lp[sel]
                 c = cg[:, sel, None] * self.cos_p[sel] - sg[:, sel, None] * self.sin_p[sel]
+                if kind == "ab":        # (|L|/k, cos arg L, sin arg L, the coefficients in the slope's place)
+                    s = sg[:, sel, None] * self.cos_p[sel] + cg[:, sel, None] * self.sin_p[sel]
+                    out.append((kind, np.exp(l1), c, s, coef, bound))
+                    continue
+                cl, cp, cgn = coef
                 a = DB * (cl * l1 + cp * self.lp[sel] + cgn * lg[:, sel, None])
                 out.append((kind, np.exp(l1), c, a, DB * (cl + cgn), bound))
         return out
@@ -277,7 +287,12 @@ class GainScan:
         with np.errstate(all="ignore"):
             for kind, u1, c, a, slope, bound in prep:
                 u = u1[:, None] * ek                                           # |L| (b, k, f, p)
-                val = a[:, None] + slope * lnk[:, :, None, None] - (0.5 * DB) * np.log1p(u * (u + 2.0 * c[:, None]))
+                if kind == "ab":
+                    s, br = a, slope
+                    n2 = numerator_sq(np, br.A, br.B, br.cpsi, br.spsi, u, c[:, None], s[:, None], br.worst_phase)
+                    val = (0.5 * DB) * (np.log(n2) - np.log1p(u * (u + 2.0 * c[:, None])))
+                else:
+                    val = a[:, None] + slope * lnk[:, :, None, None] - (0.5 * DB) * np.log1p(u * (u + 2.0 * c[:, None]))
                 if kind == "track":
                     m = val.max(axis=3) - val.min(axis=3) - bound[:, 0]
                 else:

@@ -18,8 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from ..problem import (DB, _NUMERATOR, ActiveSet, DesignProblem, closed_loop_db, point_weights, routh_first_column,
-                       tracking_backoff, tracking_scale)
+from ..bilinear import bilinear_closed_loop_db
+from ..problem import (DB, _NUMERATOR, ActiveSet, DesignProblem, closed_loop_db, is_bilinear, point_weights,
+                       pool_bilinear, routh_first_column, tracking_backoff, tracking_scale)
 from ..specs import Tracking
 
 __all__ = ["IpoptModel", "SolveOutcome", "map_status"]
@@ -229,13 +230,32 @@ class IpoptModel:
                 return closed_loop_db(ops, lgi, pgi, lp, pp, _NUMERATOR[key])
             n = int(lgi.shape[0])
             return cl_funs[key].map(n)(lgi.T, pgi.T, ca.DM(lp).T, ca.DM(pp).T).T
-        for spec, m, wl, dl in zip(problem.specs, active.masks, pool.weight_log, pool.delta_db):
+        ab = [ca.SX.sym(n) for n in ("A", "B", "cpsi", "spsi")]
+        ab_funs = {wp: ca.Function(f"cl_ab{int(wp)}", a + ab, [bilinear_closed_loop_db(ops, *a, *ab, wp)])
+                   for wp in (False, True)}
+
+        def ab_rows(lgi: Any, pgi: Any, lp: np.ndarray, pp: np.ndarray, br: Any) -> Any:
+            """``bilinear_closed_loop_db`` of every row (coefficients ``br``, one per row)."""
+            if not mapped:     # the constants as DM columns (no numpy array meets a symbol)
+                cols = [ca.DM(np.asarray(v, float).reshape(-1, 1)) for v in (lp, pp, br.A, br.B, br.cpsi, br.spsi)]
+                return bilinear_closed_loop_db(ops, lgi, pgi, *cols, br.worst_phase)
+            n = int(lgi.shape[0])
+            consts = [ca.DM(np.asarray(v, float)).T for v in (lp, pp, br.A, br.B, br.cpsi, br.spsi)]
+            return ab_funs[br.worst_phase].map(n)(lgi.T, pgi.T, *consts).T
+        for i_spec, (spec, m, wl, dl) in enumerate(zip(problem.specs, active.masks, pool.weight_log, pool.delta_db)):
             fi, pi = np.nonzero(m)
             if fi.size == 0:
                 continue
             lgi = _take(lg, pos[fi])
             pgi = _take(pg, pos[fi])
-            if isinstance(spec, Tracking):
+            if is_bilinear(spec):
+                br = pool_bilinear(pool, i_spec).points(fi, pi)
+                c = ab_rows(lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], br) \
+                    - ca.DM(DB * point_weights(wl, fi, pi)) - slack
+                g_parts.append(c)
+                lbg += [-np.inf] * fi.size
+                ubg += [-backoff_db] * fi.size
+            elif isinstance(spec, Tracking):
                 t = cl_rows(lgi, pgi, pool.log_mag[fi, pi], pool.phase[fi, pi], "L")
                 freqs, inv = np.unique(fi, return_inverse=True)
                 tmax = Sym.sym(f"tmax{len(extra)}", freqs.size)
