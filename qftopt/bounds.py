@@ -41,6 +41,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .bilinear import bilinear_quadratic
 from .exceptions import InfeasibleSpecError, InputError, SpecError
 from .specs import ClosedLoopBound, Spec, Tracking, TrackingError, db
 from .geometry import hull_indices, ray_candidates
@@ -424,6 +425,8 @@ class _FrequencyGeometry:
 
     def __init__(self, ts: TemplateSet, i: int, idx: np.ndarray, phases_rad: np.ndarray):
         self.omega = float(ts.omega[i])
+        self.idx = np.asarray(idx, dtype=int)
+        self.n_all = int(ts.n_plants)
         q = ts.relative[i, idx]
         self.q = q
         self.r = np.abs(q)
@@ -471,6 +474,17 @@ class _FrequencyGeometry:
             if not np.any(keep):
                 return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
             return _forbidden_intervals(A[keep], B[keep], C[keep], row[keep])
+        if getattr(spec, "numerator", None) == "AB":
+            # |alpha + beta L_k|^2 - W^2 |1 + L_k|^2 > 0, L_k = g r_k e^{j(phi + psi_k)}: exact quadratics in g at
+            # every phase and every template point (no geometric candidate pruning: alpha, beta differ per plant)
+            W = float(spec.weight(np.array([self.omega]))[0])
+            a, b = spec.coefficients_at(np.array([self.omega]), self.n_all)
+            a, b = a[0, self.idx], b[0, self.idx]
+            nph, nq = self.phases.size, self.q.size
+            row = np.repeat(np.arange(nph), nq)
+            k = np.tile(np.arange(nq), nph)
+            A, B, C = bilinear_quadratic(a[k], b[k], W, self.r[k], self.phases[row] + self.psi[k], spec.worst_phase)
+            return _forbidden_intervals(A, B, C, row)
         if isinstance(spec, ClosedLoopBound):
             W2 = float(spec.weight(np.array([self.omega]))[0]) ** 2
             row, k, r, ca = self.candidates("w" if spec.numerator in ("L", "P") else "q")

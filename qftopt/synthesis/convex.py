@@ -62,7 +62,7 @@ import cvxpy as cp
 
 from ..controllers import ControllerStructure
 from ..exceptions import InputError
-from ..problem import DB, DesignProblem, tracking_backoff, tracking_scale
+from ..problem import DB, DesignProblem, is_bilinear, pool_bilinear, tracking_backoff, tracking_scale
 from ..specs import Spec, Tracking
 from .candidates import Candidate
 from .context import RunContext
@@ -228,7 +228,7 @@ def _rows(data: _Pool, y: np.ndarray, backoff_db: float) -> list[dict]:
     d = 1.0 + L
     out = []
     with np.errstate(all="ignore"):
-        for spec, m, wl, dl in zip(prob.specs, pool.applies, pool.weight_log, pool.delta_db):
+        for i, (spec, m, wl, dl) in enumerate(zip(prob.specs, pool.applies, pool.weight_log, pool.delta_db)):
             if isinstance(spec, Tracking):
                 t = DB * np.log(np.abs(L / d))
                 t = np.where(m[:, None], t, np.nan)
@@ -239,7 +239,11 @@ def _rows(data: _Pool, y: np.ndarray, backoff_db: float) -> list[dict]:
                 out.append({"margin": np.repeat(M[:, None], pool.n_plants, axis=1), "t": t,
                             "viol": np.where(m, viol, np.nan)})
                 continue
-            N = {"1": np.ones_like(L), "P": data.P, "L": L, "G": np.broadcast_to(G[:, None], L.shape)}[spec.numerator]
+            if is_bilinear(spec):       # |alpha + beta L| (exact) or |alpha| + |beta| |L| (worst phase)
+                br = pool_bilinear(pool, i)
+                N = (br.A + br.B * np.abs(L)) if br.worst_phase else (br.alpha + br.beta * L)
+            else:
+                N = {"1": np.ones_like(L), "P": data.P, "L": L, "G": np.broadcast_to(G[:, None], L.shape)}[spec.numerator]
             W = np.exp(wl if np.ndim(wl) == 2 else wl[:, None])
             M = DB * (np.log(np.abs(N)) - np.log(np.abs(d)) - np.log(W))
             M = np.where(m[:, None], M, np.nan)
@@ -442,7 +446,8 @@ def _step(data: _Pool, y0: np.ndarray, rows0: list[dict], active: list, rho: flo
         s = cp.Variable(nonneg=True)
     slack = s if s is not None else 0.0
     L0 = P * G0[:, None]
-    for spec, m, wl, dl, r0, act in zip(prob.specs, pool.applies, pool.weight_log, pool.delta_db, rows0, active):
+    for i_spec, (spec, m, wl, dl, r0, act) in enumerate(zip(prob.specs, pool.applies, pool.weight_log, pool.delta_db,
+                                                            rows0, active)):
         if isinstance(spec, Tracking):
             tact = act & m[:, None]
             fi = np.flatnonzero(tact.any(axis=1))
@@ -465,6 +470,10 @@ def _step(data: _Pool, y0: np.ndarray, rows0: list[dict], active: list, rho: flo
         if fr.size == 0:
             continue
         W = beta * np.exp(wl[fr] if np.ndim(wl) == 1 else wl[fr, pk])
+        if is_bilinear(spec):
+            cons += _bilinear_rows(pool_bilinear(pool, i_spec).points(fr, pk), P[fr, pk], Ge[fr], ge[fr], L0[fr, pk],
+                                   v, W, slack)
+            continue
         cons += _closed_loop_rows(spec.numerator, P[fr, pk], Ge[fr], ge[fr], L0[fr, pk], v, W, slack)
     # trust region: |G - G0| <= rho |G0| at every pool frequency, and |theta - theta0| <= rho / 2
     keep = np.abs(G0) > 0
@@ -562,6 +571,28 @@ def _closed_loop_rows(numerator: str, Pr: np.ndarray, Ge: np.ndarray, ge: np.nda
         c, R = Wd ** 2 / (1 - Wd ** 2), Wd / (1 - Wd ** 2)
         out.append(_soc_rows(np.ones(int(disk.sum())) + slack, a[disk] / R[:, None], v, (lc[disk] - c) / R))
     return out
+
+
+def _bilinear_rows(br: Any, Pr: np.ndarray, Ge: np.ndarray, ge: np.ndarray, l0: np.ndarray, v: Any,
+                   W: np.ndarray, slack: Any) -> list:
+    """The rows of a :class:`~qftopt.bilinear.BilinearBound` at its active points (coefficients ``br``, one
+    per row), ``L = a v + lc``, with the tangent half-plane ``W Re(conj(u0) (1 + L))`` of the disk exterior
+    at ``l0`` as the right-hand side (an inner approximation, exact at ``l0``), one cone per row:
+
+    * exact: ``|alpha + beta L| <= W Re(conj(u0) (1 + L))``;
+    * worst phase: ``|beta| |L| <= W Re(conj(u0) (1 + L)) - |alpha|``.
+    """
+    a, lc = Pr[:, None] * Ge, Pr * ge
+    d0 = 1.0 + l0
+    u0 = d0 / np.abs(d0)
+    norm = W * np.abs(d0)                                               # row scaling
+    cu = np.conj(u0)
+    rhs = cp.multiply(W / norm, np.real(cu * (1 + lc)) + np.real(cu[:, None] * a) @ v)
+    if br.worst_phase:
+        B = br.B
+        return [_soc_rows(rhs + slack - br.A / norm, (B / norm)[:, None] * a, v, B * lc / norm)]
+    b = br.beta
+    return [_soc_rows(rhs + slack, (b / norm)[:, None] * a, v, (br.alpha + b * lc) / norm)]
 
 
 # ----------------------------------------------------------------------------- the SCP
