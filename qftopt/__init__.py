@@ -40,6 +40,7 @@ from .specs import (
     TrackingError,
     Weight,
 )
+from .bilinear import BilinearBound
 from .bounds import BoundSet, FrequencyBound, compute_bounds
 from .io import Problem, load_problem, to_jsonable, write_json
 from .verify import NominalMargins, SpecCheck, Verification, verify
@@ -108,6 +109,7 @@ __all__ = [
     "NoiseRejection",
     "Tracking",
     "TrackingError",
+    "BilinearBound",
     "BoundSet",
     "FrequencyBound",
     "compute_bounds",

@@ -354,6 +354,24 @@ class BilinearBound(ClosedLoopBound):
             out = 0.5 * DB * (np.log(n2) - np.log(d)) - db(self.weight(om))[:, None]
         return np.where(np.isnan(out), np.inf, out)
 
+    def phase_free_margin_db(self, omega: Any, loop: Any) -> np.ndarray:
+        """The margin's supremum over every phase of ``L`` (and of ``beta L`` against ``alpha``),
+        ``20 log10((|alpha| + |beta||L|) / ||L| - 1| / W)``: what the verification uses where a delay
+        makes the phase of ``L`` unknown (above its phase-free frequency).
+
+        Examples
+        --------
+        >>> spec = BilinearBound(1.0, lambda w: (np.ones((np.size(w), 1)), np.ones((np.size(w), 1))))
+        >>> round(float(spec.phase_free_margin_db([1.0], [[3.0j]])[0, 0]), 4)     # (1 + 3)/(3 - 1) = 2
+        6.0206
+        """
+        om, L, _, _ = _broadcast_inputs(omega, loop, None, None)
+        a, b = self.coefficients_at(om, L.shape[1])
+        u = np.abs(L)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = db((np.abs(a) + np.abs(b) * u) / np.abs(u - 1.0)) - db(self.weight(om))[:, None]
+        return np.where(np.isnan(out), np.inf, out)
+
     def describe(self) -> str:
         w = self.bound
         wtxt = f"{w.value:g}" if w.kind == "scalar" else ("W(s)" if w.kind == "tf" else "W(omega)")

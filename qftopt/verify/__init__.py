@@ -526,6 +526,10 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
                      f"on the imaginary axis there), e.g. omega = {grid[dropped][0]:.6g} rad/s")
     rows_d = design_margins(fam, specs, dom, g_eval, f_eval)
     lims = _limits(fam, specs, ctrl, pf, limit_mode) if T is None else zd.sampled_limits(fam, specs, loop, limit_mode)
+    if limit_mode in ("exact", "models") and any(getattr(s, "numerator", None) == "AB" and s.omega is None
+                                                  for s in specs):
+        notes.append("the limits omega -> 0, inf of the bilinear specs are not analysed (their coefficients are "
+                     "not rational functions): the grid alone covers them")
     # 4. local refinement of the peaks; 5. the worst-case search over the box
     refine = fam.response is not None and omega is None
     peaks = [refine_peaks(fam, s, c, g_eval, f_eval, tol_db=tol_db, max_peaks=8 if fam.exact_models else 3)

@@ -126,9 +126,14 @@ def evaluate_on_grid(fam: Any, specs: Sequence[Any], grid: np.ndarray, g_eval: C
             if not np.any(sub):
                 continue
             Pk = P[sub]
-            if np.any(free) and not _is_spread(s, Fw is not None):
+            bil = getattr(s, "numerator", None) == "AB"
+            if np.any(free) and not _is_spread(s, Fw is not None) and not bil:
                 Pk = np.where(free[sub], _worst_phase(Pk, G[sub]), Pk)
             m, t = spec_margins(s, w[sub], Pk, G[sub], None if Fw is None else Fw[sl][sub], fam.nominal_index)
+            if np.any(free) and bil:    # every phase of L and of beta L against alpha: (|a| + |b||L|)/| |L| - 1 |
+                with np.errstate(all="ignore"):
+                    mf = s.phase_free_margin_db(w[sub], G[sub][:, None] * Pk)
+                m = np.where(free[sub], np.maximum(m, np.where(np.isnan(mf), np.inf, mf)), m)
             idx = np.flatnonzero(sub) + start
             if t is not None:
                 tt = np.where(np.isfinite(t), t, np.nan)
