@@ -132,7 +132,7 @@ import numpy as np
 from .exceptions import ExpressionError, InputError, ProblemFileError, SpecError
 from .plant import SAMPLING_METHODS, UncertainPlant
 from .sampled import SampledPlant
-from .specs import SPEC_KINDS, ClosedLoopBound, Spec, Tracking, Weight
+from .specs import SPEC_KINDS, ClosedLoopBound, Spec, Tracking, Weight, check_elements
 from .templates import TemplateSet
 
 __all__ = [
@@ -1261,6 +1261,10 @@ class Problem:
             except SpecError as exc:
                 raise ProblemFileError(f"specs[{i}] ({spec.kind}): {exc}", key="frequencies",
                                        table=f"specs[{i}]") from None
+        try:
+            check_elements(specs, None)       # an element spec needs a plant matrix (MimoProblem)
+        except SpecError as exc:
+            raise ProblemFileError(str(exc), key="element", table=None) from None
         object.__setattr__(self, "specs", specs)
         object.__setattr__(self, "sampling",
                            _parse_sampling(_Ctx("plant"), self.sampling, self.plant))
@@ -1375,6 +1379,11 @@ class Problem:
         ProblemFileError
             On any unknown key, wrong type or value (see the module docstring).
 
+        Notes
+        -----
+        A document with ``[plant] matrix`` (a plant matrix) is returned as a
+        :class:`qftopt.mimo.problem_file.MimoProblem` instead.
+
         Examples
         --------
         >>> doc = {"plant": {"expression": "2/(s+1)"}, "design": {"frequencies": [1.0]},
@@ -1385,6 +1394,11 @@ class Problem:
         if not isinstance(document, Mapping):
             raise ProblemFileError(f"a problem must be a table of tables, got "
                                    f"{type(document).__name__}", key=None, table=None)
+        from .mimo.problem_file import MimoProblem, check_siso_document, is_mimo_document
+
+        if is_mimo_document(document):       # [plant] matrix: a MimoProblem (qftopt/mimo/problem_file.py)
+            return MimoProblem.from_dict(document, source=source)  # type: ignore[return-value]
+        check_siso_document(document)        # a spec element on a SISO plant names the spec
         top = _Ctx(None)
         for key in document:
             if key not in _TABLES:
@@ -1805,7 +1819,7 @@ def dumps_problem(problem: Problem | Mapping[str, Any]) -> str:
     >>> load_problem(text).specs[0].kind
     'robust_stability'
     """
-    doc = problem.to_dict() if isinstance(problem, Problem) else problem
+    doc = problem.to_dict() if not isinstance(problem, Mapping) else problem   # a Problem or a MimoProblem
     if doc.get("plant", {}).get("expression", "") is None:
         raise InputError("dumps_problem: the plant was not built from an expression; it "
                          "cannot be written to a problem file")

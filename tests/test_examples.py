@@ -14,8 +14,9 @@ import qftopt as qft
 from qftopt.cli import main
 from qftopt.exceptions import InputError
 
-SHIPPED = ["benchmark_ex2", "operating_points", "qft_toolbox_ex1", "random_three_param", "unstable_nmp_delay"]
-SLOW = {"unstable_nmp_delay", "random_three_param"}      # ~170 s (convex backend) and ~50 s
+SHIPPED = ["benchmark_ex2", "operating_points", "qft_toolbox_ex1", "qft_toolbox_ex15", "random_three_param",
+           "unstable_nmp_delay"]
+SLOW = {"unstable_nmp_delay", "random_three_param", "qft_toolbox_ex15"}  # ~170 s (convex), ~50 s; ex15: MIMO
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -39,7 +40,7 @@ def test_each_example_loads_and_computes_its_templates(name):
     ts = pr.templates
     assert ts.values.shape[0] == pr.omega.size and ts.values.shape[1] >= 2
     assert np.all(np.isfinite(ts.values))
-    assert pr.specs and pr.controller is not None
+    assert pr.specs and (pr.controller is not None or getattr(pr, "loops", None))   # MIMO: one table per loop
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -30,6 +30,8 @@ from qftopt.io import (
 )
 
 EXAMPLE_FILES = [qft.examples.path(n) for n in qft.examples.names()]
+MIMO_EXAMPLES = {"qft_toolbox_ex15.toml"}          # plant matrices: tests/test_mimo_io.py
+SISO_EXAMPLE_FILES = [p for p in EXAMPLE_FILES if p.name not in MIMO_EXAMPLES]
 EX2 = qft.examples.path("benchmark_ex2")
 EX2_OMEGA = [0.1, 0.5, 1.0, 15.0, 100.0]
 TRACK_OMEGA = [0.1, 0.5, 1.0, 15.0]
@@ -50,7 +52,7 @@ def test_there_are_examples():
     assert len(names) >= 3
 
 
-@pytest.mark.parametrize("path", EXAMPLE_FILES, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", SISO_EXAMPLE_FILES, ids=lambda p: p.name)
 def test_every_example_loads_with_feasible_bounds(path):
     problem = load_problem(path)
     assert problem.source == path
