@@ -66,6 +66,8 @@ def _cmd_bounds(args: argparse.Namespace) -> int:
     from .io import load_problem, write_json
 
     problem = load_problem(args.problem)
+    if _is_mimo(problem):
+        return _mimo_bounds(problem)
     t0 = time.perf_counter()
     templates = problem.templates
     t1 = time.perf_counter()
@@ -200,6 +202,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
     from .synthesis import synthesize
 
     problem = load_problem(args.problem)
+    if _is_mimo(problem):
+        return _mimo_design(problem, args)
     structure = _structure_from(problem, args)
     if problem.sample_time is not None:
         print(f"sampled design: T = {problem.sample_time:g} s, templates of the ZOH-equivalent plants on "
@@ -378,11 +382,94 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from .io import load_problem, to_jsonable, write_json
 
     problem = load_problem(args.problem)
+    if _is_mimo(problem):
+        return _mimo_verify(problem, args)
     G, F, where = _verify_designs(problem, args)
     if args.num is None:
         print(f"verifying the controller{' and prefilter' if F is not None else ''} of {where}")
     v = verify_design(problem, G, F)
     print(v.summary())
+    if args.json:
+        write_json(args.json, to_jsonable(v.to_dict()))
+        print(f"wrote {args.json}")
+    return 0 if v.success else 1
+
+
+# ----------------------------------------------------------------------------- MIMO (a plant matrix)
+def _is_mimo(problem: Any) -> bool:
+    from .mimo.problem_file import MimoProblem
+
+    return isinstance(problem, MimoProblem)
+
+
+def _mimo_summary(problem: Any) -> str:
+    ts = problem.templates          # a plant matrix singular for some plant of the box: ProblemFileError, exit 2
+    return (f"{problem.source or 'problem'}: {problem.n} x {problem.n} plant matrix, {ts.n_plants} plants x "
+            f"{ts.n_omega} design frequencies, {len(problem.specs)} element specs")
+
+
+def _mimo_bounds(problem: Any) -> int:
+    print(_mimo_summary(problem))
+    raise QFTError(f"bounds of a {problem.n} x {problem.n} plant matrix: the bounds of each loop depend on the loops "
+                   "closed before it (sequential loop closing), so there are no bounds of the problem alone; "
+                   "qftopt design reports each loop's bounds (loop_designs in its --json) and qftopt verify checks "
+                   "a design's elements")
+
+
+def _mimo_design(problem: Any, args: argparse.Namespace) -> int:
+    """``qftopt design`` on a plant matrix: :func:`qftopt.mimo.design_file.design_mimo_problem`."""
+    from .io import write_json
+    from .mimo.design_file import design_mimo_problem, mimo_design_document
+
+    if args.objective not in (None, "hf_gain"):
+        raise QFTError(f"--objective {args.objective}: a MIMO (sequential) design minimizes each loop's "
+                       "high-frequency gain; only hf_gain is supported")
+    print(_mimo_summary(problem) + f"; sequential loop closing, order "
+          f"{list(problem.order) if problem.order else list(range(1, problem.n + 1))}")
+    options = _with_time_limit(dict((problem.synthesis or {}).get("options") or {}), args.time_limit,
+                               DEFAULT_DESIGN_TIME_LIMIT_S)       # the limit of each loop's synthesis
+    cb, close_bar = _message_progress(keep=False)
+    try:
+        res = design_mimo_problem(problem, backend=args.backend, options=options, zeros=args.zeros,
+                                  poles=args.poles, progress=cb)
+    finally:
+        close_bar()
+    print(res.report())
+    if args.json:
+        write_json(args.json, mimo_design_document(res))
+        print(f"wrote {args.json}")
+    if args.plot:
+        print("qftopt: --plot: no Nichols chart is drawn for a MIMO design", file=sys.stderr)
+    if res.success:
+        return 0
+    first, details = _split_message(res.message)
+    print(f"qftopt: design failed: {first}", file=sys.stderr)
+    for d in details:
+        print(f"  {d}", file=sys.stderr)
+    return 1
+
+
+def _mimo_verify(problem: Any, args: argparse.Namespace) -> int:
+    """``qftopt verify`` on a plant matrix: --design DESIGN.json (controller.loops) or [controller] loops num/den."""
+    from .io import to_jsonable, write_json
+    from .mimo.design_file import read_mimo_design, verify_mimo_problem
+
+    n = problem.n
+    if args.num is not None or args.den is not None or args.fnum is not None or args.fden is not None:
+        raise QFTError(f"--num/--den and --fnum/--fden give one SISO controller or prefilter; a {n} x {n} plant "
+                       "matrix takes --design DESIGN.json (controller.loops) or [controller] loops with num/den")
+    if args.design is not None:
+        saved = read_mimo_design(args.design, n=n)
+        G, F, where = saved.controllers, saved.prefilters, f"the design {args.design}"
+    elif problem.controllers is not None:
+        G, F, where = problem.controllers, problem.given_prefilters, f"[controller] loops num/den of {args.problem}"
+    else:
+        raise QFTError(f"no controllers to verify: give --design DESIGN.json or num/den in every [controller] loops "
+                       f"entry of {args.problem}")
+    print(_mimo_summary(problem))
+    print(f"verifying the {n} loop controllers{' and prefilters' if F is not None else ''} of {where}")
+    v = verify_mimo_problem(problem, G, F)
+    print(v.report())
     if args.json:
         write_json(args.json, to_jsonable(v.to_dict()))
         print(f"wrote {args.json}")
@@ -439,6 +526,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import order_sweep, parse_orders
 
     problem = load_problem(args.problem)
+    if _is_mimo(problem):
+        raise QFTError(f"sweep of a {problem.n} x {problem.n} plant matrix: the order sweep is for SISO problems; "
+                       "qftopt design with [controller] loops sets each loop's order")
     orders = parse_orders(args.orders)
     ex, close = _sweep_executor(args)
     cb, close_bar = _sweep_progress(len(orders))
