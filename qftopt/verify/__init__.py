@@ -488,7 +488,14 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
     """
     from ..timebase import check_timebase
     from . import discrete as zd
+    from ..mimo.plant import MatrixPlant, MatrixTemplateSet
 
+    if isinstance(templates_or_plant, (MatrixPlant, MatrixTemplateSet)):     # MIMO: a list of controllers
+        from ..mimo.verify import verify_mimo
+
+        return verify_mimo(templates_or_plant, specs, controller, prefilters=prefilter, omega=omega, plants=plants,
+                           tol_db=tol_db, design_omega=design_omega, search=search, pade_order=pade_order,
+                           nyquist=nyquist, extra_omega=extra_omega, prove_stability=prove_stability)
     specs = list(specs)
     tol_db = float(tol_db)
     fam = family_of(templates_or_plant, plants, design_omega)

@@ -201,7 +201,9 @@ class Coverage:
                          "(fits of its responses)",
                "sampled": "no rational model: the limits are not checked beyond the grid ends",
                "none": "every spec has a band",
-               "grid": "the given grid only"}.get(self.limits, self.limits)
+               "grid": "the given grid only",
+               "extreme": "the limits omega -> 0 and omega -> inf evaluated on the MIMO loop at 1e-6 x the lowest "
+                          "and 1e6 x the highest grid frequency"}.get(self.limits, self.limits)
         if self.dt is not None and self.limits in ("exact", "models"):
             lim = ("the limits omega -> 0 (z = 1) and omega -> pi/T (z = -1) checked exactly from the w' images "
                    "of the " + ("pulse transfer functions" if self.limits == "exact" else
