@@ -176,7 +176,7 @@ def mimo_design_document(res: Any) -> dict:
 def _verify_keywords(problem: Any) -> dict:
     kw: dict[str, Any] = {"design_omega": problem.omega}
     if problem.verify_omega is not None:
-        kw["omega"] = problem.verify_omega
+        kw["extra_omega"] = problem.verify_omega   # added to the verification grid, as for SISO
     return kw
 
 
