@@ -4,9 +4,10 @@
 plant matrix is realized in state space, each controller ``g_i`` separately (the scaled
 controller-canonical form of :mod:`qftopt.verify.stability`), the two are connected in negative
 unity feedback (``u = G (r - y)``) and the eigenvalues of the closed-loop state matrix decide:
-stable if every real part is below ``-1e3 eps max |lambda|``, unstable if one is above
-``+1e3 eps max |lambda|`` (or ``I + D_P D_G`` is singular: an ill-posed loop), undecided in
-between (a pole on the axis to working precision).
+stable if every real part is below ``-1e3 eps max |lambda|``, unstable if one is ``>= 0`` (a pole
+on the axis is not asymptotically stable; or ``I + D_P D_G`` is singular: an ill-posed loop),
+undecided in between (a pole within rounding of the axis, on its left: the SISO check polishes
+such poles with error bounds and may decide them, this one leaves them undecided).
 
 *Realization of P.* Element-wise realizations would duplicate a pole shared by the elements of a
 column (or a row): an unstable shared pole then becomes an uncontrollable (unobservable) unstable
@@ -459,7 +460,9 @@ def eigen_verdicts(models: list[list[Any]], ctrl: Sequence[tuple], pade: int | N
             mr = float(np.max(lam.real))
             band = _STAB_RTOL * max(float(np.max(np.abs(lam))), 1e-300)
             max_re[j] = mr
-            status[j] = True if mr < -band else (False if mr > band else None)
+            # as the SISO check: a real part >= 0 is unstable (a pole on the axis is not asymptotically
+            # stable); within rounding of the axis on the left, undecided
+            status[j] = True if mr < -band else (False if mr >= 0 else None)
     return status, max_re, poles, states, ill_set
 
 
@@ -646,3 +649,181 @@ def _open_loop_rhp(models: list[list[Any]], ctrl: Sequence[tuple]) -> np.ndarray
         roots = np.roots(np.trim_zeros(np.asarray(dc, float), "f")) if np.size(dc) > 1 else np.zeros(0)
         count += int(np.sum(roots.real > 1e-9 * max(1.0, float(np.max(np.abs(roots), initial=0)))))
     return count
+
+
+# ------------------------------------------------------------------ stability between the samples
+def _box_of(plant: Any) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    names = tuple(plant.uncertain_names)
+    lo = np.array([plant.bounds[k][0] for k in names], dtype=float)
+    hi = np.array([plant.bounds[k][1] for k in names], dtype=float)
+    return names, lo, hi
+
+
+def _matrix_at(plant: Any, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Plant matrices (m, 1, n, n) at parameter rows ``theta`` (uncertain parameters) and ``omega`` (m,)."""
+    names = plant.uncertain_names
+    with np.errstate(all="ignore"):
+        V = np.asarray(plant.evaluate(1j * np.asarray(omega, float), {k: theta[:, j] for j, k in enumerate(names)}),
+                       dtype=complex)
+    return V[:, None, :, :]
+
+
+def _det_residual(plant: Any, g_eval: Callable, lo: np.ndarray, span: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """``det(I + P G) / prod_i (1 + ||(P G)_i||)`` as (real, imaginary) rows at ``X = [z, log10 omega]``."""
+    from .closed_loop import loop_matrix
+
+    d = lo.size
+    th = lo + X[:, :d] * span
+    w = 10.0 ** X[:, d]
+    with np.errstate(all="ignore"):
+        L = loop_matrix(_matrix_at(plant, th, w), g_eval(w))[:, 0]
+        n = L.shape[-1]
+        fin = np.all(np.isfinite(L), axis=(-2, -1))
+        L = np.where(fin[:, None, None], L, 0.0)
+        r = np.linalg.det(np.eye(n) + L) / np.prod(1.0 + np.linalg.norm(L, axis=-1), axis=-1)
+    r = np.where(fin & np.isfinite(r), r, 1.0 + 0j)
+    return np.stack([r.real, r.imag], axis=1)
+
+
+def _status_of(plant: Any, samples_of: Callable, theta: np.ndarray, ctrl: Sequence[tuple], ref: tuple,
+               pade: int | None, nyquist: bool | None = False) -> tuple[list, np.ndarray]:
+    st = mimo_stability(plant, samples_of(theta), ctrl, w_lo=ref[0], w_hi=ref[1], pade_order=pade, nyquist=nyquist)
+    if st is None:
+        return [None] * theta.shape[0], np.full(theta.shape[0], np.nan)
+    return list(st.status), np.asarray(st.max_real_pole, float)
+
+
+def confirm_unstable_mimo(plant: Any, samples_of: Callable, theta: np.ndarray, anchor: np.ndarray,
+                          ctrl: Sequence[tuple], ref: tuple, pade: int | None) -> tuple | None:
+    """An unstable plant near ``theta`` (a near-zero of ``det(I + P G)``), by the MIMO eigenvalues: the
+    steps of :func:`qftopt.verify.zero_exclusion.confirm_unstable` (coordinate and radial, 1e-9 .. 1e-2 of
+    the box), then the boundary on the segment from the stable ``anchor`` by bisection. Returns
+    ``(theta_unstable, max_real_pole, theta_boundary)`` or None."""
+    from ..verify.zero_exclusion import _STEPS
+
+    names, lo, hi = _box_of(plant)
+    d = len(names)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    z = (np.asarray(theta, float) - lo) / span
+    za = (np.asarray(anchor, float) - lo) / span
+    cand = [z]
+    for h in _STEPS:
+        for k in range(d):
+            e = np.zeros(d)
+            e[k] = h
+            cand += [z + e, z - e]
+        r = z - za
+        nr = np.max(np.abs(r)) if d else 0.0
+        if nr > 0:
+            cand += [z + h * r / nr, z - h * r / nr]
+    Zc = np.unique(np.clip(np.array(cand), 0.0, 1.0), axis=0)
+    status, max_re = _status_of(plant, samples_of, lo + Zc * span, ctrl, ref, pade)
+    bad = sorted((i for i, s in enumerate(status) if s is False),
+                 key=lambda q: -(max_re[q] if np.isfinite(max_re[q]) else -np.inf))
+    for i in bad[:3]:      # confirmed with the Nyquist cross-check when delayed
+        if _status_of(plant, samples_of, (lo + Zc[i] * span)[None, :], ctrl, ref, pade, None)[0][0] is False:
+            break
+    else:
+        return None
+    zu = Zc[i]
+    t_lo, t_hi = 0.0, 1.0
+    for _ in range(5):
+        t = np.linspace(t_lo, t_hi, 16)
+        st, _ = _status_of(plant, samples_of, lo + (za + t[:, None] * (zu - za)) * span, ctrl, ref, pade)
+        first = next((q for q, s in enumerate(st) if s is False), None)
+        if first is None or first == 0:
+            break
+        t_lo, t_hi = float(t[first - 1]), float(t[first])
+    boundary = lo + (za + 0.5 * (t_lo + t_hi) * (zu - za)) * span
+    return lo + zu * span, float(max_re[i]), boundary
+
+
+def box_stability(fam: Any, stab: MimoStability, grid: np.ndarray, ctrl: Sequence[tuple], g_eval: Callable,
+                  ref: tuple, *, starts: int | None = None) -> Any:
+    """Search the box for a plant on the stability boundary, ``det(I + P G)(j omega) = 0``.
+
+    From the ``starts`` smallest (spread-out) values of the normalized distance :func:`det_distance` on
+    the grid (every sampled plant), the SISO box-projected Levenberg-Marquardt iteration
+    (:mod:`qftopt.verify.zero_exclusion`) minimizes the complex residual ``det(I + P G) / prod_i (1 +
+    ||(P G)_i||)`` over the normalized parameters and ``log10 omega``; a distance below ``1e-2`` is checked
+    for an unstable plant next to it by eigenvalues (:func:`confirm_unstable_mimo`). Every sampled plant
+    stable and no zero found: ``"sampled"`` (searched, not proved: there is no interval proof for plant
+    matrices), with the smallest distance found. ``det(I + P G)`` sees the modes of a minimal
+    realization only: a mode cancelled between a plant element and a controller is caught by the sampled
+    eigenvalues, not by this search.
+
+    Returns
+    -------
+    BoxStability
+    """
+    from ..verify.zero_exclusion import (_CONFIRM_BELOW, _MAX_ITER, _STARTS, BoxStability, ZeroSearch,
+                                         _grid_starts, _levenberg_marquardt)
+    import time
+
+    t0 = time.perf_counter()
+    status = stab.status
+    ok = [j for j, s in enumerate(status) if s is True]
+    if not ok or len(ok) != len(status):
+        return BoxStability("sampled", "not every sampled plant is proven stable, so no plant anchors the search",
+                            time_s=time.perf_counter() - t0)
+    plant = fam.plant
+    names, lo, hi = _box_of(plant)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    cols = [fam.samples.names.index(k) for k in names]
+    theta = np.asarray(fam.samples.values[:, cols], float)
+    anchor = fam.nominal_index if fam.nominal_index in ok else ok[0]
+    # grid minima of the distance, per plant
+    iw = dmin = None
+    nn = plant.n * plant.n
+    chunk = max(1, 200_000 // max(len(status) * nn, 1))
+    for a in range(0, grid.size, chunk):
+        w = grid[a:a + chunk]
+        D = det_distance(fam.evaluate(w), g_eval(w))
+        D = np.where(np.isfinite(D), D, np.inf)
+        i = np.argmin(D, axis=0)
+        m = D[i, np.arange(D.shape[1])]
+        if dmin is None:
+            iw, dmin = i + a, m
+        else:
+            better = m < dmin
+            iw, dmin = np.where(better, i + a, iw), np.where(better, m, dmin)
+    Z = (theta - lo) / span
+    zs = ZeroSearch()
+    j0 = int(np.argmin(dmin))
+    zs.distance, zs.theta, zs.omega = float(dmin[j0]), theta[j0], float(grid[iw[j0]])
+    st = _grid_starts(iw, dmin, Z, starts or _STARTS)
+    if st:
+        u_lo, u_hi = math.log10(grid[0]), math.log10(grid[-1])
+        u0 = np.array([math.log10(grid[i]) for i, _ in st])
+        x0 = np.column_stack([Z[[j for _, j in st]], u0])
+        blo = np.column_stack([np.zeros((len(st), len(names))), np.maximum(u_lo, u0 - 1.0)])
+        bhi = np.column_stack([np.ones((len(st), len(names))), np.minimum(u_hi, u0 + 1.0)])
+        x, dist, evals = _levenberg_marquardt(lambda X: _det_residual(plant, g_eval, lo, span, X), x0, blo, bhi,
+                                              _MAX_ITER)
+        zs.starts, zs.evaluations = len(st), evals
+        for q in range(len(st)):
+            th, w = lo + x[q, :len(names)] * span, float(10.0 ** x[q, len(names)])
+            if dist[q] < zs.distance:
+                zs.distance, zs.theta, zs.omega = float(dist[q]), th, w
+
+    def samples_of(th: np.ndarray) -> Any:
+        base = np.array([plant.nominal[k] for k in fam.samples.names], dtype=float)
+        vals = np.tile(base, (th.shape[0], 1))
+        for jj, k in enumerate(names):
+            vals[:, fam.samples.names.index(k)] = th[:, jj]
+        return plant.sample("list", points=vals, include_nominal=False)
+
+    at = dict(zip(names, map(float, zs.theta)))
+    common = dict(min_distance=zs.distance, at_omega=zs.omega, at_parameters=at, search_starts=zs.starts,
+                  search_evaluations=zs.evaluations)
+    if zs.distance < _CONFIRM_BELOW and plant.is_rational:
+        found = confirm_unstable_mimo(plant, samples_of, zs.theta, theta[anchor], ctrl, ref, stab.pade_order)
+        if found is not None:
+            thu, re, b = found
+            return BoxStability("violated", "found by the search from the grid's smallest normalized |det(I + P G)|",
+                                counterexample=dict(zip(names, map(float, thu))), counterexample_max_real_pole=re,
+                                boundary=dict(zip(names, map(float, b))), time_s=time.perf_counter() - t0, **common)
+    return BoxStability("sampled", f"searched between the samples for det(I + P G)(j omega) = 0, none found "
+                                   f"(smallest normalized |det| {zs.distance:.3g} at omega = {zs.omega:.4g} rad/s); "
+                                   "there is no interval proof of zero exclusion for plant matrices",
+                        time_s=time.perf_counter() - t0, **common)

@@ -429,7 +429,7 @@ def _samples_of(fam: _MimoFamily, theta: np.ndarray) -> Any:
     vals = np.tile(base, (theta.shape[0], 1))
     for j, k in enumerate(fam.plant.uncertain_names):
         vals[:, names.index(k)] = theta[:, j]
-    return fam.plant.sample("list", points=vals)
+    return fam.plant.sample("list", points=vals, include_nominal=False)
 
 
 def _visited_stability(fam: _MimoFamily, outcomes: list, ctrl: list, ref: tuple, pade: int | None
@@ -656,7 +656,7 @@ def _message(checks: list, elements: list, feasible: bool, stable: bool | None, 
             parts.append(f"{c.kind} on ({el[0]},{el[1]}) was not checked (no grid frequency in its band)")
         elif not c.ok:
             where = c.worst.describe() if c.worst is not None else f"at omega = {c.at_omega:.4g} rad/s"
-            parts.append(f"{c.description.split(' (')[0]} is violated by {c.worst_margin_db:.3g} dB {where}"
+            parts.append(f"{c.kind}{'' if n == 1 and el == (1, 1) else f' on ({el[0]},{el[1]})'} is violated by {c.worst_margin_db:.3g} dB {where}"
                          + (f", {100 * c.violated_fraction:.1f}% of the grid band" if c.violated_fraction else ""))
     if unstable:
         j = unstable[0]
@@ -880,8 +880,6 @@ def _box(fam: _MimoFamily, stab: MimoStability | None, grid: np.ndarray, ctrl: l
                 BoxStability("sampled", "the plant's closed loop is not proven stable"))
     if not enabled:
         return BoxStability("sampled", "the box check was not requested (prove_stability=False)")
-    try:
-        from .stability import box_stability
-    except ImportError:
-        return BoxStability("sampled", "the sampled plants only (no search between them)")
+    from .stability import box_stability
+
     return box_stability(fam, stab, grid, ctrl, g_eval, ref)
