@@ -327,6 +327,8 @@ def _message(checks: list[SpecCheck], feasible: bool, stable: bool | None, unsta
     span = f"[{coverage.omega_range[0]:.3g}, {hi}] rad/s"
     lim = ("" if coverage.limits not in ("exact", "models") else " and the limits omega -> 0, inf" if dt is None
            else " and the limits omega -> 0 (z = 1), pi/T (z = -1)")
+    if lim and any(c.kind == "bilinear" for c in checks):
+        lim += " (not those of the bilinear specs)"
     return (f"Verified{at}: {nspec} on {n_omega} frequencies in {span}{lim} x {cov} (worst margin {worst:.3g} dB) "
             f"and {stab_txt}.")
 
