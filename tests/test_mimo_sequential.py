@@ -1,0 +1,138 @@
+"""Sequential loop closing: equivalent plants, exact bilinear bounds and the covering bounds, against
+brute force on the full MIMO closed loop (np.linalg.inv per plant)."""
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+
+import qftopt as qft
+from qftopt.mimo import MatrixPlant, MatrixTemplateSet
+from qftopt.mimo.equivalent import (close_loops, controller_values, element_coefficients, equivalent_models,
+                                    equivalent_plant)
+from qftopt.mimo.loops import _row_covering, loop_problem
+
+
+def _random_plants(rng: np.random.Generator, n: int, n_w: int = 3, n_p: int = 4) -> np.ndarray:
+    return rng.normal(size=(n_w, n_p, n, n)) + 1j * rng.normal(size=(n_w, n_p, n, n))
+
+
+def _brute(P: np.ndarray, g: np.ndarray, kind: str) -> np.ndarray:
+    n = P.shape[-1]
+    out = np.empty(P.shape, dtype=complex)
+    for w in range(P.shape[0]):
+        G = np.diag(g[w])
+        for p in range(P.shape[1]):
+            S = np.linalg.inv(np.eye(n) + P[w, p] @ G)
+            out[w, p] = {"S": S, "T": S @ P[w, p] @ G, "PS": P[w, p] @ S, "GS": G @ S}[kind]
+    return out
+
+
+@pytest.mark.parametrize("n", [2, 3])
+@pytest.mark.parametrize("kind", ["S", "T", "PS", "GS"])
+def test_element_coefficients_are_exact(n, kind):
+    rng = np.random.default_rng(3 + n)
+    P = _random_plants(rng, n)
+    g = rng.normal(size=(3, n)) + 1j * rng.normal(size=(3, n))
+    ref = _brute(P, g, kind)
+    for k in range(n):
+        for i in range(n):
+            for j in range(n):
+                a, b, pe = element_coefficients(P, g, k, kind, i, j)
+                L = pe * g[:, k][:, None]
+                np.testing.assert_allclose((a + b * L) / (1 + L), ref[..., i, j], rtol=1e-9, atol=1e-12)
+
+
+def test_equivalent_plant_2x2_closed_form():
+    rng = np.random.default_rng(1)
+    P = _random_plants(rng, 2)
+    g = rng.normal(size=(3, 2)) + 1j * rng.normal(size=(3, 2))
+    p = P
+    ref = p[..., 1, 1] - p[..., 0, 1] * p[..., 1, 0] * g[:, 0, None] / (1 + p[..., 0, 0] * g[:, 0, None])
+    np.testing.assert_allclose(equivalent_plant(P, g, 1), ref, rtol=1e-12)
+    # s_22 = 1/(1 + p22e g2) on the full loop
+    S = _brute(P, g, "S")
+    np.testing.assert_allclose(1 / (1 + ref * g[:, 1, None]), S[..., 1, 1], rtol=1e-10)
+
+
+def test_close_loops_is_the_schur_complement():
+    rng = np.random.default_rng(2)
+    P = _random_plants(rng, 3)
+    g = rng.normal(size=(3, 3)) + 1j * rng.normal(size=(3, 3))
+    Q, rest = close_loops(P, g, [2, 0])
+    assert rest == [1]
+    D = [0, 2]
+    for w in range(3):
+        for p in range(4):
+            Pw = P[w, p]
+            GD = np.diag(g[w, D])
+            ref = Pw[1, 1] - Pw[1, D] @ GD @ np.linalg.inv(np.eye(2) + Pw[np.ix_(D, D)] @ GD) @ Pw[D, 1]
+            assert np.isclose(Q[w, p, 0, 0], ref, rtol=1e-10)
+
+
+def test_equivalent_models_match_the_response():
+    P = MatrixPlant.from_expressions(
+        [["a/(s*s+0.03*a*s+10)", "(3+0.5*a)/(s*s+0.03*a*s+10)", "0.2/(s+1)"],
+         ["1/(s*s+0.03*a*s+10)", "8/(s*s+0.03*a*s+10)", "0"],
+         ["0.1/(s+3)", "0.3/(s+3)", "2/(s+a)"]], {"a": (6, 8)})
+    smp = P.sample("grid", points=3)
+    ctrls = [control.tf([50.0, 20.0], [1.0, 0.0]), None, control.tf([5.0], [1.0, 1.0])]
+    m = equivalent_models(P.rational_models(smp), ctrls, 1)
+    om = np.array([0.05, 0.7, 3.1, 40.0])
+    ref = equivalent_plant(P.frequency_response(om, smp), controller_values(ctrls, om), 1)
+    got = np.array([[np.polyval(m.num[i], 1j * w) / np.polyval(m.den[i], 1j * w) for i in range(len(smp))]
+                    for w in om])
+    np.testing.assert_allclose(got, ref, rtol=1e-8)
+    assert m.den.shape[1] - 1 == 10        # Delta_0: columns d (s + 3), d, (s + 1)(s + a) with loops 1, 3 closed
+
+
+@pytest.mark.parametrize("kind", ["S", "T"])
+def test_row_covering_bounds_the_true_element(kind):
+    """Whatever the unknown loops are, if they meet |s_mj| <= b_mj (here b = the true |s_mj|), the covering
+    bound of row k is >= the true |x_kj| (x = s or t)."""
+    rng = np.random.default_rng(11)
+    n = 3
+    worst_ratio = 0.0
+    for trial in range(40):
+        P = _random_plants(rng, n, n_w=1, n_p=1)
+        g = (rng.normal(size=(1, n)) + 1j * rng.normal(size=(1, n))) * 3
+        S = _brute(P, g, "S")[0, 0]
+        T = np.eye(n) - S
+        om = np.array([1.0])
+        specs = [qft.Sensitivity(abs(S[i, j]) * (1 + 1e-12) + 1e-300, om, element=(i + 1, j + 1))
+                 for i in range(n) for j in range(n)]
+        for k in range(n):
+            g0 = g.copy()
+            closed = [m for m in range(n) if m < k]      # loops before k known, the others unknown
+            for j in range(n):
+                if j in closed:
+                    continue
+                a, b, d = _row_covering(P, g0, closed, k, j, kind, specs, om, n)
+                Q, rest = close_loops(P, g0, closed)
+                pe = Q[0, 0, rest.index(k), rest.index(k)]
+                L = pe * g[0, k]
+                bound = (a[0, 0] + b[0, 0] * abs(L)) / abs(1 + d[0, 0] * L)
+                true = abs((S if kind == "S" else T)[k, j])
+                assert bound >= true * (1 - 1e-9), (trial, k, j, bound, true)
+                worst_ratio = max(worst_ratio, true / bound)
+    assert worst_ratio > 0.3          # not vacuous: the bound is close to the truth for some cases
+
+
+def test_loop_problem_last_loop_is_exact_against_brute_force():
+    P = MatrixPlant.from_expressions([["a/(s+1)", "0.5/(s+1)"], ["0.3/(s+2)", "2/(s+2)"]], {"a": (1, 2)})
+    mt = MatrixTemplateSet.from_plant(P, [0.1, 1.0, 10.0], points=3)
+    specs = [qft.Sensitivity(2.0, element=(i, j)) for i in (1, 2) for j in (1, 2)] + \
+            [qft.RobustStability(1.3, element=(1, 2)), qft.InputDisturbance(0.5, element=(2, 1))]
+    g1 = control.tf([5.0, 1.0], [1.0, 0.0])
+    lp = loop_problem(mt, specs, [g1, None], 1, [0])
+    assert lp.exact
+    g2 = control.tf([3.0, 2.0], [1.0, 4.0, 0.0])
+    om = np.logspace(-2, 2, 37)
+    Pw = P.frequency_response(om, mt.samples)
+    g = controller_values([g1, g2], om)
+    L = lp.templates.response(om) * g[:, 1, None]
+    kinds = {"sensitivity": "S", "robust_stability": "T", "input_disturbance": "PS"}
+    for spec, row in zip(specs, lp.specs):
+        ref = _brute(Pw, g, kinds[spec.kind])[..., spec.element[0] - 1, spec.element[1] - 1]
+        got = row.closed_loop(om, L)
+        np.testing.assert_allclose(got, np.abs(ref), rtol=1e-9)
