@@ -12,8 +12,9 @@ element specs of the MIMO closed loop turned into bounds on ``g_k`` (:mod:`.equi
   bounded with ``|s_mj| <= b_mj`` and ``|t_jj| <= tau_jj`` (``1 + b_jj`` or a T spec) by
   ``(alpha + beta |L|)/|1 + delta L|``, ``L = p_e g_k``, ``delta = 1/(p_e pi_kk)`` (Yaniv and
   Horowitz's inverse-plant relation). Where a needed bound is missing (outside the band of its
-  spec), and for the other kinds of row ``k``, the row assumes the later loops open (a
-  heuristic: the loop closed last and the MIMO verification are exact). Specs outside row
+  spec), the rows take the two extremes of the later loops, open and at infinite gain (as the
+  toolbox's Example 15 does for its margins); for the other kinds of row ``k`` the row assumes the
+  later loops open (heuristics: the loop closed last and the MIMO verification are exact). Specs outside row
   ``k`` wait for the loop closed last.
 """
 from __future__ import annotations
@@ -203,6 +204,23 @@ def _covering_rows(spec: Spec, j: int, k: int, kind: str, specs: Sequence[Spec],
             return out
     rest_mask = inband & ~valid
     if rest_mask.any():
+        # where a needed bound is missing: the two extremes of the later loops, open and infinite gain
+        # (rows m of S vanish as g_m -> inf: s_kj -> pi_kj / (pi_kk + g_k), t_kj = delta_kj - s_kj)
+        def infinite_gain(om: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            P, g = ev(om)
+            Q, rest = close_loops(P, g, closed)
+            kk, jj = rest.index(k), rest.index(j)
+            Pi = np.linalg.inv(Q)
+            d = 1.0 / (Q[:, :, kk, kk] * Pi[:, :, kk, kk])
+            a = Pi[:, :, kk, jj] / Pi[:, :, kk, kk]
+            if kind == "T":
+                if jj == kk:
+                    return np.zeros_like(a), d, d        # t_kk -> delta L / (1 + delta L)
+                return -a, np.zeros_like(a), d
+            return a, np.zeros_like(a), d
+
+        out.append(BilinearBound(spec.bound, infinite_gain, design[rest_mask],
+                                 label=label + " (later loops at infinite gain)"))
         if (k, j) == (k, k) and kind == "S":
             out.append(Sensitivity(spec.bound, design[rest_mask]))
         elif (k, j) == (k, k) and kind == "T":
