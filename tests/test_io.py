@@ -30,8 +30,8 @@ from qftopt.io import (
 )
 
 EXAMPLE_FILES = [qft.examples.path(n) for n in qft.examples.names()]
-MIMO_EXAMPLES = {"qft_toolbox_ex15.toml"}          # plant matrices: tests/test_mimo_io.py
-SISO_EXAMPLE_FILES = [p for p in EXAMPLE_FILES if p.name not in MIMO_EXAMPLES]
+# plant matrices (MimoProblem, with .loops) are tested in tests/test_mimo_io.py
+SISO_EXAMPLE_FILES = [p for p in EXAMPLE_FILES if not hasattr(load_problem(p), "loops")]
 EX2 = qft.examples.path("benchmark_ex2")
 EX2_OMEGA = [0.1, 0.5, 1.0, 15.0, 100.0]
 TRACK_OMEGA = [0.1, 0.5, 1.0, 15.0]

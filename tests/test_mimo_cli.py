@@ -257,3 +257,37 @@ def test_design_options_reach_synthesize_mimo(tmp_path, capsys, monkeypatch, fak
     assert "only hf_gain" in err
     err = run_error(["design", write(tmp_path, problem_text(controller=None))], capsys)
     assert "no controller structure" in err and "[controller] loops" in err
+
+
+# ------------------------------------------------------------------------------------------ for real
+DECOUPLED = ('[plant]\nmatrix = [["k/(s+1)", "0"], ["0", "2/(s+2)"]]\nparameters = {{ k = [1, 2] }}\n'
+             'sampling = {{ method = "grid", points = 3 }}\n[design]\nfrequencies = [0.1, 1, 10]\n\n'
+             '[[specs]]\nkind = "sensitivity"\nbound = 0.5\nfrequencies = [0.1]\nelement = [1, 1]\n\n'
+             '[[specs]]\nkind = "sensitivity"\nbound = 2\nelement = [2, 2]\n\n'
+             '[controller]\nloops = [{{ num = [{c}], den = [1.0] }}, {{ num = [1.0], den = [1.0] }}]\n')
+
+
+@pytest.mark.parametrize("c,code", [(3.0, 0), (1.0, 1)])
+def test_verify_of_the_file_loops_against_the_closed_form(c, code, tmp_path, capsys):
+    """A decoupled plant matrix, g_1 = c: s_11 = (s + 1)/(s + 1 + k c), worst at k = 1 at omega = 0.1:
+    |s_11| = sqrt(1.01/(0.01 + (1 + c)^2)); c = 3 meets |s_11| <= 0.5 there (-5.98 dB), c = 1 misses it
+    (+0.0325 dB); s_22 = (s + 2)/(s + 4), |s_22| < 1 <= 2 everywhere."""
+    out = tmp_path / "v.json"
+    rc = main(["verify", write(tmp_path, DECOUPLED.format(c=c)), "--json", str(out)])
+    assert rc == code
+    v = json.loads(out.read_text())
+    row = next(r for r in v["specs"] if r["element"] == [1, 1])
+    want = 20 * np.log10(np.sqrt(1.01 / (0.01 + (1 + c) ** 2)) / 0.5)
+    assert abs(row["worst_margin_db"] - want) < 1e-3, (row["worst_margin_db"], want)
+    assert v["success"] is (code == 0) and v["stable"] is True
+    assert "| (1,1) |" in capsys.readouterr().out
+
+
+def test_the_studio_refuses_a_plant_matrix():
+    pytest.importorskip("bokeh")
+    from qftopt.exceptions import InputError
+    from qftopt.studio.app import Studio
+
+    with pytest.raises(InputError, match="the studio shapes one SISO loop; .*qft_toolbox_ex15.toml has a 2 x 2 plant "
+                                         "matrix"):
+        Studio(qft.examples.load("qft_toolbox_ex15"), verify_on_start=False)

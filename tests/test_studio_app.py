@@ -316,7 +316,7 @@ def test_serve_announces_the_url():
         server.stop()
 
 
-@pytest.mark.parametrize("name", qft.examples.names())
+@pytest.mark.parametrize("name", [n for n in qft.examples.names() if not hasattr(qft.examples.load(n), "loops")])   # SISO
 def test_every_bundled_example_opens(name):
     p = qft.examples.load(name)
     st = Studio(p, verify_on_start=False)

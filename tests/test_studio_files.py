@@ -200,7 +200,7 @@ def test_verify_option_errors_are_one_line(tmp_path, capsys):
     assert "expected a JSON object" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("name", qft.examples.names())
+@pytest.mark.parametrize("name", [n for n in qft.examples.names() if not hasattr(qft.examples.load(n), "loops")])   # SISO
 def test_every_bundled_problem_is_written_back_unchanged(name):
     """Delays, operating-point lists, random sampling, verify_frequencies: the saved file is the same problem."""
     p = qft.examples.load(name)

@@ -249,8 +249,12 @@ class Studio:
                  debounce_s: float = 0.25, verify_on_start: bool = True, doc: Any = None,
                  first_version: int = 0) -> None:
         from ..bounds import compute_bounds
+        from ..mimo.problem_file import MimoProblem
         from .jobs import JobRunner
 
+        if isinstance(problem, MimoProblem):
+            raise InputError(f"the studio shapes one SISO loop; {problem.source or 'this problem'} has a {problem.n} x "
+                             f"{problem.n} plant matrix: design it with qftopt design (sequential loop closing)")
         self.problem = problem
         self.templates = problem.templates
         self.omega = np.asarray(problem.omega, float)
