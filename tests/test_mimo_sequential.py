@@ -136,3 +136,31 @@ def test_loop_problem_last_loop_is_exact_against_brute_force():
         ref = _brute(Pw, g, kinds[spec.kind])[..., spec.element[0] - 1, spec.element[1] - 1]
         got = row.closed_loop(om, L)
         np.testing.assert_allclose(got, np.abs(ref), rtol=1e-9)
+
+
+def test_step_responses_match_python_control():
+    """Reference and output-disturbance steps of the Example 15 loop (the toolbox's g_1, g_2) against
+    python-control's state-space interconnection of the four SISO elements."""
+    from qftopt.mimo.responses import step_responses
+
+    d = "(s*s+0.03*a*s+10)"
+    P = MatrixPlant.from_expressions([[f"a/{d}", f"(3+0.5*a)/{d}"], [f"1/{d}", f"8/{d}"]], {"a": (6, 8)}, {"a": 6})
+    g1 = control.tf(2.0532e6 * np.array([1, 173.4, 1.361077e4, 2.75809e4, 1.1270886e5]),
+                    [1, 854.43, 2.5363e5, 2.87192337e7, 7.5729623405e8, 0])
+    g2 = control.tf(6.086878e5 * np.array([1, 173.4, 1.36108e4, 2.75809e4, 1.1270886e5]),
+                    [1, 718.65, 1.785867e5, 1.6925058e7, 4.165129287e8, 0])
+    smp = P.sample("grid", points=3)
+    t = np.linspace(0, 1.5, 301)
+    r = step_responses(P, smp, [g1, g2], t)
+    for p, (a,) in enumerate(smp.values):
+        den = [1, 0.03 * a, 10]
+        els = [control.ss(control.tf([c], den)) for c in (a, 3 + 0.5 * a, 1, 8)]
+        Pss = control.ss([], [], [], np.array([[1, 1, 0, 0], [0, 0, 1, 1]])) * control.append(*els) \
+            * control.ss([], [], [], np.array([[1, 0], [0, 1], [1, 0], [0, 1]]))
+        L = Pss * control.append(control.ss(g1), control.ss(g2))
+        _, yT = control.step_response(control.feedback(L, np.eye(2)), t)
+        _, yS = control.step_response(control.feedback(control.ss([], [], [], np.eye(2)), L), t)
+        np.testing.assert_allclose(r.reference[p], np.moveaxis(yT, 2, 0), atol=1e-9)
+        np.testing.assert_allclose(r.disturbance[p], np.moveaxis(yS, 2, 0), atol=1e-9)
+    s = r.summary()
+    assert s["d1->y1 peak"] == pytest.approx(1.0, abs=1e-9)       # an output step passes at t = 0+
