@@ -291,3 +291,32 @@ def test_the_studio_refuses_a_plant_matrix():
     with pytest.raises(InputError, match="the studio shapes one SISO loop; .*qft_toolbox_ex15.toml has a 2 x 2 plant "
                                          "matrix"):
         Studio(qft.examples.load("qft_toolbox_ex15"), verify_on_start=False)
+
+
+def test_verify_of_the_published_example_15_design(tmp_path, capsys):
+    """qftopt verify qft_toolbox_ex15 --design (the toolbox's published g_1, g_2): exit 0, a row per element spec,
+    and the worst margin of |s_ii| <= 1.8 as an independent numpy computation says (inv(I + P G) on a dense grid)."""
+    design = Path(qft.examples.__file__).parent / "qft_toolbox_ex15_published.json"
+    if not design.is_file():
+        pytest.skip("the published design JSON is not bundled")
+    out = tmp_path / "v.json"
+    assert main(["verify", "qft_toolbox_ex15", "--design", str(design), "--json", str(out)]) == 0
+    v = json.loads(out.read_text())
+    assert v["success"] is True and v["stable"] is True
+    assert [r["element"] for r in v["specs"]] == [[1, 1], [2, 2], [1, 1], [2, 2], [1, 2], [2, 1]]
+    doc = json.loads(design.read_text())
+    g = [control.tf(lp["num"], lp["den"]) for lp in doc["controller"]["loops"]]
+    w = np.logspace(-2, 4, 60001)
+    a = np.linspace(6, 8, 81)[:, None]
+    s = 1j * w[None, :]
+    d = s ** 2 + 0.03 * a * s + 10
+    P = np.empty(d.shape + (2, 2), complex)
+    P[..., 0, 0], P[..., 0, 1], P[..., 1, 0], P[..., 1, 1] = a / d, (3 + 0.5 * a) / d, 1 / d, 8 / d
+    G = np.zeros(P.shape, complex)
+    G[..., 0, 0] = np.broadcast_to(g[0](s[0]), d.shape)
+    G[..., 1, 1] = np.broadcast_to(g[1](s[0]), d.shape)
+    S = np.linalg.inv(np.eye(2) + P @ G)
+    for k in (0, 1):
+        want = 20 * np.log10(np.abs(S[..., k, k]).max() / 1.8)
+        assert abs(v["specs"][k]["worst_margin_db"] - want) < 0.01, (k, v["specs"][k]["worst_margin_db"], want)
+    capsys.readouterr()
