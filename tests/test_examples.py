@@ -14,9 +14,9 @@ import qftopt as qft
 from qftopt.cli import main
 from qftopt.exceptions import InputError
 
-SHIPPED = ["benchmark_ex2", "operating_points", "qft_toolbox_ex1", "qft_toolbox_ex15", "random_three_param",
+SHIPPED = ["benchmark_ex2", "heat_exchanger", "operating_points", "qft_toolbox_ex1", "qft_toolbox_ex15", "random_three_param",
            "unstable_nmp_delay"]
-SLOW = {"unstable_nmp_delay", "random_three_param", "qft_toolbox_ex15"}  # ~170 s (convex), ~50 s; ex15: MIMO
+SLOW = {"unstable_nmp_delay", "random_three_param", "qft_toolbox_ex15", "heat_exchanger"}  # ~170 s (convex), ~50 s; ex15: MIMO
 ROOT = Path(__file__).resolve().parent.parent
 
 

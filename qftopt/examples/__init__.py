@@ -57,7 +57,7 @@ def names() -> list[str]:
     --------
     >>> from qftopt import examples
     >>> examples.names()[:2]
-    ['benchmark_ex2', 'operating_points']
+    ['benchmark_ex2', 'heat_exchanger']
     """
     return sorted(entry.name[:-len(_SUFFIX)] for entry in _package_files().iterdir()
                   if entry.is_file() and entry.name.endswith(_SUFFIX))
