@@ -475,15 +475,17 @@ class _FrequencyGeometry:
                 return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
             return _forbidden_intervals(A[keep], B[keep], C[keep], row[keep])
         if getattr(spec, "numerator", None) == "AB":
-            # |alpha + beta L_k|^2 - W^2 |1 + L_k|^2 > 0, L_k = g r_k e^{j(phi + psi_k)}: exact quadratics in g at
+            # |alpha + beta L_k|^2 - W^2 |1 + delta L_k|^2 > 0, L_k = g r_k e^{j(phi + psi_k)}: exact quadratics in g at
             # every phase and every template point (no geometric candidate pruning: alpha, beta differ per plant)
             W = float(spec.weight(np.array([self.omega]))[0])
-            a, b = spec.coefficients_at(np.array([self.omega]), self.n_all)
+            a, b, dl = spec.coefficients_at(np.array([self.omega]), self.n_all, with_delta=True)
             a, b = a[0, self.idx], b[0, self.idx]
             nph, nq = self.phases.size, self.q.size
             row = np.repeat(np.arange(nph), nq)
             k = np.tile(np.arange(nq), nph)
-            A, B, C = bilinear_quadratic(a[k], b[k], W, self.r[k], self.phases[row] + self.psi[k], spec.worst_phase)
+            dk = None if dl is None else dl[0, self.idx][k]         # a general denominator 1 + delta L_k
+            A, B, C = bilinear_quadratic(a[k], b[k], W, self.r[k], self.phases[row] + self.psi[k], spec.worst_phase,
+                                         dk)
             return _forbidden_intervals(A, B, C, row)
         if isinstance(spec, ClosedLoopBound):
             W2 = float(spec.weight(np.array([self.omega]))[0]) ** 2

@@ -34,7 +34,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .bilinear import BilinearRows, bilinear_closed_loop_db, numerator_sq, numerator_sq_derivatives
+from .bilinear import (BilinearRows, bilinear_closed_loop_db, denominator_sq, denominator_sq_derivatives, numerator_sq,
+                       numerator_sq_derivatives)
 from .controllers import ControllerStructure
 from .exceptions import InputError, SpecError
 from .specs import ClosedLoopBound, RobustStability, Spec, Tracking, TrackingError
@@ -74,8 +75,8 @@ class ConstraintPool:
     bilinear : tuple or None
         Per spec, the :class:`~qftopt.bilinear.BilinearRows` of a
         :class:`~qftopt.bilinear.BilinearBound` on ``omega`` x plants (``alpha = 1,
-        beta = 0`` where it does not apply), ``None`` for other specs; ``None``
-        when no spec is bilinear.
+        beta = 0`` where it does not apply; ``delta = 1`` there for a general
+        denominator), ``None`` for other specs; ``None`` when no spec is bilinear.
     """
 
     omega: np.ndarray
@@ -231,9 +232,13 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
             delta.append(None)
             a = np.ones(vals.shape, dtype=complex)
             b = np.zeros(vals.shape, dtype=complex)
+            dlt = None
             if np.any(m):
-                a[m], b[m] = spec.coefficients_at(omega[m], vals.shape[1])
-            bil.append(BilinearRows(a, b, spec.worst_phase))
+                a[m], b[m], dm = spec.coefficients_at(omega[m], vals.shape[1], with_delta=True)
+                if dm is not None:      # a general denominator 1 + delta L (delta = 1 where it does not apply)
+                    dlt = np.ones(vals.shape, dtype=complex)
+                    dlt[m] = dm
+            bil.append(BilinearRows(a, b, spec.worst_phase, dlt))
             continue
         elif isinstance(spec, ClosedLoopBound):
             w = np.full(omega.size, np.nan)
@@ -559,6 +564,8 @@ class DesignProblem:
                 if is_bilinear(spec):
                     br = pool_bilinear(pool, i).take(m)
                     n2 = numerator_sq(np, br.A, br.B, br.cpsi, br.spsi, u, c, sn, br.worst_phase)
+                    if br.delta is not None:    # ln |1 + delta L|^2 in place of the shared ln |1 + L|^2
+                        hl = -0.5 * DB * np.log(denominator_sq(np, br.D, br.cchi, br.schi, u, c, sn))
                     M[m] = 0.5 * DB * np.log(n2) + hl - DB * weight_rows(wl, m)
                     M[~np.isfinite(M) & ~np.isnan(M)] = np.inf
                     out.append(M)
@@ -651,12 +658,21 @@ class DesignProblem:
                     br = pool_bilinear(pool, i).take(idx, None if plants is None else cols)
                     n2, dn_l, dn_p = numerator_sq_derivatives(br.A, br.B, br.cpsi, br.spsi, u[r], c[r], sn[r],
                                                               br.worst_phase)
-                    M = (0.5 * DB * np.log(n2) + hl[r]
+                    if br.delta is None:
+                        hb = hl[r]
+                    else:               # -10 log10 |1 + delta L|^2 and its derivatives in place of the shared ones
+                        d2, dd_l, dd_p = denominator_sq_derivatives(br.D, br.cchi, br.schi, u[r], c[r], sn[r])
+                        hb = -0.5 * DB * np.log(d2)
+                    M = (0.5 * DB * np.log(n2) + hb
                          - DB * weight_rows(wl, idx, None if plants is None else cols))
                     k = np.argmax(np.where(np.isnan(M), -np.inf, M), axis=1)
                     rows = np.arange(idx.size)
                     v = M[rows, k]
-                    a1, b1 = d_dlg_dpg(r, k)
+                    if br.delta is None:
+                        a1, b1 = d_dlg_dpg(r, k)
+                    else:
+                        a1 = -0.5 * DB * dd_l[rows, k] / d2[rows, k]
+                        b1 = -0.5 * DB * dd_p[rows, k] / d2[rows, k]
                     gl = 0.5 * DB * dn_l[rows, k] / n2[rows, k] + a1
                     gp = 0.5 * DB * dn_p[rows, k] / n2[rows, k] + b1
                 else:
@@ -860,8 +876,9 @@ class DesignProblem:
                     M = t.max(axis=2) - t.min(axis=2) - dl[rows][None]
                 elif is_bilinear(spec):
                     br = pool_bilinear(pool, i).take(rows)
+                    den = () if br.delta is None else (br.D[None], br.cchi[None], br.schi[None])
                     c = bilinear_closed_loop_db(np, *args, br.A[None], br.B[None], br.cpsi[None], br.spsi[None],
-                                                br.worst_phase) - DB * weight_rows(wl, rows)[None]
+                                                br.worst_phase, *den) - DB * weight_rows(wl, rows)[None]
                     M = np.nanmax(np.where(np.isnan(c), -np.inf, c), axis=2)
                 else:
                     c = closed_loop_db(np, *args, _NUMERATOR[spec.numerator]) - DB * weight_rows(wl, rows)[None]

@@ -329,3 +329,238 @@ def test_mixed_bilinear_synthesis_convex():
     ts = _pe_templates([0.1, 1.0, 2.0, 5.0, 20.0, 100.0])
     res = qft.synthesize(ts, specs, qft.ControllerStructure(1, 2, integrators=1), backend="convex")
     _check_mixed(res, W11)
+
+
+# ----------------------------------------------------------------------------- a general denominator 1 + delta L
+def _with_delta(coef, delta):
+    """``coef`` (a 2-tuple callable) with the denominator coefficient ``delta(w)`` appended."""
+    return lambda w: (*coef(w), delta(w))
+
+
+def _random_delta(ts, seed=7):
+    """delta complex, plant- and frequency-dependent, |delta| in about [0.3, 2.5], smooth in omega."""
+    rng = np.random.default_rng(seed)
+    n = ts.n_plants
+    m0, m1 = rng.uniform(-0.6, 0.6, size=(2, n))
+    p0, p1 = rng.uniform(-1.5, 1.5, size=(2, n))
+
+    def delta(w):
+        lw = np.log(np.atleast_1d(np.asarray(w, float)))[:, None]
+        return np.exp(m0 + m1 * np.sin(lw) + 1j * (p0 + p1 * np.cos(lw)))
+    return delta
+
+
+@pytest.mark.parametrize("worst_phase", [False, True])
+def test_delta_one_gives_the_two_tuple_results(worst_phase):
+    ts = _ts()
+    st = qft.ControllerStructure(2, 2)
+    coef = _random_coefficients(ts, seed=1)
+    ones = lambda w: np.ones((np.size(w), ts.n_plants), complex)          # noqa: E731
+    s2 = BilinearBound(0.9, coef, worst_phase=worst_phase)
+    s3 = BilinearBound(0.9, _with_delta(coef, ones), worst_phase=worst_phase)
+    assert not s2.has_delta() and s3.has_delta()
+    assert s3.describe().endswith("/|1+delta L| <= 0.9 (all omega)" if worst_phase else "/(1+delta L)| <= 0.9 (all omega)")
+    w = np.logspace(-1, 1.5, 17)
+    L = 2.0 * np.exp(1j * np.linspace(-3, 0, 17))[:, None] * ts.response(w)
+    np.testing.assert_allclose(s3.margin_db(w, L), s2.margin_db(w, L), atol=1e-10)
+    np.testing.assert_allclose(s3.closed_loop(w, L), s2.closed_loop(w, L), rtol=1e-12)
+    np.testing.assert_allclose(s3.phase_free_margin_db(w, L), s2.phase_free_margin_db(w, L), atol=1e-12)
+    p2, p3 = DesignProblem(ts, [s2], st), DesignProblem(ts, [s3], st)
+    assert p2.pool.bilinear[0].delta is None and p3.pool.bilinear[0].delta is not None
+    x = st.spread_start(0.5, 10.0, gain=1.5)
+    np.testing.assert_allclose(p3.margins(x)[0], p2.margins(x)[0], atol=1e-10)
+    v2, J2, _ = p2.pool_constraints(x)
+    v3, J3, _ = p3.pool_constraints(x)
+    np.testing.assert_allclose(v3, v2, atol=1e-10)
+    np.testing.assert_allclose(J3, J2, atol=1e-9)
+    v2, J2, _ = p2.pool_constraints(x, plants=[0, 4, 8])
+    v3, J3, _ = p3.pool_constraints(x, plants=[0, 4, 8])
+    np.testing.assert_allclose(v3, v2, atol=1e-10)
+    np.testing.assert_allclose(J3, J2, atol=1e-9)
+    g = np.linspace(-3, 3, 7)
+    np.testing.assert_allclose(p3._start_scores(x, g), p2._start_scores(x, g), atol=1e-9)
+
+
+@pytest.mark.parametrize("worst_phase", [False, True])
+def test_delta_margins_and_gradients_against_numpy(worst_phase):
+    ts = _ts()
+    st = qft.ControllerStructure(2, 2)
+    coef, delta = _random_coefficients(ts, seed=1), _random_delta(ts)
+    spec = BilinearBound(0.9, _with_delta(coef, delta), worst_phase=worst_phase)
+    # the spec object against |alpha + beta L| / |1 + delta L| evaluated with complex numpy
+    w = np.logspace(-1, 1.5, 17)
+    L = 2.0 * np.exp(1j * np.linspace(-3, 0, 17))[:, None] * ts.response(w)
+    a, b = coef(w)
+    dl = delta(w)
+    N = np.abs(a) + np.abs(b) * np.abs(L) if worst_phase else np.abs(a + b * L)
+    ref = N / np.abs(1 + dl * L)
+    np.testing.assert_allclose(spec.closed_loop(w, L), ref, rtol=1e-12)
+    np.testing.assert_allclose(spec.margin_db(w, L), 20 * np.log10(ref / 0.9), atol=1e-10)
+    # the pool: margins equal a direct evaluation, gradients equal central differences of the values
+    prob = DesignProblem(ts, [spec], st)
+    pool = prob.pool
+    x = st.spread_start(0.5, 10.0, gain=1.5)
+    G = np.asarray(st.to_tf(x)(1j * pool.omega)).ravel()
+    Lp = G[:, None] * np.exp(pool.log_mag + 1j * pool.phase)
+    a, b = coef(pool.omega)
+    Np = np.abs(a) + np.abs(b) * np.abs(Lp) if worst_phase else np.abs(a + b * Lp)
+    direct = 20 * np.log10(Np / np.abs(1 + delta(pool.omega) * Lp) / 0.9)
+    np.testing.assert_allclose(prob.margins(x)[0], direct, atol=1e-9)
+    v, J, _ = prob.pool_constraints(x)
+    np.testing.assert_allclose(v, direct.max(axis=1), atol=1e-9)
+    h = 1e-6
+    for j in range(x.size):
+        e = np.zeros(x.size)
+        e[j] = h
+        fd = (prob.pool_constraints(x + e)[0] - prob.pool_constraints(x - e)[0]) / (2 * h)
+        scale = np.maximum(np.abs(J[:, j]), 1.0)
+        assert np.max(np.abs(fd - J[:, j]) / scale) < 1e-5, j
+    # the derivative of ln|1 + delta L|^2 alone (not masked by the numerator): alpha = 1, beta = 0
+    one = BilinearBound(0.9, lambda w: (1.0, 0.0, delta(w)))
+    p1 = DesignProblem(ts, [one], st)
+    v, J, _ = p1.pool_constraints(x)
+    assert np.ptp(v) > 5                        # delta matters: not the constant of a Sensitivity-like row
+    for j in range(x.size):
+        e = np.zeros(x.size)
+        e[j] = h
+        fd = (p1.pool_constraints(x + e)[0] - p1.pool_constraints(x - e)[0]) / (2 * h)
+        assert np.max(np.abs(fd - J[:, j]) / np.maximum(np.abs(J[:, j]), 1.0)) < 1e-5, j
+    # start scores: the sum over design frequencies of the worst positive margin, by numpy
+    gains = np.linspace(-2, 2, 5)
+    dsg = np.flatnonzero(pool.is_design)
+    x1 = np.array(x)
+    x1[0] = 0.0
+    G1 = np.asarray(st.to_tf(x1)(1j * pool.omega[dsg])).ravel()
+    ref_scores = []
+    for lk in gains:
+        L1 = np.exp(lk) * G1[:, None] * np.exp(pool.log_mag[dsg] + 1j * pool.phase[dsg])
+        a, b = coef(pool.omega[dsg])
+        N1 = np.abs(a) + np.abs(b) * np.abs(L1) if worst_phase else np.abs(a + b * L1)
+        M = 20 * np.log10(N1 / np.abs(1 + delta(pool.omega[dsg]) * L1) / 0.9).max(axis=1)
+        ref_scores.append(np.maximum(M, 0).sum())
+    np.testing.assert_allclose(prob._start_scores(x, gains), ref_scores, atol=1e-8)
+
+
+def test_delta_phase_free_margin_is_the_supremum_over_phases():
+    ts = _ts()
+    coef, delta = _random_coefficients(ts, seed=4), _random_delta(ts, seed=5)
+    w = np.logspace(-1, 1.5, 7)
+    u = np.abs(1.3 * ts.response(w))
+    a, b = coef(w)
+    dl = delta(w)
+    phi = np.linspace(0, 2 * np.pi, 361, endpoint=False)
+    # the phase of L and the phase of beta against alpha both free: brute force on a 361 x 361 grid
+    L = u[..., None, None] * np.exp(1j * phi)[:, None]
+    Nb = np.abs(a[..., None, None] + np.abs(b)[..., None, None] * np.exp(1j * phi)[None, :] * L)
+    brute = (Nb / np.abs(1 + dl[..., None, None] * L)).max(axis=(-2, -1))
+    m = BilinearBound(0.8, _with_delta(coef, delta)).phase_free_margin_db(w, u)
+    ref = 20 * np.log10(brute / 0.8)
+    assert np.all(m >= ref - 1e-9)
+    finite = np.abs(np.abs(dl) * u - 1) > 0.2    # away from |delta L| = 1 (where the supremum is infinite)
+    assert finite.mean() > 0.5
+    np.testing.assert_allclose(m[finite], ref[finite], atol=0.02)
+
+
+@pytest.mark.parametrize("worst_phase", [False, True])
+def test_delta_nichols_bounds_against_brute_force(worst_phase):
+    ts = _ts()
+    coef, delta = _random_coefficients(ts, seed=2), _random_delta(ts, seed=3)
+    spec = BilinearBound(3.0, _with_delta(coef, delta), worst_phase=worst_phase)
+    ph = np.linspace(-360, 0, 73)
+    bs = qft.compute_bounds(ts, [spec], phases_deg=ph, raise_on_infeasible=False)
+    mags = np.linspace(-40, 40, 401)
+    for i, w in enumerate(ts.omega):
+        a, b = coef(np.array([w]))
+        dl = delta(np.array([w]))
+        L0 = 10 ** (mags[None, :, None] / 20) * np.exp(1j * np.radians(ph))[:, None, None]    # (phase, mag, 1)
+        L = L0 * ts.relative[i][None, None, :]
+        N = np.abs(a) + np.abs(b) * np.abs(L) if worst_phase else np.abs(a + b * L)
+        ok = np.all(N / np.abs(1 + dl * L) <= 3.0, axis=2)
+        got = bs.at(w).allowed(np.broadcast_to(mags, (ph.size, mags.size)))
+        assert np.mean(ok != got) == 0.0, (w, int(np.sum(ok != got)))
+        assert 0.05 < ok.mean() < 0.95
+
+
+def test_delta_quadratic_helper_matches_the_closed_loop():
+    rng = np.random.default_rng(6)
+    a, b, dl = rng.normal(size=3) + 1j * rng.normal(size=3)
+    r, phase, W = 1.3, 2.2, 0.7
+    g = np.geomspace(0.01, 100, 50)
+    L = g * r * np.exp(1j * phase)
+    for wp in (False, True):
+        a2, a1, a0 = bilinear_quadratic(a, b, W, r, phase, wp, delta=dl)
+        N2 = (abs(a) + abs(b) * np.abs(L)) ** 2 if wp else np.abs(a + b * L) ** 2
+        np.testing.assert_allclose(a2 * g ** 2 + a1 * g + a0, N2 - W ** 2 * np.abs(1 + dl * L) ** 2, atol=1e-12)
+        np.testing.assert_array_equal(bilinear_quadratic(a, b, W, r, phase, wp, delta=1.0),
+                                      bilinear_quadratic(a, b, W, r, phase, wp))
+
+
+@pytest.mark.parametrize("coef, match", [
+    (lambda w: (1.0, 0.0, np.ones((np.size(w) + 1, 3))), r"s_12.*delta has shape \(3, 3\)"),
+    (lambda w: (np.ones((np.size(w), 3)), 0.0, np.ones((np.size(w), 2))), r"s_12.*delta \(2, 2\).*same plant columns"),
+    (lambda w: (1.0, 0.0, np.where(np.asarray(w)[:, None] > 1.5, np.inf, 1.0)), r"s_12.*delta is not finite at omega = 2"),
+    (lambda w: (1.0, 0.0, 1.0, 1.0), r"s_12.*must return \(alpha, beta\) or \(alpha, beta, delta\): got 4"),
+])
+def test_bad_delta_names_the_spec_and_frequency(coef, match):
+    with pytest.raises(SpecError, match=match):
+        BilinearBound(1.0, coef, label="s_12").coefficients_at([1.0, 2.0], 3, with_delta=True)
+
+
+# the 2 x 2 example with loop 2 designed on the diagonal element p22 = k2/(s+3) instead of p_e: L' = p22 g2,
+# L = p_e g2 = (p_e/p22) L', so s_11 = (alpha + beta L)/(1 + L) = (alpha + beta' L')/(1 + delta L') with
+# beta' = beta p_e/p22, delta = p_e/p22 (complex, plant dependent).
+def _p22(w):
+    s = 1j * np.atleast_1d(np.asarray(w, float))[:, None]
+    return K2 / (s + 3)
+
+
+def _s11_on_p22(w):
+    a, b, pe = _closing_loop_2(w)
+    kappa = pe / _p22(w)
+    return a, b * kappa, kappa
+
+
+def _p22_templates(omega):
+    om = np.asarray(omega, float)
+    models = RationalModels(np.c_[np.zeros(K2.size), K2], np.tile([1.0, 3.0], (K2.size, 1)), np.zeros(K2.size))
+    return qft.TemplateSet(omega=om, values=_p22(om), nominal_index=0, models=models, response_fn=_p22)
+
+
+def test_the_delta_example_is_what_it_claims():
+    w = np.logspace(-3, 4, 300)
+    a, b, dl = _s11_on_p22(w)
+    g2 = 3 * (1j * w + 1) / (1j * w * (1j * w / 50 + 1))
+    Lp = _p22(w) * g2[:, None]
+    S = _full_S(w, g2)
+    np.testing.assert_allclose((a + b * Lp) / (1 + dl * Lp), S[..., 0, 0], atol=1e-12)
+    assert np.abs(dl - 1).max() > 0.29 and np.ptp(np.angle(dl)) > 0.1    # delta in [0.7, 1], complex: not 1
+
+
+def _delta_specs():
+    W11 = control.tf([1.24, 0], [1, 10])        # 1.2 is infeasible for 1/2+1i (measured)
+    return [qft.RobustStability(1.3), qft.Sensitivity(control.tf([1, 0], [1, 2]), omega=[0.1, 1.0]),
+            BilinearBound(W11, _s11_on_p22, omega=[1.0, 2.0, 5.0], label="s_11")], W11
+
+
+def _check_delta(res, W11):
+    assert res.success, res.message
+    w = np.logspace(-3, 4, 4000)
+    band = (w >= 1.0) & (w <= 5.0)
+    g2 = np.asarray(res.controller(1j * w)).ravel()
+    a, b, dl = _s11_on_p22(w[band])
+    Lp = _p22(w[band]) * g2[band, None]
+    W = np.abs(np.asarray(W11(1j * w[band])).ravel())[:, None]
+    ratio = np.abs(a + b * Lp) / np.abs(1 + dl * Lp) / W                       # the formula, dense numpy
+    np.testing.assert_allclose(ratio, np.abs(_full_S(w[band], g2[band])[..., 0, 0]) / W, rtol=1e-9)   # = |s_11|
+    assert ratio.max() <= 10 ** (res.verification.tol_db / 20)      # every plant, the dense grid
+    assert ratio.max() > 0.99                                        # the s_11 spec binds
+    return ratio
+
+
+def test_delta_bilinear_synthesis_ipopt():
+    specs, W11 = _delta_specs()
+    ts = _p22_templates([0.1, 1.0, 2.0, 5.0, 20.0, 100.0])
+    res = qft.synthesize(ts, specs, qft.ControllerStructure(1, 2, integrators=1))
+    _check_delta(res, W11)
+    free = qft.synthesize(ts, specs[:2], qft.ControllerStructure(1, 2, integrators=1))
+    assert 20 * np.log10(res.hf_gain / free.hf_gain) > 3        # the bilinear row costs gain

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bilinear import numerator_sq
+from ..bilinear import denominator_sq, numerator_sq
 from ..problem import (_NUMERATOR, DB, DesignProblem, _hurwitz_shifted, is_bilinear, pool_bilinear, tracking_backoff,
                        weight_rows)
 from ..specs import Tracking
@@ -290,7 +290,11 @@ class GainScan:
                 if kind == "ab":
                     s, br = a, slope
                     n2 = numerator_sq(np, br.A, br.B, br.cpsi, br.spsi, u, c[:, None], s[:, None], br.worst_phase)
-                    val = (0.5 * DB) * (np.log(n2) - np.log1p(u * (u + 2.0 * c[:, None])))
+                    if br.delta is None:
+                        val = (0.5 * DB) * (np.log(n2) - np.log1p(u * (u + 2.0 * c[:, None])))
+                    else:       # the denominator |1 + delta L|^2
+                        val = (0.5 * DB) * (np.log(n2) - np.log(denominator_sq(np, br.D, br.cchi, br.schi, u,
+                                                                                 c[:, None], s[:, None])))
                 else:
                     val = a[:, None] + slope * lnk[:, :, None, None] - (0.5 * DB) * np.log1p(u * (u + 2.0 * c[:, None]))
                 if kind == "track":

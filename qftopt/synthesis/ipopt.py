@@ -233,15 +233,22 @@ class IpoptModel:
         ab = [ca.SX.sym(n) for n in ("A", "B", "cpsi", "spsi")]
         ab_funs = {wp: ca.Function(f"cl_ab{int(wp)}", a + ab, [bilinear_closed_loop_db(ops, *a, *ab, wp)])
                    for wp in (False, True)}
+        abd = ab + [ca.SX.sym(n) for n in ("D", "cchi", "schi")]      # a general denominator 1 + delta L
+        abd_funs = {wp: ca.Function(f"cl_abd{int(wp)}", a + abd, [bilinear_closed_loop_db(ops, *a, *abd[:4], wp,
+                                                                                         *abd[4:])])
+                    for wp in (False, True)}
 
         def ab_rows(lgi: Any, pgi: Any, lp: np.ndarray, pp: np.ndarray, br: Any) -> Any:
             """``bilinear_closed_loop_db`` of every row (coefficients ``br``, one per row)."""
+            vals = (lp, pp, br.A, br.B, br.cpsi, br.spsi)
+            den = () if br.delta is None else (br.D, br.cchi, br.schi)
             if not mapped:     # the constants as DM columns (no numpy array meets a symbol)
-                cols = [ca.DM(np.asarray(v, float).reshape(-1, 1)) for v in (lp, pp, br.A, br.B, br.cpsi, br.spsi)]
-                return bilinear_closed_loop_db(ops, lgi, pgi, *cols, br.worst_phase)
+                cols = [ca.DM(np.asarray(v, float).reshape(-1, 1)) for v in vals + den]
+                return bilinear_closed_loop_db(ops, lgi, pgi, *cols[:6], br.worst_phase, *cols[6:])
             n = int(lgi.shape[0])
-            consts = [ca.DM(np.asarray(v, float)).T for v in (lp, pp, br.A, br.B, br.cpsi, br.spsi)]
-            return ab_funs[br.worst_phase].map(n)(lgi.T, pgi.T, *consts).T
+            consts = [ca.DM(np.asarray(v, float)).T for v in vals + den]
+            funs = ab_funs if br.delta is None else abd_funs
+            return funs[br.worst_phase].map(n)(lgi.T, pgi.T, *consts).T
         for i_spec, (spec, m, wl, dl) in enumerate(zip(problem.specs, active.masks, pool.weight_log, pool.delta_db)):
             fi, pi = np.nonzero(m)
             if fi.size == 0:
