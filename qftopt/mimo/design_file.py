@@ -196,7 +196,9 @@ def verify_mimo_problem(problem: Any, controllers: Any, prefilters: Any = None) 
         raise InputError(f"{len(prefilters)} prefilters for a {n} x {n} plant matrix (one per channel)")
     from .verify import verify_mimo
 
-    return verify_mimo(problem.plant, problem.specs, list(controllers), prefilters=prefilters,
+    pc = getattr(problem, "design_precompensator", None)
+    plant = problem.plant if pc is None else pc.apply(problem.plant)   # the loop P Kp diag(g)
+    return verify_mimo(plant, problem.specs, list(controllers), prefilters=prefilters,
                        **_verify_keywords(problem))
 
 
@@ -240,4 +242,5 @@ def design_mimo_problem(problem: Any, *, backend: str | None = None, options: di
     opts.update(options or {})
     return synthesize_mimo(problem.templates, problem.specs, structures, order=problem.order,
                            backend=backend or syn.get("backend", "ipopt"), options=opts or None,
-                           verify_options=_verify_keywords(problem), progress=progress)
+                           verify_options=_verify_keywords(problem), progress=progress,
+                           precompensator=getattr(problem, "design_precompensator", None))

@@ -24,6 +24,8 @@ section "Plant matrices (MIMO)")::
     loops = [{ zeros = 4, poles = 4, integrators = 1 },    # one [controller] table per loop,
              { zeros = 4, poles = 4, integrators = 1 }]    # g_1 ... g_n (num/den: a hand design)
     order = [1, 2]                       # optional: the loop-closing order, a permutation of 1..n
+    precompensator = "dynamic"           # optional: a decoupling Kp before diag(g) ("constant", "dynamic",
+                                         # or { kind = "constant", omega = 0.1 }; docs/mimo_heat_exchanger.md)
 
     [prefilter]                          # optional: the diagonal prefilter F = diag(f_1..f_n)
     channels = [{ zeros = 0, poles = 2 }, {}]   # one [prefilter] table per channel; {}: f_i = 1
@@ -76,7 +78,9 @@ __all__ = ["MimoProblem", "is_mimo_document", "check_siso_document", "parse_matr
 #: Keys of ``[plant]`` for a plant matrix.
 MATRIX_PLANT_KEYS: tuple[str, ...] = ("matrix", "variable", "parameters", "nominal", "delay", "sampling", "name")
 #: Keys of ``[controller]`` for a plant matrix.
-MIMO_CONTROLLER_KEYS: tuple[str, ...] = ("loops", "order")
+MIMO_CONTROLLER_KEYS: tuple[str, ...] = ("loops", "order", "precompensator")
+#: Keys of a ``[controller] precompensator`` table.
+PRECOMPENSATOR_KEYS: tuple[str, ...] = ("kind", "omega", "fast_pole", "digits")
 #: Keys of ``[prefilter]`` for a plant matrix.
 MIMO_PREFILTER_KEYS: tuple[str, ...] = ("channels",)
 #: Tables of a MIMO problem file.
@@ -275,6 +279,41 @@ def _parse_loops(value: Any, n: int) -> tuple[tuple[Any, ...] | None, tuple[int,
     return tuple(loops), order
 
 
+def _parse_precompensator(value: Any) -> dict[str, Any]:
+    """``[controller] precompensator``: a kind, or a table of :func:`~.precompensator.decoupling_precompensator`
+    keywords, as a dict ``{"kind": ..., ...}``."""
+    ctx = _io()._Ctx("controller")
+    kinds = ("constant", "dynamic")
+    table = {"kind": value} if isinstance(value, str) else value
+    if not isinstance(table, Mapping):
+        raise ctx.error("precompensator", f"expected \"constant\", \"dynamic\" or a table {{ kind = .., omega = .. }}, "
+                        f"got {_show(value)}")
+    for key in table:
+        if key not in PRECOMPENSATOR_KEYS:
+            raise ctx.error("precompensator", f"unknown key {key!r} (valid: {', '.join(PRECOMPENSATOR_KEYS)})")
+    kind = table.get("kind")
+    if kind not in kinds:
+        raise ctx.error("precompensator", f"kind = {_show(kind)}: expected \"constant\" or \"dynamic\"")
+    out: dict[str, Any] = {"kind": kind}
+    for key in ("omega", "fast_pole"):
+        if key in table:
+            v = table[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ctx.error("precompensator", f"{key} = {_show(v)}: expected a frequency >= 0 (rad/s)")
+            out[key] = float(v)
+    if "digits" in table:
+        v = table["digits"]
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 17:
+            raise ctx.error("precompensator", f"digits = {_show(v)}: expected an integer 1..17")
+        out["digits"] = v
+    if kind == "constant" and ({"fast_pole", "digits"} & set(out)):
+        raise ctx.error("precompensator", "fast_pole and digits are for kind = \"dynamic\"")
+    if kind == "dynamic" and "omega" in out:
+        raise ctx.error("precompensator", "omega is for kind = \"constant\" (the dynamic kind inverts the nominal "
+                        "at every frequency)")
+    return out
+
+
 def _parse_order(ctx: Any, value: Any, n: int) -> tuple[int, ...]:
     if (not isinstance(value, (list, tuple)) or
             not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
@@ -375,6 +414,7 @@ class MimoProblem:
     name: str | None = None
     description: str | None = None
     verify_omega: np.ndarray | None = None
+    precompensator: dict[str, Any] | None = None
 
     #: MIMO problems are continuous (no ``[design] sample_time``).
     sample_time = None
@@ -438,6 +478,8 @@ class MimoProblem:
         object.__setattr__(self, "phase_step_deg", io._parse_phase_step(design, self.phase_step_deg))
         if self.source is not None:
             object.__setattr__(self, "source", Path(self.source))
+        if self.precompensator is not None:
+            object.__setattr__(self, "precompensator", _parse_precompensator(self.precompensator))
         if self.verify_omega is not None:
             vo = io._parse_verify_frequencies(design, self.verify_omega)
             vo.setflags(write=False)
@@ -489,11 +531,13 @@ class MimoProblem:
         n = plant.n
         specs = _parse_specs(document.get("specs"), design["omega"], n)
         loops, order = _parse_loops(document["controller"], n) if "controller" in document else (None, None)
+        pre = document["controller"].get("precompensator") if "controller" in document else None
         prefilters = _parse_prefilters(document["prefilter"], n) if "prefilter" in document else None
         return cls(plant=plant, omega=design["omega"], specs=specs, sampling=sampling, loops=loops, order=order,
                    prefilters=prefilters, synthesis=io._parse_synthesis(document.get("synthesis")),
                    phase_step_deg=design["phase_step_deg"], source=None if source is None else Path(source),
-                   name=design["name"], description=design["description"], verify_omega=design["verify_omega"])
+                   name=design["name"], description=design["description"], verify_omega=design["verify_omega"],
+                   precompensator=None if pre is None else _parse_precompensator(pre))
 
     # -- derived ------------------------------------------------------------------------
     @property
@@ -539,6 +583,20 @@ class MimoProblem:
         except InputError as exc:
             raise ProblemFileError(f"[plant] matrix: cannot compute the matrix templates at the [design] "
                                    f"frequencies: {exc}", key="matrix", table="plant") from exc
+
+    @functools.cached_property
+    def design_precompensator(self) -> Any:
+        """The :class:`~.precompensator.Precompensator` of ``[controller] precompensator`` (None without one)."""
+        if self.precompensator is None:
+            return None
+        from .precompensator import decoupling_precompensator
+
+        kw = dict(self.precompensator)
+        try:
+            return decoupling_precompensator(self.plant, kw.pop("kind"), **kw)
+        except InputError as exc:
+            raise ProblemFileError(f"[controller] precompensator: {exc}", key="precompensator",
+                                   table="controller") from None
 
     @property
     def phases_deg(self) -> np.ndarray:
@@ -639,6 +697,8 @@ class MimoProblem:
             ctrl: dict[str, Any] = {"loops": [t.to_dict() for t in self.loops]}
             if self.order is not None:
                 ctrl["order"] = list(self.order)
+            if self.precompensator is not None:
+                ctrl["precompensator"] = dict(self.precompensator)
             out["controller"] = ctrl
         if self.prefilters is not None:
             out["prefilter"] = {"channels": [{} if t is None else t.to_dict() for t in self.prefilters]}

@@ -67,6 +67,20 @@ class MimoSynthesisResult:
     verification: Any
     refinements: int = 0
     timings: dict = field(default_factory=dict)
+    precompensator: Any = None  #: :class:`~.precompensator.Precompensator` (the loops are designed on P Kp)
+
+    @property
+    def full_controller(self) -> list | None:
+        """``G = Kp diag(g)`` as an n x n list of TFs (``diag(g)`` without a precompensator); None if a
+        loop is missing."""
+        if any(g is None for g in self.controllers):
+            return None
+        if self.precompensator is not None:
+            return self.precompensator.controller(list(self.controllers))
+        import control
+
+        n = len(self.controllers)
+        return [[self.controllers[i] if i == j else control.tf([0.0], [1.0]) for j in range(n)] for i in range(n)]
 
     def to_dict(self) -> dict:
         """JSON-ready: ``controller = {"loops": [{"num", "den"}, ...]}``, ``hf_gain`` a list, the verification."""
@@ -89,6 +103,10 @@ class MimoSynthesisResult:
                               "notes": list(d.problem.notes)} for d in self.loops],
             "verification": None if ver is None else ver.to_dict(),
             "timings": dict(self.timings),
+            **({} if self.precompensator is None else {
+                "precompensator": self.precompensator.to_dict(),
+                "full_controller": None if self.full_controller is None else
+                [[tf(g) for g in row] for row in self.full_controller]}),
         }
 
     def report(self) -> str:
@@ -201,12 +219,30 @@ def _prefilters(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: list,
     return tuple(out)
 
 
+def _precompensated(mt: MatrixTemplateSet, specs: Sequence[Spec], pc: Any) -> MatrixTemplateSet:
+    """The templates of ``P Kp`` (same samples); P S / G S specs refused (they need the full controller)."""
+    from .loops import matrix_kind
+    from .precompensator import Precompensator
+
+    if not isinstance(pc, Precompensator):
+        raise InputError(f"precompensator must be a Precompensator (decoupling_precompensator), got {type(pc).__name__}")
+    for sp in specs:
+        if sp.element is not None and matrix_kind(sp) in ("PS", "GS"):
+            raise SpecError(f"{sp.describe()}: with a pre-compensator the loops are designed on P Kp, and "
+                            f"{'P S' if matrix_kind(sp) == 'PS' else 'G S'} of the real loop is not that of P Kp "
+                            "(it needs the full controller Kp diag(g)); only S, T and tracking specs are supported")
+    if mt.plant is None or mt.samples is None:
+        raise InputError("a pre-compensator needs the plant matrix (templates made by MatrixTemplateSet.from_plant)")
+    pp = pc.apply(mt.plant)
+    return MatrixTemplateSet(mt.omega, pp.frequency_response(mt.omega, mt.samples), mt.nominal_index, pp, mt.samples)
+
+
 def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec], structures: Any, *,
                     omega: Any = None, order: Sequence[int] | None = None, backend: str = "ipopt",
                     options: dict | None = None, sampling: dict | None = None, verify_options: dict | None = None,
                     max_refinements: int = 2, pade_order: int = 3, warm_start: Sequence[Any] | None = None,
-                    progress: Callable[[str], None] | None = None, raise_on_failure: bool = False
-                    ) -> MimoSynthesisResult:
+                    progress: Callable[[str], None] | None = None, raise_on_failure: bool = False,
+                    precompensator: Any = None) -> MimoSynthesisResult:
     """Design a diagonal controller ``G = diag(g_1, ..., g_n)`` by sequential loop closing, verified on the
     whole MIMO loop.
 
@@ -234,6 +270,11 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
         Re-designs of the loop closed last with the counterexample plants of a failed verification.
     warm_start : sequence, optional
         A controller per loop (or None) to start each loop's synthesis from.
+    precompensator : Precompensator, optional
+        A decoupling pre-compensator ``Kp`` (:func:`~.precompensator.decoupling_precompensator`): the
+        loops are designed and verified on ``P Kp`` (the same closed loop: S, T and tracking specs are
+        unchanged); the full controller is ``Kp diag(g)`` (:attr:`MimoSynthesisResult.full_controller`).
+        P S and G S specs would need the full G and are refused (SpecError).
 
     Returns
     -------
@@ -261,6 +302,8 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
         mt = MatrixTemplateSet.from_plant(plant, omega, sampling=method, **smp)
     else:
         raise InputError(f"synthesize_mimo needs a MatrixPlant or MatrixTemplateSet, got {type(plant).__name__}")
+    if precompensator is not None:
+        mt = _precompensated(mt, specs, precompensator)
     n = mt.n
     specs = list(specs)
     check_elements(specs, n)
@@ -280,7 +323,8 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
     def fail(status: str, message: str, ver: Any = None, refinements: int = 0) -> MimoSynthesisResult:
         res = MimoSynthesisResult(False, status, message, tuple(controllers), None,
                                   tuple(d.result.hf_gain for d in designs), tuple(k + 1 for k in loops_order),
-                                  tuple(designs), ver, refinements, dict(timings, total_s=time.perf_counter() - t_start))
+                                  tuple(designs), ver, refinements, dict(timings, total_s=time.perf_counter() - t_start),
+                                  precompensator)
         if raise_on_failure:
             raise SynthesisError(message)
         return res
@@ -336,4 +380,4 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
     timings["total_s"] = time.perf_counter() - t_start
     return MimoSynthesisResult(True, "success", "every loop synthesized and the MIMO loop verified",
                                tuple(controllers), prefilters, hf, tuple(k + 1 for k in loops_order), tuple(designs),
-                               ver, refinements, timings)
+                               ver, refinements, timings, precompensator)
