@@ -56,7 +56,7 @@ from .discretize import discretize_controller
 
 __version__ = "0.1.0"
 
-_LAZY_SUBMODULES = ("fjr", "ltie", "plotting", "cli", "examples", "studio")
+_LAZY_SUBMODULES = ("fjr", "ltie", "plotting", "cli", "examples", "studio", "mimo")
 
 
 def __getattr__(name: str):
@@ -123,6 +123,7 @@ __all__ = [
     "NominalMargins",
     "fjr",
     "ltie",
+    "mimo",
     "examples",
     "__version__",
 ]

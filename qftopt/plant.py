@@ -1286,6 +1286,23 @@ class UncertainPlant:
         plant._check_proper(f"plant {expression!r}")
         return plant
 
+    @classmethod
+    def from_matrix(cls, matrix: Sequence[Sequence[str]], parameters: Mapping[str, Any],
+                    nominal: Mapping[str, float] | None = None, *,
+                    delay: float | tuple[float, float] | str | None = None, name: str | None = None) -> Any:
+        """An ``n x n`` uncertain plant matrix: an alias of
+        :meth:`qftopt.mimo.MatrixPlant.from_expressions` (it returns a MatrixPlant).
+
+        Examples
+        --------
+        >>> P = UncertainPlant.from_matrix([["k/(s+1)", "0"], ["1/(s+2)", "1/(s+3)"]], {"k": (1, 2)})
+        >>> type(P).__name__, P.n
+        ('MatrixPlant', 2)
+        """
+        from .mimo.plant import MatrixPlant
+
+        return MatrixPlant.from_expressions(matrix, parameters, nominal, delay=delay, name=name)
+
     def _check_proper(self, what: str) -> None:
         """Raise :class:`InputError` when the (rational) plant is improper at the nominal point or at
         either corner of the box (all parameters low, all high): QFT needs ``|P(jw)|`` bounded as

@@ -1737,3 +1737,320 @@ def plot_discrete_benchmark(rows: Sequence[Mapping[str, Any]], axes: Any = None)
     axes[0].set_title("filled: verified in z; hollow: not; x: unstable", fontsize=9)
     fig.tight_layout()
     return fig
+
+
+# ----------------------------------------------------------------------------- MIMO
+def _mimo_grid(n: int, axes: Any, what: str, panel: tuple[float, float] = (3.6, 2.7)) -> tuple[Any, np.ndarray]:
+    """An ``n x n`` array of Axes: the given ones (a nested sequence or an array of Axes) or a new figure."""
+    if axes is None:
+        import matplotlib.pyplot as plt  # lazily: never at import time
+
+        fig, ax = plt.subplots(n, n, figsize=(panel[0] * n + 0.8, panel[1] * n + 0.6), squeeze=False,
+                               sharex=True)
+        return fig, ax
+    arr = np.empty((n, n), dtype=object)
+    try:
+        flat = [_unwrap_ax(a) for row in axes for a in (row if hasattr(row, "__iter__") else [row])]
+    except TypeError:
+        raise InputError(f"{what}: axes must be an {n} x {n} array of matplotlib Axes") from None
+    if len(flat) != n * n or not all(hasattr(a, "add_collection") for a in flat):
+        raise InputError(f"{what}: axes must be an {n} x {n} array of matplotlib Axes, got {len(flat)} items")
+    for k, a in enumerate(flat):
+        arr[k // n, k % n] = a
+    return flat[0].figure, arr
+
+
+def _grid_header(fig: Any, handles: list, title: str | None, ncol: int) -> None:
+    """A grid figure's title and, below it, the legend of its designs; then the layout."""
+    height = fig.get_figheight()
+    line = 0.26 / height                       # about one text line, in figure fractions
+    top = 1.0
+    if title:
+        fig.suptitle(title, y=1.0 - 0.2 * line, va="top")
+        top -= 1.2 * line
+    rows = -(-len(handles) // ncol)
+    fig.legend(handles=handles, loc="upper center", ncol=min(len(handles), ncol), fontsize=8,
+               bbox_to_anchor=(0.5, top), frameon=False)
+    top -= (rows + 0.3) * line
+    fig.tight_layout(rect=(0, 0, 1, top))
+
+
+def _check_label_arrays(curves: Any, what: str) -> list[tuple[str, Any]]:
+    if not isinstance(curves, Mapping) or not curves:
+        raise InputError(f"{what}: expected a non-empty mapping {{label: data}}, got {type(curves).__name__}")
+    return [(str(k), v) for k, v in curves.items()]
+
+
+def plot_mimo_elements(omega: Any, curves: Mapping[str, Any], bounds: Sequence[Any] = (), axes: Any = None,
+                       title: str | None = None, *, symbol: str = "s") -> Any:
+    """The worst magnitude of every element of a MIMO closed-loop matrix over the family, one panel an
+    element, every design on each panel, with the element specs' bounds dashed.
+
+    Panel ``(i, j)`` (row ``i``, column ``j``, 1-based as ``s_ij``) shows ``max over the plants of
+    |x_ij(j omega)|`` against ``omega`` on log-log axes (linear magnitude, as the QFT toolbox's
+    ``loglog`` plots of Example 15), one solid line per design in ``curves``, and each bound on that
+    element as a dashed black line over its band. Nothing is computed here: pass the magnitudes.
+
+    Parameters
+    ----------
+    omega : array_like, shape (n_w,)
+        Frequencies (rad/s), positive.
+    curves : mapping of str to array_like, shape (n_w, n, n)
+        ``{design label: max over plants of |x_ij|}`` (``x`` = S, T, ...); every array has the same ``n``.
+    bounds : sequence of (i, j, omega_band, W, label)
+        Spec bounds: 1-based element ``(i, j)``, the frequencies of its band and the bound ``W`` there
+        (arrays of one length), and a label (the spec's description).
+    axes : n x n array of matplotlib Axes, optional
+        Where to draw (default: a new figure).
+    title : str, optional
+        The figure's title.
+    symbol : str
+        The element symbol of the panel titles (``"s"`` -> ``|s_12|``).
+
+    Returns
+    -------
+    matplotlib Figure
+        Its lines carry ``gid`` ``"qft-mimo-element:<label>"`` (the designs) and
+        ``"qft-mimo-bound:<label>"`` (the bounds).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> w = np.logspace(-1, 1, 5)
+    >>> mag = np.stack([np.full((5,), 0.5), 0.1 * w, 0.1 * w, np.full((5,), 0.4)], axis=1).reshape(5, 2, 2)
+    >>> fig = plot_mimo_elements(w, {"design": mag}, [(1, 2, w[:3], 0.2 * w[:3], "|s_12| <= 0.2 w")])
+    >>> len(fig.axes), fig.axes[1].get_lines()[0].get_ydata()[0] == mag[0, 0, 1]
+    (4, np.True_)
+    """
+    om = np.asarray(omega, dtype=float).ravel()
+    if om.size == 0 or not np.all(np.isfinite(om)) or np.any(om <= 0):
+        raise InputError("plot_mimo_elements: omega must be positive finite frequencies (rad/s)")
+    items = _check_label_arrays(curves, "plot_mimo_elements: curves")
+    data = []
+    n = None
+    for label, arr in items:
+        a = np.abs(np.asarray(arr))
+        if a.ndim != 3 or a.shape[0] != om.size or a.shape[1] != a.shape[2]:
+            raise InputError(f"plot_mimo_elements: curve {label!r} has shape {a.shape}, expected "
+                             f"(n_omega, n, n) = ({om.size}, n, n)")
+        if n is None:
+            n = a.shape[1]
+        elif a.shape[1] != n:
+            raise InputError(f"plot_mimo_elements: curve {label!r} is {a.shape[1]} x {a.shape[1]}, the first "
+                             f"one {n} x {n}")
+        data.append((label, a))
+    assert n is not None
+    rows = []
+    for b in bounds:
+        try:
+            i, j, band, W, blabel = b
+        except (TypeError, ValueError):
+            raise InputError("plot_mimo_elements: each bound is (i, j, omega_band, W, label)") from None
+        i, j = int(i), int(j)
+        if not (1 <= i <= n and 1 <= j <= n):
+            raise InputError(f"plot_mimo_elements: bound {blabel!r} on element ({i}, {j}) is outside the "
+                             f"{n} x {n} matrix (1-based)")
+        band = np.asarray(band, dtype=float).ravel()
+        W = np.broadcast_to(np.abs(np.asarray(W, dtype=float)), band.shape).astype(float)
+        rows.append((i, j, band, W, str(blabel)))
+    fig, ax = _mimo_grid(n, axes, "plot_mimo_elements")
+    for i in range(n):
+        for j in range(n):
+            a = ax[i, j]
+            positive = False
+            for k, (label, mag) in enumerate(data):
+                y = mag[:, i, j]
+                positive |= bool(np.any(y > 0))
+                a.plot(om, y, color=f"C{k % 10}", lw=1.3, label=label, gid=f"qft-mimo-element:{label}")
+            for bi, bj, band, W, blabel in rows:
+                if (bi, bj) == (i + 1, j + 1) and band.size:
+                    a.plot(band, W, color="k", lw=1.1, ls="--", label=blabel, gid=f"qft-mimo-bound:{blabel}")
+                    positive |= bool(np.any(W > 0))
+            a.set_xscale("log")
+            if positive:
+                a.set_yscale("log")
+            else:
+                a.text(0.5, 0.5, "identically 0", transform=a.transAxes, ha="center", va="center", color="0.4")
+            a.set_title(f"|{symbol}_{i + 1}{j + 1}|", fontsize=10)
+            a.grid(True, which="both", color="0.9", lw=0.5)
+            if i == n - 1:
+                a.set_xlabel("Frequency (rad/s)")
+            if j == 0:
+                a.set_ylabel("worst magnitude")
+            a.tick_params(labelbottom=True)
+    handles = [mlines.Line2D([], [], color=f"C{k % 10}", lw=1.3, label=label) for k, (label, _) in enumerate(data)]
+    if rows:
+        handles.append(mlines.Line2D([], [], color="k", lw=1.1, ls="--", label="spec bound"))
+    _grid_header(fig, handles, title, 4)
+    return fig
+
+
+def plot_mimo_steps(t: Any, responses: Mapping[str, Any], kind: str = "reference", axes: Any = None, *,
+                    title: str | None = None) -> Any:
+    """Step responses of a MIMO loop family: panel ``(i, j)`` is output ``i`` for a unit step on input
+    ``j``, one thin line per plant, one colour per design.
+
+    Parameters
+    ----------
+    t : array_like, shape (n_t,), or None
+        Time (s) of every response (None: each response's own ``t``).
+    responses : mapping of str to StepResponses
+        ``{design label: qftopt.mimo.responses.StepResponses}`` (:func:`qftopt.mimo.step_responses`).
+    kind : {"reference", "disturbance"}
+        The reference steps (``y = T r``, or ``T F r`` with a prefilter) or the output-disturbance
+        steps (``y = S d``).
+    axes : n x n array of matplotlib Axes, optional
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib Figure
+        The plants of a design on a panel are one ``LineCollection`` with ``gid``
+        ``"qft-mimo-step:<label>"``.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import numpy as np
+    >>> from qftopt.mimo.responses import StepResponses
+    >>> t = np.linspace(0, 5, 51)
+    >>> y = np.zeros((2, t.size, 2, 2)); y[:, :, 0, 0] = 1 - np.exp(-t); y[:, :, 1, 1] = 1 - np.exp(-2 * t)
+    >>> fig = plot_mimo_steps(t, {"design": StepResponses(t, y, -y, np.zeros((2, 1)))})
+    >>> len(fig.axes[0].collections[0].get_segments())
+    2
+    """
+    if kind not in ("reference", "disturbance"):
+        raise InputError(f"plot_mimo_steps: kind must be 'reference' or 'disturbance', got {kind!r}")
+    items = _check_label_arrays(responses, "plot_mimo_steps: responses")
+    data = []
+    n = None
+    for label, r in items:
+        if not hasattr(r, kind):
+            raise InputError(f"plot_mimo_steps: response {label!r} is not a StepResponses (no .{kind})")
+        y = np.asarray(getattr(r, kind), dtype=float)
+        tt = np.asarray(r.t if t is None else t, dtype=float).ravel()
+        if y.ndim != 4 or y.shape[2] != y.shape[3] or y.shape[1] != tt.size:
+            raise InputError(f"plot_mimo_steps: response {label!r} has shape {y.shape}, expected "
+                             f"(n_plants, n_t, n, n) with n_t = {tt.size} (the length of t)")
+        if n is None:
+            n = y.shape[2]
+        elif y.shape[2] != n:
+            raise InputError(f"plot_mimo_steps: response {label!r} is {y.shape[2]} x {y.shape[2]}, the first "
+                             f"one {n} x {n}")
+        data.append((label, tt, y))
+    assert n is not None
+    fig, ax = _mimo_grid(n, axes, "plot_mimo_steps")
+    src = "r" if kind == "reference" else "d"
+    for i in range(n):
+        for j in range(n):
+            a = ax[i, j]
+            for k, (label, tt, y) in enumerate(data):
+                segs = [np.column_stack([tt, y[p, :, i, j]]) for p in range(y.shape[0])]
+                a.add_collection(mcoll.LineCollection(segs, colors=f"C{k % 10}", linewidths=0.7, alpha=0.6,
+                                                      gid=f"qft-mimo-step:{label}"), autolim=True)
+            if kind == "reference" and i == j:
+                a.axhline(1.0, color="0.5", lw=0.8, ls=":", gid="qft-mimo-target")
+            a.axhline(0.0, color="0.8", lw=0.6)
+            a.autoscale_view()
+            tmax = max(float(tt[-1]) for _, tt, _ in data)
+            a.set_xlim(min(float(tt[0]) for _, tt, _ in data), tmax)
+            a.set_title(f"{src}_{j + 1} → y_{i + 1}", fontsize=10)
+            a.grid(True, color="0.9", lw=0.5)
+            if i == n - 1:
+                a.set_xlabel("Time (s)")
+            a.tick_params(labelbottom=True)
+    handles = [mlines.Line2D([], [], color=f"C{k % 10}", lw=1.0, label=f"{label} ({y.shape[0]} plants)")
+               for k, (label, _, y) in enumerate(data)]
+    what = "unit reference steps" if kind == "reference" else "unit output-disturbance steps"
+    _grid_header(fig, handles, title or f"Outputs for {what}", 3)
+    return fig
+
+
+def plot_mimo_verification(verification: Any, axes: Any = None, *, title: str | None = None) -> Any:
+    """The MIMO verification's margins: panel ``(i, j)`` holds the element specs on ``(i, j)``, each its
+    worst margin over the plants against frequency (the verification grid), its design-frequency
+    margins (dots) and the worst point found (a cross: refined or searched), as
+    :func:`plot_verification` does for SISO.
+
+    Parameters
+    ----------
+    verification : MimoVerification
+        From :func:`qftopt.mimo.verify_mimo` (its ``specs`` rows and their ``elements``).
+    axes : n x n array of matplotlib Axes, optional
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib Figure
+        Each spec's margin curve has ``gid`` ``"qft-mimo-margin:<k>"`` (``k`` its row in
+        ``verification.specs``).
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import qftopt as qft
+    >>> from qftopt.mimo import MatrixPlant, verify_mimo
+    >>> P = MatrixPlant.from_expressions([["1/(s+1)", "0"], ["0", "2/(s+1)"]], {})
+    >>> v = verify_mimo(P, [qft.Sensitivity(2.0, element=(1, 1))], [1.0, 1.0], design_omega=[1.0])
+    >>> fig = plot_mimo_verification(v)
+    >>> len(fig.axes), fig.axes[0].get_xscale()
+    (4, 'log')
+    """
+    specs = tuple(getattr(verification, "specs", ()))
+    elements = tuple(getattr(verification, "elements", ()))
+    if len(elements) != len(specs):
+        raise InputError("plot_mimo_verification: expected a MimoVerification (spec rows with their elements)")
+    n = int(getattr(verification, "n", 0) or max([max(e) for e in elements], default=1))
+    fig, ax = _mimo_grid(n, axes, "plot_mimo_verification", panel=(4.2, 2.9))
+    used = np.zeros((n, n), dtype=bool)
+    lows: dict[tuple[int, int], list[float]] = {}
+    highs: dict[tuple[int, int], list[float]] = {}
+    for k, (row, el) in enumerate(zip(specs, elements)):
+        i, j = int(el[0]) - 1, int(el[1]) - 1
+        a = ax[i, j]
+        used[i, j] = True
+        om = np.asarray(row.omega, dtype=float)
+        m = np.asarray(row.margin_db, dtype=float)
+        color = f"C{k % 10}"
+        desc = row.description.split(": ", 1)[-1] if ": " in row.description else row.description
+        if om.size:
+            a.plot(om, np.clip(m, -200.0, 200.0), lw=1.2, color=color, gid=f"qft-mimo-margin:{k}",
+                   label=f"{row.kind}: {desc} (worst {row.worst_margin_db:+.2f} dB)")
+            fin = m[np.isfinite(m)]
+            if fin.size:
+                lows.setdefault((i, j), []).append(float(fin.min()))
+                highs.setdefault((i, j), []).append(float(fin.max()))
+        dm = row.design_margins_db
+        if dm:
+            a.plot(list(dm.keys()), np.clip(list(dm.values()), -200.0, 200.0), ls="none", marker="o",
+                   color=color, markersize=4, gid=f"qft-mimo-design:{k}")
+        w = row.at_omega
+        if np.isfinite(row.worst_margin_db) and 0 < w < np.inf:
+            a.plot([w], [np.clip(row.worst_margin_db, -200.0, 200.0)], ls="none", marker="x", ms=8, mew=2,
+                   color=color, gid=f"qft-mimo-worst:{k}")
+    for i in range(n):
+        for j in range(n):
+            a = ax[i, j]
+            a.set_xscale("log")
+            a.set_title(f"element ({i + 1},{j + 1})", fontsize=10)
+            if not used[i, j]:
+                a.text(0.5, 0.5, "no spec", transform=a.transAxes, ha="center", va="center", color="0.4")
+                continue
+            a.axhline(0.0, color="crimson", lw=1.0, ls="--")
+            if (i, j) in lows:     # near the bound matters: the roll-off is clipped 60 dB below it
+                top = max(5.0, max(highs[(i, j)]) + 5.0)
+                a.set_ylim(max(min(lows[(i, j)]) - 5.0, min(top - 80.0, -60.0)), top)
+            a.grid(True, which="both", color="0.9", lw=0.5)
+            a.legend(fontsize=7, loc="best")
+            if i == n - 1:
+                a.set_xlabel("Frequency (rad/s)")
+            if j == 0:
+                a.set_ylabel("worst margin (dB)")
+            a.tick_params(labelbottom=True)
+    stable = verification.stable
+    st = "stable" if stable else ("UNSTABLE" if stable is False else "stability unproven")
+    fig.suptitle(title or f"MIMO verification: {'success' if verification.success else 'FAILED'}, {st} "
+                 "(margin > 0 dB: violated)")
+    fig.tight_layout()
+    return fig

@@ -635,16 +635,17 @@ class MimoVerification:
 
     summary = report
 
-    def plot(self, ax: Any = None, **kwargs: Any) -> Any:
-        """Plot the margins over frequency (:func:`qftopt.plotting.plot_verification`).
+    def plot(self, axes: Any = None, **kwargs: Any) -> Any:
+        """Plot every element spec's worst margin over frequency, one panel an element
+        (:func:`qftopt.plotting.plot_mimo_verification`); returns the Figure.
 
         Examples
         --------
-        >>> ax = v.plot()  # doctest: +SKIP
+        >>> fig = v.plot()  # doctest: +SKIP
         """
-        from ..plotting import plot_verification
+        from ..plotting import plot_mimo_verification
 
-        return plot_verification(self, ax=ax, **kwargs)
+        return plot_mimo_verification(self, axes=axes, **kwargs)
 
 
 def _message(checks: list, elements: list, feasible: bool, stable: bool | None, stab: MimoStability | None,
