@@ -12,6 +12,7 @@ Only re-exports; the modules are
 * :mod:`.sequential`: :func:`synthesize_mimo`;
 * :mod:`.verify` and :mod:`.stability`: :func:`verify_mimo`;
 * :mod:`.responses`: :func:`step_responses` of a loop family;
+* :mod:`.precompensator`: :func:`decoupling_precompensator` (a decoupling ``Kp`` before the diagonal design);
 * :mod:`.problem_file` and :mod:`.design_file`: problem files with ``[plant] matrix`` and design
   documents.
 
@@ -31,6 +32,7 @@ from .stability import MimoStability, mimo_stability
 from .verify import MimoVerification, verify_mimo
 from .sequential import LoopDesign, MimoSynthesisResult, synthesize_mimo
 from .responses import StepResponses, step_responses
+from .precompensator import Precompensator, decoupling_precompensator
 from .problem_file import MimoProblem
 from .design_file import SavedMimoDesign, read_mimo_design
 
@@ -55,6 +57,8 @@ __all__ = [
     "mimo_stability",
     "step_responses",
     "StepResponses",
+    "Precompensator",
+    "decoupling_precompensator",
     "MimoProblem",
     "read_mimo_design",
     "SavedMimoDesign",
