@@ -1641,7 +1641,12 @@ class UncertainPlant:
             return None
         both = fin_ref & fin_got
         err = np.abs(got[both] - ref[both])
-        if np.any(err > _VERIFY_RTOL * np.abs(ref[both])):
+        # relative to |P|, or to 1e-3 of the family's largest |P| at that frequency where a value cancels to
+        # rounding noise (an element of a decoupled plant matrix P Kp vanishes at the nominal point)
+        with np.errstate(invalid="ignore"):
+            top = np.nanmax(np.where(fin_ref, np.abs(ref), np.nan), axis=1, initial=0.0)
+        scale = np.maximum(np.abs(ref), 1e-3 * top[:, None])
+        if np.any(err > _VERIFY_RTOL * scale[both]):
             return None
         return models
 

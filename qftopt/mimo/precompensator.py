@@ -158,6 +158,40 @@ class Precompensator:
     filter_order: int
     note: str
 
+    @classmethod
+    def from_matrix(cls, matrix: Sequence[Sequence[Any]], note: str = "given") -> "Precompensator":
+        """A given pre-compensator (a hand design): an n x n matrix of python-control TFs or numbers.
+
+        Examples
+        --------
+        >>> import control
+        >>> Kp = Precompensator.from_matrix([[control.tf([1.24, 0.16], [1, 0.01]), 0], [0, 1]])
+        >>> Kp.kind, round(float(Kp.dc_gain()[0, 0]), 6)
+        ('given', 16.0)
+        """
+        import control
+
+        rows = [list(r) for r in matrix]
+        n = len(rows)
+        if n == 0 or any(len(r) != n for r in rows):
+            raise InputError("Precompensator.from_matrix: expected a square n x n matrix of transfer functions")
+        num, den = [], []
+        for i, r in enumerate(rows):
+            nr, dr = [], []
+            for j, e in enumerate(r):
+                g = e if isinstance(e, control.TransferFunction) else control.tf([float(e)], [1.0])
+                if g.dt not in (0, None) or g.ninputs != 1 or g.noutputs != 1:
+                    raise InputError(f"Precompensator.from_matrix: element ({i + 1}, {j + 1}) must be a continuous "
+                                     "SISO transfer function")
+                a, b = _trim(g.num[0][0]), _trim(g.den[0][0])
+                if a.size > b.size:
+                    raise InputError(f"Precompensator.from_matrix: element ({i + 1}, {j + 1}) is improper")
+                nr.append(a / b[0])
+                dr.append(b / b[0])
+            num.append(tuple(nr))
+            den.append(tuple(dr))
+        return cls("given", tuple(num), tuple(den), None, None, 0, note)
+
     @property
     def n(self) -> int:
         return len(self.num)
@@ -291,7 +325,10 @@ def _constant(plant: MatrixPlant, omega: float | None) -> tuple[np.ndarray, str]
     w = 0.0 if omega is None else float(omega)
     if not np.isfinite(w) or w < 0:
         raise InputError(f"decoupling_precompensator: omega = {omega!r} must be a frequency >= 0 rad/s")
-    P0 = plant.evaluate(np.array(1j * w))
+    try:
+        P0 = plant.evaluate(np.array(1j * w))
+    except InputError:
+        P0 = np.full((plant.n, plant.n), np.nan)
     if not np.all(np.isfinite(P0)):
         raise InputError(f"the nominal plant matrix is not finite at omega = {w:g} rad/s (an integrator?): give a "
                          "frequency omega > 0 for a constant pre-compensator")
