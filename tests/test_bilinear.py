@@ -564,3 +564,12 @@ def test_delta_bilinear_synthesis_ipopt():
     _check_delta(res, W11)
     free = qft.synthesize(ts, specs[:2], qft.ControllerStructure(1, 2, integrators=1))
     assert 20 * np.log10(res.hf_gain / free.hf_gain) > 3        # the bilinear row costs gain
+
+
+def test_delta_bilinear_synthesis_convex():         # ~3-5 s (measured)
+    specs, W11 = _delta_specs()
+    ts = _p22_templates([0.1, 1.0, 2.0, 5.0, 20.0, 100.0])
+    res = qft.synthesize(ts, specs, qft.ControllerStructure(1, 2, integrators=1), backend="convex")
+    _check_delta(res, W11)
+    ref = qft.synthesize(ts, specs, qft.ControllerStructure(1, 2, integrators=1))
+    assert abs(20 * np.log10(res.hf_gain / ref.hf_gain)) < 1.0        # both backends near the same optimum

@@ -239,15 +239,18 @@ def _rows(data: _Pool, y: np.ndarray, backoff_db: float) -> list[dict]:
                 out.append({"margin": np.repeat(M[:, None], pool.n_plants, axis=1), "t": t,
                             "viol": np.where(m, viol, np.nan)})
                 continue
+            den = d
             if is_bilinear(spec):       # |alpha + beta L| (exact) or |alpha| + |beta| |L| (worst phase)
                 br = pool_bilinear(pool, i)
                 N = (br.A + br.B * np.abs(L)) if br.worst_phase else (br.alpha + br.beta * L)
+                if br.delta is not None:        # a general denominator 1 + delta L
+                    den = 1.0 + br.delta * L
             else:
                 N = {"1": np.ones_like(L), "P": data.P, "L": L, "G": np.broadcast_to(G[:, None], L.shape)}[spec.numerator]
             W = np.exp(wl if np.ndim(wl) == 2 else wl[:, None])
-            M = DB * (np.log(np.abs(N)) - np.log(np.abs(d)) - np.log(W))
+            M = DB * (np.log(np.abs(N)) - np.log(np.abs(den)) - np.log(W))
             M = np.where(m[:, None], M, np.nan)
-            viol = np.abs(N) / (W * 10 ** (-backoff_db / 20) * np.abs(d)) - 1.0
+            viol = np.abs(N) / (W * 10 ** (-backoff_db / 20) * np.abs(den)) - 1.0
             out.append({"margin": M, "viol": np.where(m[:, None], viol, np.nan)})
     return out
 
@@ -581,13 +584,20 @@ def _bilinear_rows(br: Any, Pr: np.ndarray, Ge: np.ndarray, ge: np.ndarray, l0: 
 
     * exact: ``|alpha + beta L| <= W Re(conj(u0) (1 + L))``;
     * worst phase: ``|beta| |L| <= W Re(conj(u0) (1 + L)) - |alpha|``.
+
+    With a general denominator ``1 + delta L`` the same tangent half-plane of ``|1 + delta L|`` at
+    ``l0``: ``u0 = (1 + delta l0)/|1 + delta l0|`` and ``W Re(conj(u0) (1 + delta L))``.
     """
     a, lc = Pr[:, None] * Ge, Pr * ge
-    d0 = 1.0 + l0
+    dl = np.ones(l0.shape, complex) if br.delta is None else br.delta
+    d0 = 1.0 + dl * l0
     u0 = d0 / np.abs(d0)
     norm = W * np.abs(d0)                                               # row scaling
     cu = np.conj(u0)
-    rhs = cp.multiply(W / norm, np.real(cu * (1 + lc)) + np.real(cu[:, None] * a) @ v)
+    if br.delta is None:
+        rhs = cp.multiply(W / norm, np.real(cu * (1 + lc)) + np.real(cu[:, None] * a) @ v)
+    else:
+        rhs = cp.multiply(W / norm, np.real(cu * (1 + dl * lc)) + np.real((cu * dl)[:, None] * a) @ v)
     if br.worst_phase:
         B = br.B
         return [_soc_rows(rhs + slack - br.A / norm, (B / norm)[:, None] * a, v, B * lc / norm)]
