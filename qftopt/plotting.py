@@ -1746,7 +1746,7 @@ def _mimo_grid(n: int, axes: Any, what: str, panel: tuple[float, float] = (3.6, 
         import matplotlib.pyplot as plt  # lazily: never at import time
 
         fig, ax = plt.subplots(n, n, figsize=(panel[0] * n + 0.8, panel[1] * n + 0.6), squeeze=False,
-                               sharex=True)
+                               sharex=True, layout="constrained")
         return fig, ax
     arr = np.empty((n, n), dtype=object)
     try:
@@ -1762,6 +1762,14 @@ def _mimo_grid(n: int, axes: Any, what: str, panel: tuple[float, float] = (3.6, 
 
 def _grid_header(fig: Any, handles: list, title: str | None, ncol: int) -> None:
     """A grid figure's title and, below it, the legend of its designs; then the layout."""
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    if isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine):      # our figure
+        if title:
+            fig.suptitle(title)
+        fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), ncol), fontsize=8,
+                   frameon=False)
+        return
     height = fig.get_figheight()
     line = 0.26 / height                       # about one text line, in figure fractions
     top = 1.0
@@ -2052,5 +2060,6 @@ def plot_mimo_verification(verification: Any, axes: Any = None, *, title: str | 
     st = "stable" if stable else ("UNSTABLE" if stable is False else "stability unproven")
     fig.suptitle(title or f"MIMO verification: {'success' if verification.success else 'FAILED'}, {st} "
                  "(margin > 0 dB: violated)")
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     return fig
