@@ -317,7 +317,9 @@ class BilinearBound(ClosedLoopBound):
     does not analyse its limits ``omega -> 0, inf`` (the coefficients are a
     callable, not rational functions): a band-less spec is checked on the
     verification grid only; nor does the structural-limit analysis of synthesis
-    (:func:`qftopt.limits.structural_violations`) consider it.
+    (:func:`qftopt.limits.structural_violations`) consider it. Coefficients with a
+    column per sampled plant exist for those plants only: the worst-case search of
+    :func:`qftopt.verify` over a parameter box skips the spec (a note says so).
 
     Examples
     --------

@@ -554,6 +554,8 @@ def _check_delta(res, W11):
     np.testing.assert_allclose(ratio, np.abs(_full_S(w[band], g2[band])[..., 0, 0]) / W, rtol=1e-9)   # = |s_11|
     assert ratio.max() <= 10 ** (res.verification.tol_db / 20)      # every plant, the dense grid
     assert ratio.max() > 0.99                                        # the s_11 spec binds
+    # the verification's worst margin is the s_11 row's, and it agrees with the dense numpy maximum
+    assert abs(res.verification.worst_margin_db - 20 * np.log10(ratio.max())) < 0.05
     return ratio
 
 
@@ -573,3 +575,19 @@ def test_delta_bilinear_synthesis_convex():         # ~3-5 s (measured)
     _check_delta(res, W11)
     ref = qft.synthesize(ts, specs, qft.ControllerStructure(1, 2, integrators=1))
     assert abs(20 * np.log10(res.hf_gain / ref.hf_gain)) < 1.0        # both backends near the same optimum
+
+
+def test_verify_on_a_box_with_per_plant_coefficients():
+    """A TemplateSet with a plant box: the worst-case search cannot evaluate coefficients given per sampled
+    plant at other plants; it skips the spec (said in the notes) and the samples give its margin."""
+    ts = _ts()
+    coef, delta = _random_coefficients(ts, seed=8), _random_delta(ts, seed=9)
+    spec = BilinearBound(3.0, _with_delta(coef, delta), label="s_12")
+    g = control.tf([0.3], [1.0])
+    v = qft.verify(ts, [spec], g, design_omega=OMEGA)
+    assert any("skips the bilinear spec(s) s_12" in n for n in v.notes)
+    w = np.logspace(-4, 4, 20001)
+    L = 0.3 * ts.response(w)
+    a, b = coef(w)
+    ref = 20 * np.log10((np.abs(a + b * L) / np.abs(1 + delta(w) * L) / 3.0).max())
+    assert ref - 0.01 <= v.worst_margin_db <= ref + 0.05

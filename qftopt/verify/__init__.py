@@ -180,9 +180,25 @@ def _search(fam: Family, specs: Sequence[Any], peaks: list[list[Peak]], limits: 
     for k, s in enumerate(specs):
         spread = isinstance(s, Tracking) and f_eval is None
         starts = _search_starts(fam, peaks[k], limits[k], worst[k], tol_db, grid, spread, nyquist)
+        if not _searchable(s, grid):
+            starts = []         # a bilinear spec's coefficients exist for the sampled plants only
         band = (s.omega[0], s.omega[-1]) if getattr(s, "omega", None) is not None else (grid[0] * _LIMIT_PROXY, top)
         out.append(search_box(fam.plant, s, starts, g_eval, f_eval, band))
     return out
+
+
+def _searchable(spec: Any, grid: np.ndarray) -> bool:
+    """Whether the box search can evaluate ``spec`` at plants off the samples: not a bilinear spec whose
+    coefficients have a column per sampled plant (they do not broadcast to a new plant)."""
+    from ..exceptions import SpecError
+
+    if getattr(spec, "numerator", None) != "AB":
+        return True
+    try:
+        spec.coefficients_at(grid[:1], 1)
+    except SpecError:
+        return False
+    return True
 
 
 def _visited_stability(fam: Family, outcomes: list[SearchOutcome], ctrl: tuple, dom: np.ndarray | None
@@ -554,6 +570,11 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
         unstable_visited, n_visited, more = (_visited_stability(fam, searches, ctrl, dom) if T is None else
                                              zd.sampled_visited_stability(fam, searches, loop, ref))
         notes += more
+        skipped = [s.label for s in specs if not _searchable(s, grid)]
+        if skipped:
+            notes.append("the worst-case search over the box skips the bilinear spec(s) " + ", ".join(skipped)
+                         + " (their coefficients are given for the sampled plants only): the samples alone cover "
+                           "them")
     # 6. the rows, the verdicts, the coverage
     w_inf = math.inf if T is None else math.pi / T
     cands = [_spec_worst(k, s, curves[k], peaks[k], lims[k], searches[k], fam, tol_db, w_inf)
