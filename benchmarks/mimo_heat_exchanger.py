@@ -134,20 +134,37 @@ def main(argv=None):
     ap.add_argument("--backends", nargs="+", default=["ipopt", "convex"])
     ap.add_argument("--kinds", nargs="+", default=["none", "constant", "dynamic"])
     ap.add_argument("--orders", nargs="+", default=["12", "21"])
+    ap.add_argument("--part", help="write results/mimo_heat_exchanger.part-PART.json only (runs in parallel), "
+                    "without the book's design; --merge joins the parts into the results")
+    ap.add_argument("--merge", nargs="*", metavar="PART", help="add these parts' runs to the results and exit")
     args = ap.parse_args(argv)
+    OUT.mkdir(parents=True, exist_ok=True)
+    if args.merge is not None:
+        main_doc = json.loads((OUT / "mimo_heat_exchanger.json").read_text())
+        for part in args.merge:
+            f = OUT / f"mimo_heat_exchanger.part-{part}.json"
+            main_doc["runs"] += json.loads(f.read_text())["runs"]
+            f.unlink()
+        (OUT / "mimo_heat_exchanger.json").write_text(json.dumps(main_doc, indent=1, default=str))
+        (OUT / "mimo_heat_exchanger.md").write_text(markdown(main_doc["runs"], main_doc["meta"]))
+        return 0
     problem = qft.examples.load("heat_exchanger")
     meta = {"version": getattr(qft, "__version__", "?"), "date": time.strftime("%Y-%m-%d"),
             "n_plants": int(problem.templates.n_plants), "n_omega": int(problem.omega.size)}
-    OUT.mkdir(parents=True, exist_ok=True)
     rows = []
 
     def save():
+        if args.part:
+            (OUT / f"mimo_heat_exchanger.part-{args.part}.json").write_text(
+                json.dumps({"meta": meta, "runs": rows}, indent=1, default=str))
+            return
         (OUT / "mimo_heat_exchanger.json").write_text(json.dumps({"meta": meta, "runs": rows}, indent=1, default=str))
         (OUT / "mimo_heat_exchanger.md").write_text(markdown(rows, meta))
 
-    rows.append(book_design(problem))
-    print(rows[-1]["status"], rows[-1]["message"][:200], flush=True)
-    save()
+    if not args.part:
+        rows.append(book_design(problem))
+        print(rows[-1]["status"], rows[-1]["message"][:200], flush=True)
+        save()
     for backend in args.backends:
         for kind in args.kinds:
             for o in args.orders:
