@@ -589,8 +589,8 @@ def _bilinear_rows(br: Any, Pr: np.ndarray, Ge: np.ndarray, ge: np.ndarray, l0: 
     ``l0``: ``u0 = (1 + delta l0)/|1 + delta l0|`` and ``W Re(conj(u0) (1 + delta L))``.
     """
     a, lc = Pr[:, None] * Ge, Pr * ge
-    dl = np.ones(l0.shape, complex) if br.delta is None else br.delta
-    d0 = 1.0 + dl * l0
+    dl = br.delta
+    d0 = 1.0 + l0 if dl is None else 1.0 + dl * l0
     u0 = d0 / np.abs(d0)
     norm = W * np.abs(d0)                                               # row scaling
     cu = np.conj(u0)
