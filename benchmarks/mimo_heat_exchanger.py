@@ -103,25 +103,48 @@ def book_design(problem):
             "verification": _verification_rows(ver)}
 
 
+def full_hf_sigma(run, plant):
+    """Largest singular value of the full controller's high-frequency gain matrix lim s^r Kp(s) diag(g(s)) (r the
+    relative degree of each g_k): the comparable "k_hf" of designs with and without a pre-compensator."""
+    ctrl = run.get("controllers") or []
+    if len(ctrl) != 2 or any(c is None for c in ctrl):
+        return None
+    kind = run["precompensator"]
+    if kind == "book G_alpha":
+        return None
+    W = 1e8
+    Kw = np.eye(2) if kind == "none" else decoupling_precompensator(plant, kind).frequency_response([W])[0]
+    d = []
+    for c in ctrl:
+        num, den = np.trim_zeros(np.asarray(c["num"]), "f"), np.trim_zeros(np.asarray(c["den"]), "f")
+        d.append(num[0] / den[0])
+    H = np.real(Kw) @ np.diag(d)
+    return float(np.linalg.svd(H, compute_uv=False)[0])
+
+
 def _fmt(x, f="{:.4g}"):
     return "-" if x is None else f.format(x)
 
 
 def markdown(rows, meta):
+    plant = qft.examples.load("heat_exchanger").plant
     lines = ["# Heat exchanger (Garcia-Sanz Example 8.1): sequential loop closing with and without a decoupling "
              "pre-compensator", "", f"qftopt {meta['version']}, {meta['date']}; problem `heat_exchanger` "
              f"({meta['n_plants']} plants: the 2^8 vertices of the box and the nominal; {meta['n_omega']} design "
-             "frequencies). Loops 2 zeros / 2 poles / 1 integrator. `k_hf` per loop, crossover of the nominal "
-             "p'_kk g_k, the worst margin of the MIMO verification (dB, <= 0 passes).", "",
-             "| Kp | order | backend | status | k_hf (loop 1, 2) | crossovers (rad/s) | worst margin (dB) | time (s) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "frequencies). Loops 2 zeros / 2 poles / 1 integrator. `k_hf` per loop (of g_k, designed on P Kp), the "
+             "largest singular value of the full controller's high-frequency gain matrix lim s Kp diag(g) (what "
+             "compares across pre-compensators), crossover of the nominal p'_kk g_k, the worst margin of the MIMO "
+             "verification (dB, <= 0 passes; over every spec row).", "",
+             "| Kp | order | backend | status | k_hf (loop 1, 2) | sigma_max(K_hf) of G = Kp diag(g) | crossovers (rad/s) "
+             "| worst margin (dB) | time (s) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         ver = r.get("verification")
         worst = None if not ver else max(c["worst_margin_db"] for c in ver["specs"])
         hf = ", ".join(_fmt(h) for h in r.get("hf_gain", [])) or "-"
         xo = ", ".join(_fmt(x, "{:.3g}") for x in r.get("crossovers_rad_s", [])) or "-"
-        lines.append(f"| {r['precompensator']} | {r['order']} | {r['backend']} | {r['status']} | {hf} | {xo} | "
-                     f"{_fmt(worst, '{:.2f}')} | {r['time_s']:.1f} |")
+        lines.append(f"| {r['precompensator']} | {r['order']} | {r['backend']} | {r['status']} | {hf} | "
+                     f"{_fmt(full_hf_sigma(r, plant))} | {xo} | {_fmt(worst, '{:.2f}')} | {r['time_s']:.1f} |")
     lines += ["", "## Why each run ended as it did", ""]
     for r in rows:
         lines.append(f"* **{r['precompensator']}, order {r['order']}, {r['backend']}**: {r['status']}: "

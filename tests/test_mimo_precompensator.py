@@ -256,3 +256,55 @@ def test_verify_on_P_Kp_is_the_loop_with_the_full_controller(box, expect_stable)
         assert ver.success is bool(np.all(worst <= 0))
     else:
         assert (2.0, 1.0) in unstable and not ver.success
+
+
+# ------------------------------------------------------------------------- the heat exchanger design
+@pytest.mark.slow
+def test_heat_exchanger_design_with_a_constant_precompensator_is_verified_independently():
+    """synthesize_mimo on P Kp (constant Kp = P0(0)^-1) for Garcia-Sanz's Example 8.1 (~10 min): verified, and
+    checked with
+    numpy on the real loop with the full controller G = Kp diag(g): |s_ii| and |t_ii| margins on 600
+    frequencies x the 256 vertices and 40 random plants of the box, tracking |(T F)_ii| between its bounds,
+    closed-loop eigenvalues of every vertex from an element-wise state-space interconnection."""
+    p = qft.examples.load("heat_exchanger")
+    Kp = decoupling_precompensator(p.plant, "constant")
+    res = synthesize_mimo(p.templates, p.specs, p.structures, order=[1, 2], precompensator=Kp,
+                          verify_options={"design_omega": p.omega})
+    assert res.success, res.message
+    assert res.precompensator is Kp and res.verification.stable is True
+    g, f = list(res.controllers), list(res.prefilters)
+    G = res.full_controller
+    w = np.logspace(-3, 3, 600)
+    Gw = np.array([[[complex(G[i][j](1j * x)) for j in range(2)] for i in range(2)] for x in w])
+    Fw = np.zeros((w.size, 2, 2), complex)
+    for k in range(2):
+        Fw[:, k, k] = 1.0 if f[k] is None else f[k](1j * w)
+    names = p.plant.parameter_names
+    verts = np.array(list(itertools.product(*[p.plant.bounds[n] for n in names])))
+    rng = np.random.default_rng(7)
+    lo, hi = np.array([p.plant.bounds[n] for n in names]).T
+    pts = np.vstack([verts, lo + (hi - lo) * rng.random((40, len(names)))])
+    tol = 10 ** (0.02 / 20)                     # 0.02 dB: the verification's grid is finer than ours
+    for row in pts:
+        prm = dict(zip(names, row))
+        Pw = p.plant.evaluate(1j * w, prm)
+        S = np.linalg.inv(np.eye(2) + Pw @ Gw)
+        T = S @ Pw @ Gw
+        TF = T @ Fw
+        for sp in p.specs:
+            i, j = (e - 1 for e in sp.element)
+            lo_w, hi_w = (0, np.inf) if sp.omega is None else (min(sp.omega), max(sp.omega))
+            band = (w >= lo_w) & (w <= hi_w)
+            if isinstance(sp, qft.Sensitivity):
+                assert np.all(np.abs(S[band, i, j]) <= tol * sp.weight(w[band])), prm
+            elif isinstance(sp, qft.RobustStability):
+                assert np.all(np.abs(T[band, i, j]) <= tol * sp.weight(w[band])), prm
+            else:                                   # tracking on (i, i), its band
+                mag = np.abs(TF[band, i, i])
+                upper = np.abs(np.polyval([2, 1.02], 1j * w[band]) / np.polyval([0.8, 1.7, 1], 1j * w[band]))
+                lower = np.abs(0.98 / np.polyval([0.4, 2, 1], 1j * w[band]))
+                assert np.all(mag <= tol * upper) and np.all(mag >= lower / tol), prm
+    for row in verts:
+        prm = dict(zip(names, row))
+        Pel = [[control.tf([prm[f"k{i}{j}"]], [prm[f"tau{i}{j}"], 1]) for j in (1, 2)] for i in (1, 2)]
+        assert np.max(_closed_loop_poles(Pel, Kp.matrix, g).real) < 0, prm
