@@ -54,7 +54,7 @@ import numpy as np
 from .exceptions import SpecError
 from .specs import ClosedLoopBound, _band_text, _broadcast_inputs, db
 
-__all__ = ["BilinearBound", "BilinearRows", "numerator_sq", "numerator_sq_derivatives", "denominator_sq",
+__all__ = ["BilinearBound", "WeightedSensitivity", "BilinearRows", "numerator_sq", "numerator_sq_derivatives", "denominator_sq",
            "denominator_sq_derivatives", "bilinear_closed_loop_db", "bilinear_quadratic", "FLOOR_REL", "FLOOR_ABS"]
 
 DB = 20.0 / math.log(10.0)
@@ -513,3 +513,31 @@ class BilinearBound(ClosedLoopBound):
         d["label"] = self.label
         d["worst_phase"] = self.worst_phase
         return d
+
+
+class WeightedSensitivity(BilinearBound):
+    """``|alpha| / |1 + L| <= W``: a sensitivity bound with a per-plant (and per-frequency) factor, the
+    :class:`BilinearBound` with ``beta = 0`` and no ``delta``.
+
+    The synthesis engines impose it as a :class:`~qftopt.specs.Sensitivity` row with the per-plant
+    weight ``W / |alpha_k|`` (the numerator ``"1"`` path, as :class:`~qftopt.specs.TrackingError`'s
+    rows), the Nichols bounds, the verification margins and the limits treat it as the bilinear bound
+    it is (``bilinear_like``). The covering rows of a MIMO loop closed first are of this form.
+
+    Examples
+    --------
+    >>> spec = WeightedSensitivity(2.0, lambda w: (np.full((np.size(w), 2), 0.5 + 0j), np.zeros((np.size(w), 2))),
+    ...                            label="s_11")
+    >>> spec.numerator, float(spec.closed_loop([1.0], [[1.0, 3.0]])[0, 1])
+    ('1', 0.125)
+    """
+
+    kind = "weighted_sensitivity"
+    numerator = "1"
+    bilinear_like = True
+
+    def coefficients_at(self, omega: Any, n_plants: int | None = None, *, with_delta: bool = False) -> tuple:
+        out = super().coefficients_at(omega, n_plants, with_delta=with_delta)
+        if np.any(out[1] != 0) or (with_delta and out[2] is not None):
+            raise SpecError(f"{self.label}: a WeightedSensitivity has beta = 0 and no delta")
+        return out

@@ -474,7 +474,7 @@ class _FrequencyGeometry:
             if not np.any(keep):
                 return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
             return _forbidden_intervals(A[keep], B[keep], C[keep], row[keep])
-        if getattr(spec, "numerator", None) == "AB":
+        if getattr(spec, "numerator", None) == "AB" or getattr(spec, "bilinear_like", False):
             # |alpha + beta L_k|^2 - W^2 |1 + delta L_k|^2 > 0, L_k = g r_k e^{j(phi + psi_k)}: exact quadratics in g at
             # every phase and every template point (no geometric candidate pruning: alpha, beta differ per plant)
             W = float(spec.weight(np.array([self.omega]))[0])

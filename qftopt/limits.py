@@ -254,7 +254,7 @@ def spec_limits(spec: Any, rows: Sequence[tuple], controller: tuple, prefilter: 
     """
     from .specs import Tracking
 
-    if getattr(spec, "numerator", None) == "AB":
+    if getattr(spec, "numerator", None) == "AB" or getattr(spec, "bilinear_like", False):
         return {}
     nc, dc = (np.asarray(c, float) for c in controller)
     num, den, delay = _stack(rows)
@@ -385,7 +385,8 @@ def structural_violations(specs: Sequence[Any], rows: Sequence[tuple], structure
     r_g = int(structure.relative_degree)
     i_g = int(structure.integrators)
     for k, spec in enumerate(specs):
-        if getattr(spec, "omega", None) is not None or getattr(spec, "numerator", "AB") == "AB":
+        if getattr(spec, "omega", None) is not None or getattr(spec, "numerator", "AB") == "AB" \
+                or getattr(spec, "bilinear_like", False):
             continue
         for end in _ENDS:
             m, why = _forced_limit(spec, num, den, delay, end, r_g, i_g, n, nyquist)

@@ -224,6 +224,16 @@ def build_pool(templates: TemplateSet, specs: Sequence[Spec], *, per_decade: flo
                 w[m] = np.log(spec.weight(omega[m]))[:, None] - np.log(np.maximum(dev, 1e-300))
             wlog.append(np.minimum(w, 690.0))
             delta.append(None)
+        elif getattr(spec, "bilinear_like", False):
+            # |alpha_k| / |1 + L_k| <= W (a WeightedSensitivity): a sensitivity row with the per-plant weight
+            # W / |alpha_k|, as TrackingError's
+            w = np.full((omega.size, vals.shape[1]), np.nan)
+            if np.any(m):
+                a, _ = spec.coefficients_at(omega[m], vals.shape[1])
+                with np.errstate(divide="ignore"):
+                    w[m] = np.log(spec.weight(omega[m]))[:, None] - np.log(np.maximum(np.abs(a), 1e-300))
+            wlog.append(np.minimum(w, 690.0))
+            delta.append(None)
         elif isinstance(spec, ClosedLoopBound) and spec.numerator == "AB":
             # |(alpha + beta L)/(1 + L)| <= W: the coefficients at the pool points where it applies
             w = np.full(omega.size, np.nan)

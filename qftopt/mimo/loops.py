@@ -219,8 +219,8 @@ def _covering_rows(spec: Spec, j: int, k: int, kind: str, specs: Sequence[Spec],
                 return -a, np.zeros_like(a), d
             return a, np.zeros_like(a), d
 
-        out.append(BilinearBound(spec.bound, infinite_gain, design[rest_mask],
-                                 label=label + " (later loops at infinite gain)"))
+        band = None if spec.omega is None else design[rest_mask]      # a whole-axis spec: the whole axis
+        out.append(BilinearBound(spec.bound, infinite_gain, band, label=label + " (later loops at infinite gain)"))
         if (k, j) == (k, k) and kind == "S":
             out.append(Sensitivity(spec.bound, design[rest_mask]))
         elif (k, j) == (k, k) and kind == "T":
@@ -269,6 +269,106 @@ def _loop_templates(mt: MatrixTemplateSet, controllers: Sequence[Any], k: int, p
                        parameter_names=tuple(names), response_fn=response)
 
 
+def _inverse_templates(mt: MatrixTemplateSet, k: int, pade_order: int) -> TemplateSet:
+    """Templates of ``q_kk = 1 / (P^-1)_kk`` (the equivalent plant of loop ``k`` with every other loop at
+    infinite gain, Yaniv and Horowitz's loop transmission for the first loop), with rational models
+    ``det N / (c_k det N_(-k,-k))`` from the column MFD ``P = N diag(c)^-1``."""
+    from .equivalent import _column_mfd, _element_fractions, _pdet, _trim
+
+    def response(om: Any) -> np.ndarray:
+        P = mt.response(np.atleast_1d(np.asarray(om, float)))
+        return 1.0 / np.linalg.inv(P)[:, :, k, k]
+
+    values = response(mt.omega)
+    if not np.all(np.isfinite(values)) or np.any(values == 0):
+        i, p = np.argwhere(~np.isfinite(values) | (values == 0))[0]
+        raise InputError(f"loop {k + 1}: 1/(P^-1)_kk of plant {p} is zero or infinite at omega = {mt.omega[i]:g} "
+                         "rad/s (a singular minor): close another loop first (order = [...])")
+    models = None
+    if mt.plant is not None and mt.plant.is_rational:
+        from ..plant import RationalModels
+        from .equivalent import _pmul
+
+        fr = _element_fractions(mt.plant.rational_models(mt.samples), pade_order)
+        N, cols = _column_mfd(fr)
+        n = len(N)
+        rest = [i for i in range(n) if i != k]
+        num = _trim(_pdet(N))
+        den = _trim(_pmul(cols[k], _pdet([[N[i][j] for j in rest] for i in rest])))
+        lead = den[:, :1]
+        if np.all(lead != 0):
+            models = RationalModels(num / lead, den / lead, np.zeros(den.shape[0]))
+    phase = unwrap_family_phase(_dense_unwrapped_phase(response, mt.omega), mt.nominal_index)
+    names = mt.samples.names if mt.samples is not None else ()
+    params = mt.samples.values if mt.samples is not None else None
+    return TemplateSet(mt.omega, values, mt.nominal_index, phase_deg=phase, models=models, parameters=params,
+                       parameter_names=tuple(names), response_fn=response)
+
+
+def _first_loop_problem(mt: MatrixTemplateSet, specs: Sequence[Spec], k: int, pade_order: int) -> LoopProblem:
+    """The first loop closed (every other loop unknown) on ``q_kk = 1/(P^-1)_kk``: the covering rows of
+    row ``k`` are ``(alpha + beta |L_q|)/|1 + L_q|``, ``L_q = q_kk g_k`` (no ``delta``); where a needed
+    bound is missing, the row with the later loops at infinite gain (exact on ``q_kk``)."""
+    from ..bilinear import BilinearBound, WeightedSensitivity
+
+    n = mt.n
+    ev = _Evaluator(mt, [None] * n)
+    design = mt.omega
+    out: list[Spec] = []
+    notes: list[str] = []
+    for spec in specs:
+        if spec.element is None:
+            raise SpecError(f"{spec.kind}: a spec on a MIMO plant needs element = [i, j]")
+        i, j = spec.element[0] - 1, spec.element[1] - 1
+        if i != k:
+            continue
+        kind = matrix_kind(spec)
+        if kind == "track":
+            if j == k:
+                out.append(Tracking(spec.lower, spec.upper, spec.omega))
+                notes.append(f"{spec.describe()}: on 1/(P^-1)_kk (the later loops at infinite gain)")
+            continue
+        if kind not in ("S", "T"):
+            notes.append(f"{spec.describe()}: not bounded in the first loop (the loop closed last is exact)")
+            continue
+
+        def covered(om: np.ndarray, j: int = j, kind: str = kind) -> tuple[np.ndarray, np.ndarray]:
+            P, g = ev(om)
+            a, b, d = _row_covering(P, g, [], k, j, kind, specs, om, n)
+            return a.astype(complex), (b / np.abs(d)).astype(complex)      # beta |L| = (beta/|delta|) |L_q|
+
+        def infinite_gain(om: np.ndarray, j: int = j, kind: str = kind) -> tuple[np.ndarray, np.ndarray]:
+            P, _ = ev(om)
+            Pi = np.linalg.inv(P)
+            a = Pi[:, :, k, j] / Pi[:, :, k, k]
+            if kind == "T":
+                return (np.zeros_like(a), np.ones_like(a)) if j == k else (-a, np.zeros_like(a))
+            return a, np.zeros_like(a)
+
+        P_d, g_d = ev(design)
+        alpha, _, _ = _row_covering(P_d, g_d, [], k, j, kind, specs, design, n)
+        inband = _band_mask(spec, design)
+        valid = np.all(np.isfinite(alpha), axis=1) & inband
+        label = f"{kind}_{k + 1}{j + 1}"
+        full = bool(valid.all()) and spec.omega is None and _whole_axis_covered(specs, k, j, [], n)
+        # S rows have beta = 0: sensitivity rows with a per-plant weight (WeightedSensitivity)
+        make = BilinearBound if kind == "T" else WeightedSensitivity
+        if valid.any():
+            kw = {"worst_phase": True} if kind == "T" else {}
+            out.append(make(spec.bound, covered, None if full else design[valid], label=label + " (covering)", **kw))
+        rest_mask = inband & ~valid
+        if rest_mask.any() and not full:
+            # a spec on the whole axis: the infinite-gain row on the whole axis too (a band of its own would
+            # leave the loop free between the design frequencies where the covering stops and beyond them)
+            band = None if spec.omega is None else design[rest_mask]
+            out.append(make(spec.bound, infinite_gain, band, label=label + " (later loops at infinite gain)"))
+            notes.append(f"{spec.describe()}: at {', '.join(f'{w:g}' for w in design[rest_mask])} rad/s no spec "
+                         "bounds the unknown elements; the row takes the later loops at infinite gain (heuristic)")
+    if not out:
+        raise SpecError(f"loop {k + 1}: no spec bounds this loop (give element specs on row {k + 1})")
+    return LoopProblem(k, _inverse_templates(mt, k, pade_order), tuple(out), False, tuple(notes))
+
+
 def loop_problem(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: Sequence[Any], k: int,
                  designed: Sequence[int], *, pade_order: int = 3) -> LoopProblem:
     """The SISO problem of loop ``k`` (0-based) with the loops ``designed`` (0-based, in their order)
@@ -287,6 +387,8 @@ def loop_problem(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: Sequ
     """
     n = mt.n
     unknown = [m for m in range(n) if m != k and m not in designed]
+    if unknown and not designed:
+        return _first_loop_problem(mt, specs, k, pade_order)
     ctrls = [controllers[m] if m in designed else None for m in range(n)]
     ev = _Evaluator(mt, ctrls)
     design = mt.omega

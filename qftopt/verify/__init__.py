@@ -551,7 +551,7 @@ def verify(templates_or_plant: Any, specs: Sequence[Any], controller: Any, *, pr
                      f"on the imaginary axis there), e.g. omega = {grid[dropped][0]:.6g} rad/s")
     rows_d = design_margins(fam, specs, dom, g_eval, f_eval)
     lims = _limits(fam, specs, ctrl, pf, limit_mode) if T is None else zd.sampled_limits(fam, specs, loop, limit_mode)
-    if limit_mode in ("exact", "models") and any(getattr(s, "numerator", None) == "AB" and s.omega is None
+    if limit_mode in ("exact", "models") and any((getattr(s, "numerator", None) == "AB" or getattr(s, "bilinear_like", False)) and s.omega is None
                                                   for s in specs):
         notes.append("the limits omega -> 0, inf of the bilinear specs are not analysed (their coefficients are "
                      "not rational functions): the grid alone covers them")

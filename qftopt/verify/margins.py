@@ -126,7 +126,7 @@ def evaluate_on_grid(fam: Any, specs: Sequence[Any], grid: np.ndarray, g_eval: C
             if not np.any(sub):
                 continue
             Pk = P[sub]
-            bil = getattr(s, "numerator", None) == "AB"
+            bil = getattr(s, "numerator", None) == "AB" or getattr(s, "bilinear_like", False)
             if np.any(free) and not _is_spread(s, Fw is not None) and not bil:
                 Pk = np.where(free[sub], _worst_phase(Pk, G[sub]), Pk)
             m, t = spec_margins(s, w[sub], Pk, G[sub], None if Fw is None else Fw[sl][sub], fam.nominal_index)
