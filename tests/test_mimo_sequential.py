@@ -164,3 +164,24 @@ def test_step_responses_match_python_control():
         np.testing.assert_allclose(r.disturbance[p], np.moveaxis(yS, 2, 0), atol=1e-9)
     s = r.summary()
     assert s["d1->y1 peak"] == pytest.approx(1.0, abs=1e-9)       # an output step passes at t = 0+
+
+
+def test_one_by_one_matrix_gives_the_siso_design():
+    """A 1 x 1 plant matrix is the SISO problem: the same controller and k_hf as qft.synthesize."""
+    from qftopt.mimo.sequential import synthesize_mimo
+
+    expr, box = "k/(s*(s+a))", {"k": (1, 3), "a": (1, 2)}
+    om = [0.5, 2.0, 10.0]
+    P = MatrixPlant.from_expressions([[expr]], box)
+    specs = [qft.RobustStability(1.3), qft.Sensitivity(0.5, [0.5])]
+    st = qft.ControllerStructure(1, 1)
+    res = synthesize_mimo(P, [s.at_element(1, 1) for s in specs], st, omega=om, sampling={"points": 3})
+    ts = qft.TemplateSet.from_plant(qft.UncertainPlant.from_expression(expr, box), om, points=3)
+    ref = qft.synthesize(ts, specs, st)
+    assert res.success and ref.success
+    assert res.hf_gains[0] == pytest.approx(ref.hf_gain, rel=1e-12)
+    np.testing.assert_allclose(res.controllers[0].num[0][0], ref.controller.num[0][0], rtol=1e-12)
+    np.testing.assert_allclose(res.controllers[0].den[0][0], ref.controller.den[0][0], rtol=1e-12)
+    # and its MIMO verification equals the SISO verification of the same controller
+    siso = qft.verify(qft.UncertainPlant.from_expression(expr, box), specs, ref.controller, design_omega=om)
+    assert res.verification.worst_margin_db == pytest.approx(siso.worst_margin_db, abs=1e-9)

@@ -237,6 +237,40 @@ def _precompensated(mt: MatrixTemplateSet, specs: Sequence[Spec], pc: Any) -> Ma
     return MatrixTemplateSet(mt.omega, pp.frequency_response(mt.omega, mt.samples), mt.nominal_index, pp, mt.samples)
 
 
+def _siso(mt: MatrixTemplateSet, specs: list, structures: Any, backend: str, options: dict | None,
+          warm_start: Any, t_start: float) -> MimoSynthesisResult:
+    """A 1 x 1 plant matrix is the SISO problem: :func:`qftopt.synthesize` on the element's templates (the
+    same samples), the specs without their element, the result wrapped (exactly the SISO result)."""
+    import copy
+
+    from ..synthesis import synthesize
+    from ..templates import TemplateSet
+
+    plain = []
+    for sp in specs:
+        c = copy.copy(sp)
+        object.__setattr__(c, "element", None)
+        plain.append(c)
+    st = _structures(structures, 1)[0]
+    smp = mt.samples
+    ts = TemplateSet.from_plant(mt.plant.siso(), mt.omega, sampling="list", points=smp.values)
+    warm = None if warm_start is None else list(warm_start)[0]
+    res = synthesize(ts, plain, st, backend=backend, options=options, warm_start=warm, raise_on_failure=False)
+    lp = LoopProblem(0, ts, tuple(plain), True, ("a 1 x 1 plant matrix: the SISO synthesis",))
+    d = LoopDesign(1, lp, res, time.perf_counter() - t_start)
+    ok = bool(res.success)
+    ver = None
+    if ok:
+        from .verify import verify_mimo
+
+        ver = verify_mimo(mt.plant, specs, [res.controller], design_omega=mt.omega)
+        ok = bool(ver.success)
+    return MimoSynthesisResult(ok, "success" if ok else ("loop_failed" if ver is None else "not_verified"),
+                               res.message if ver is None else ver.message, (res.controller,), None,
+                               (res.hf_gain,), (1,), (d,), ver, 0,
+                               {"loop_1_s": d.time_s, "total_s": time.perf_counter() - t_start})
+
+
 def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec], structures: Any, *,
                     omega: Any = None, order: Sequence[int] | None = None, backend: str = "ipopt",
                     options: dict | None = None, sampling: dict | None = None, verify_options: dict | None = None,
@@ -307,6 +341,8 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
     n = mt.n
     specs = list(specs)
     check_elements(specs, n)
+    if n == 1 and mt.plant is not None and precompensator is None:
+        return _siso(mt, specs, structures, backend, options, warm_start, t_start)
     for sp in specs:
         if sp.element is None:
             raise SpecError(f"{sp.describe()}: a spec on a {n} x {n} plant matrix needs element = [i, j]")
