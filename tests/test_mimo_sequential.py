@@ -185,3 +185,51 @@ def test_one_by_one_matrix_gives_the_siso_design():
     # and its MIMO verification equals the SISO verification of the same controller
     siso = qft.verify(qft.UncertainPlant.from_expression(expr, box), specs, ref.controller, design_omega=om)
     assert res.verification.worst_margin_db == pytest.approx(siso.worst_margin_db, abs=1e-9)
+
+
+def test_first_loop_template_is_the_inverse_plant_element():
+    """Loop 1 closed first is designed on q_11 = 1/(P^-1)_11; its rational model is exact, and its covering rows
+    bound the true |s_1j| of the full loop for later loops that meet their specs."""
+    d = "(s*s+0.03*a*s+10)"
+    P = MatrixPlant.from_expressions([[f"a/{d}", f"(3+0.5*a)/{d}"], [f"1/{d}", f"8/{d}"]], {"a": (6, 8)}, {"a": 6})
+    om = [0.01, 0.1, 1, 5, 7.5, 10, 100]
+    band = om[:-1]
+    W1, W2 = control.tf([0.01, 0], [1]), control.tf([0.005, 0], [1])
+    specs = [qft.Sensitivity(1.8, element=(1, 1)), qft.Sensitivity(1.8, element=(2, 2)),
+             qft.Sensitivity(W1, band, element=(1, 1)), qft.Sensitivity(W1, band, element=(2, 2)),
+             qft.Sensitivity(W2, band, element=(1, 2)), qft.Sensitivity(W2, band, element=(2, 1))]
+    mt = MatrixTemplateSet.from_plant(P, om, points=5)
+    lp = loop_problem(mt, specs, [None, None], 0, [])
+    assert not lp.exact
+    w = np.array([0.05, 3.0, 40.0])
+    Pw = P.frequency_response(w, mt.samples)
+    q = 1 / np.linalg.inv(Pw)[:, :, 0, 0]
+    np.testing.assert_allclose(lp.templates.response(w), q, rtol=1e-12)
+    m = lp.templates.models
+    got = np.array([[np.polyval(m.num[i], 1j * x) / np.polyval(m.den[i], 1j * x) for i in range(len(m))] for x in w])
+    np.testing.assert_allclose(got, q, rtol=1e-10)
+    # det P / p22 for this plant: q_11 = (7.5 a - 3) / (8 d)
+    a = mt.samples.values[:, 0]
+    np.testing.assert_allclose(q[1], (7.5 * a - 3) / (8 * ((3j) ** 2 + 0.03 * a * 3j + 10)), rtol=1e-12)
+    # the rows: covering on [0.01, 10] for all three row-1 specs, the infinite-gain row on the whole axis for 1.8
+    labels = sorted(s.label for s in lp.specs)
+    assert labels == ["S_11 (covering)", "S_11 (covering)", "S_11 (later loops at infinite gain)", "S_12 (covering)"]
+    # a loop-2 controller of any gain meeting |s_21| <= b21, |s_22| <= b22: the covering bound holds on the truth
+    g1 = control.tf(2.0532e6 * np.array([1, 173.4, 1.361077e4, 2.75809e4, 1.1270886e5]),
+                    [1, 854.43, 2.5363e5, 2.87192337e7, 7.5729623405e8, 0])
+    g2 = control.tf(6.086878e5 * np.array([1, 173.4, 1.36108e4, 2.75809e4, 1.1270886e5]),
+                    [1, 718.65, 1.785867e5, 1.6925058e7, 4.165129287e8, 0])
+    wd = np.logspace(-2, 1, 61)
+    Pd = P.frequency_response(wd, mt.samples)
+    g = controller_values([g1, g2], wd)
+    S = _brute(Pd, g, "S")
+    Lq = lp.templates.response(wd) * g[:, 0, None]
+    for row in lp.specs:
+        if row.label.endswith("(covering)"):
+            a_, _ = row.coefficients_at(wd, mt.n_plants)
+            bound = np.abs(a_) / np.abs(1 + Lq)
+            j = int(row.label[3]) - 1
+            b = np.abs(S[..., 1, j] if j == 1 else S[..., 1, 0])     # the s_2j the covering took as bounded
+            spec_b = (0.01 if j == 1 else 0.005) * wd[:, None]
+            assert np.all(b <= spec_b)                              # the published loop 2 meets them
+            assert np.all(np.abs(S[..., 0, j]) <= bound * (1 + 1e-9))
