@@ -261,7 +261,7 @@ def test_verify_on_P_Kp_is_the_loop_with_the_full_controller(box, expect_stable)
 # ------------------------------------------------------------------------- the heat exchanger design
 @pytest.mark.slow
 def test_heat_exchanger_design_with_a_constant_precompensator_is_verified_independently():
-    """synthesize_mimo on P Kp (constant Kp = P0(0)^-1) for Garcia-Sanz's Example 8.1 (~10 min): verified, and
+    """synthesize_mimo on P Kp (constant Kp = P0(0)^-1) for Garcia-Sanz's Example 8.1 (2.5-10 min): verified, and
     checked with
     numpy on the real loop with the full controller G = Kp diag(g): |s_ii| and |t_ii| margins on 600
     frequencies x the 256 vertices and 40 random plants of the box, tracking |(T F)_ii| between its bounds,
