@@ -97,7 +97,7 @@ class MimoSynthesisResult:
             "hf_gain": [float(h) for h in self.hf_gains],
             "order": list(self.order),
             "refinements": self.refinements,
-            "loop_designs": [{"loop": d.loop, "exact": d.exact, "status": str(d.result.status),
+            "loop_designs": [{"loop": d.loop, "exact": d.exact, "status": getattr(d.result.status, "value", str(d.result.status)),
                               "hf_gain": float(d.result.hf_gain), "time_s": d.time_s,
                               "specs": [s.describe() for s in d.problem.specs],
                               "notes": list(d.problem.notes)} for d in self.loops],
@@ -114,7 +114,7 @@ class MimoSynthesisResult:
         lines = [f"MIMO sequential design: {self.status} ({self.message})", f"order: {list(self.order)}"]
         for d in self.loops:
             r = d.result
-            lines.append(f"loop {d.loop}: {'exact bounds' if d.exact else 'covering bounds'}, {r.status}, "
+            lines.append(f"loop {d.loop}: {'exact bounds' if d.exact else 'covering bounds'}, {getattr(r.status, 'value', r.status)}, "
                          f"k_hf = {r.hf_gain:.6g} ({20 * np.log10(max(r.hf_gain, 1e-300)):.2f} dB), {d.time_s:.1f} s")
             if r.controller is not None:
                 lines.append(f"  g_{d.loop} = {np.asarray(r.controller.num[0][0]).tolist()} / "
