@@ -231,9 +231,29 @@ def _markdown(out: dict) -> str:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--backends", nargs="+", default=["ipopt", "convex"])
+    ap.add_argument("--part", help="write benchmarks/results/mimo_example15.<PART>.json only (a parallel run)")
+    ap.add_argument("--merge", nargs="+", metavar="PART", help="merge the parts' rows into the results and figures")
     args = ap.parse_args(argv)
-    out = run(args.backends)
     RESULTS.mkdir(exist_ok=True)
+    if args.merge:
+        rows = []
+        for part in args.merge:
+            for r in json.loads((RESULTS / f"mimo_example15.{part}.json").read_text())["rows"]:
+                if all(r["design"] != q["design"] for q in rows):
+                    rows.append(r)
+        out = {"problem": "qft_toolbox_ex15", "rows": rows}
+        problem = qft.examples.load("qft_toolbox_ex15")
+        t = np.linspace(0.0, 2.0, 2001)
+        smp = problem.plant.sample("grid", points=11)
+        resps = {r["design"]: step_responses(problem.plant, smp, [control.tf(l["num"], l["den"])
+                                                                   for l in r["controller"]["loops"]], t)
+                 for r in rows if "controller" in r}
+        _figures(problem, rows, resps)
+    else:
+        out = run(args.backends)
+        if args.part:
+            (RESULTS / f"mimo_example15.{args.part}.json").write_text(json.dumps(out, indent=2, default=float))
+            return
     (RESULTS / "mimo_example15.json").write_text(json.dumps(out, indent=2, default=float))
     (RESULTS / "mimo_example15.md").write_text(_markdown(out))
     print(_markdown(out))

@@ -12,6 +12,8 @@ Steps of :func:`synthesize_mimo`:
    worst plant of the box, closed-loop stability of the interconnection);
 4. when the MIMO verification fails at plants of the box that the templates miss, those plants
    join the templates and the loop closed last is designed again (``max_refinements``);
+4b. re-design passes: each loop again with every other loop known (exact bounds, warm-started from
+   its controller), kept when cheaper and verified on the whole MIMO loop;
 5. a diagonal prefilter for the tracking specs on ``(i, i)``, each ``f_i`` designed by
    :func:`qftopt.synthesize_prefilter` on the equivalent plant of loop ``i`` with every other loop
    closed (exact: ``t_ii = L_i / (1 + L_i)`` there).
@@ -237,6 +239,48 @@ def _precompensated(mt: MatrixTemplateSet, specs: Sequence[Spec], pc: Any) -> Ma
     return MatrixTemplateSet(mt.omega, pp.frequency_response(mt.omega, mt.samples), mt.nominal_index, pp, mt.samples)
 
 
+def _hf_gain(g: Any) -> float:
+    """``k_hf`` of a controller: the ratio of the leading coefficients."""
+    num = np.trim_zeros(np.asarray(g.num[0][0], float), "f")
+    den = np.trim_zeros(np.asarray(g.den[0][0], float), "f")
+    return float(abs(num[0] / den[0]))
+
+
+def _improve(mt: MatrixTemplateSet, specs: list, controllers: list, designs: list, order: list, st: list,
+             backend: str, options: dict | None, pade_order: int, passes: int, vkw: dict, timings: dict,
+             say: Callable[[str], None], ver: Any) -> Any:
+    """Re-design passes after a verified sequential design: each loop in turn with every other loop known
+    (its bounds are then exact), warm-started from its controller; a new controller is kept when it is
+    verified on its loop problem and its k_hf is lower; after each pass the MIMO verification decides
+    (a pass that does not verify is undone and ends the passes). Deterministic; no pass is started
+    once a pass changed nothing. Returns the verification of the controllers kept."""
+    from .verify import verify_mimo
+
+    for p in range(passes):
+        before = list(controllers)
+        changed = False
+        for k in order:
+            say(f"pass {p + 1}: loop {k + 1} with the other loops known (exact bounds)")
+            others = [m for m in order if m != k]
+            d = _design_loop(mt, specs, controllers, k, others, st[k], backend, options, controllers[k], pade_order)
+            timings[f"pass_{p + 1}_loop_{k + 1}_s"] = d.time_s
+            if d.result.success and _hf_gain(d.result.controller) < _hf_gain(controllers[k]) * (1 - 1e-6):
+                designs.append(d)
+                controllers[k] = d.result.controller
+                changed = True
+        if not changed:
+            break
+        t0 = time.perf_counter()
+        new = verify_mimo(mt.plant if mt.plant is not None else mt, specs, controllers, **vkw)
+        timings[f"pass_{p + 1}_verify_s"] = time.perf_counter() - t0
+        if not new.success:
+            controllers[:] = before
+            say(f"pass {p + 1} undone: {new.message}")
+            break
+        ver = new
+    return ver
+
+
 def _siso(mt: MatrixTemplateSet, specs: list, structures: Any, backend: str, options: dict | None,
           warm_start: Any, t_start: float) -> MimoSynthesisResult:
     """A 1 x 1 plant matrix is the SISO problem: :func:`qftopt.synthesize` on the element's templates (the
@@ -276,7 +320,7 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
                     options: dict | None = None, sampling: dict | None = None, verify_options: dict | None = None,
                     max_refinements: int = 2, pade_order: int = 3, warm_start: Sequence[Any] | None = None,
                     progress: Callable[[str], None] | None = None, raise_on_failure: bool = False,
-                    precompensator: Any = None) -> MimoSynthesisResult:
+                    precompensator: Any = None, passes: int = 2) -> MimoSynthesisResult:
     """Design a diagonal controller ``G = diag(g_1, ..., g_n)`` by sequential loop closing, verified on the
     whole MIMO loop.
 
@@ -304,6 +348,10 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
         Re-designs of the loop closed last with the counterexample plants of a failed verification.
     warm_start : sequence, optional
         A controller per loop (or None) to start each loop's synthesis from.
+    passes : int
+        Re-design passes after the verified sequential design (default 2): each loop again with every
+        other loop known, so that its bounds are exact, warm-started; kept when its k_hf is lower and
+        the MIMO verification passes (step 4b of the module docstring).
     precompensator : Precompensator, optional
         A decoupling pre-compensator ``Kp`` (:func:`~.precompensator.decoupling_precompensator`): the
         loops are designed and verified on ``P Kp`` (the same closed loop: S, T and tracking specs are
@@ -403,6 +451,9 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
         controllers[k] = d.result.controller
     if not ver.success:
         return fail("not_verified", f"the MIMO verification fails: {ver.message}", ver, refinements)
+    if n > 1 and passes > 0:
+        ver = _improve(mt, specs, controllers, designs, loops_order, st, backend, options, pade_order, passes,
+                       vkw, timings, say, ver)
     prefilters = _prefilters(mt, specs, controllers, options, pade_order)
     if prefilters is not None and any(f is None for i, f in enumerate(prefilters)
                                       if any(isinstance(s, Tracking) and s.element == (i + 1, i + 1) for s in specs)):
@@ -411,8 +462,7 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
         ver = verify_mimo(mt.plant if mt.plant is not None else mt, specs, controllers, prefilters=prefilters, **vkw)
         if not ver.success:
             return fail("not_verified", f"with the prefilters: {ver.message}", ver, refinements)
-    last = {d.loop: d for d in designs}
-    hf = tuple(last[k + 1].result.hf_gain for k in range(n))
+    hf = tuple(_hf_gain(g) for g in controllers)
     timings["total_s"] = time.perf_counter() - t_start
     return MimoSynthesisResult(True, "success", "every loop synthesized and the MIMO loop verified",
                                tuple(controllers), prefilters, hf, tuple(k + 1 for k in loops_order), tuple(designs),
