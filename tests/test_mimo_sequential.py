@@ -233,3 +233,31 @@ def test_first_loop_template_is_the_inverse_plant_element():
             spec_b = (0.01 if j == 1 else 0.005) * wd[:, None]
             assert np.all(b <= spec_b)                              # the published loop 2 meets them
             assert np.all(np.abs(S[..., 0, j]) <= bound * (1 + 1e-9))
+
+
+def test_tracking_per_channel_with_a_diagonal_prefilter():
+    """Tracking tolerances on (1,1) and (2,2): the loops and a diagonal prefilter, checked by numpy on the full
+    loop (|Tl| <= |(T F)_ii| <= |Tu| on 9 plants x 200 frequencies of the band)."""
+    from qftopt.mimo.equivalent import controller_values
+    from qftopt.mimo.sequential import synthesize_mimo
+
+    P = MatrixPlant.from_expressions([["k/(s+1)", "0.2/(s+1)"], ["0.1/(s+2)", "2/(s+2)"]], {"k": (1, 2)})
+    Tl, Tu = control.tf([0.25], [1, 1.2, 0.25]), control.tf([4.8], [1, 2.4, 4])
+    specs = [qft.Sensitivity(2.0, element=(i, i)) for i in (1, 2)] + \
+            [qft.Sensitivity(0.2, [0.1], element=(i, i)) for i in (1, 2)] + \
+            [qft.Tracking(Tl, Tu, [0.1, 1.0], element=(i, i)) for i in (1, 2)]
+    res = synthesize_mimo(P, specs, qft.ControllerStructure(1, 1, integrators=1), omega=[0.1, 1.0, 5.0],
+                          sampling={"points": 3}, passes=0)
+    assert res.success, res.message
+    assert res.prefilters is not None and all(f is not None for f in res.prefilters)
+    w = np.logspace(-1, 0, 200)
+    Pw = P.frequency_response(w, P.sample("grid", points=9))
+    g = controller_values(res.controllers, w)
+    f = controller_values(res.prefilters, w)
+    S = np.linalg.inv(np.eye(2) + Pw * g[:, None, None, :])
+    TF = (np.eye(2) - S) * f[:, None, None, :]
+    lo = np.abs(control.frequency_response(Tl, w).frdata[0, 0])[:, None]
+    hi = np.abs(control.frequency_response(Tu, w).frdata[0, 0])[:, None]
+    for i in range(2):
+        m = np.abs(TF[:, :, i, i])
+        assert np.all(m >= lo * (1 - 1e-6)) and np.all(m <= hi * (1 + 1e-6))

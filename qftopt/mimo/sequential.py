@@ -199,15 +199,19 @@ def _design_loop(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: list
     return LoopDesign(k + 1, lp, res, time.perf_counter() - t0)
 
 
-def _prefilters(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: list, options: dict | None,
-                pade_order: int) -> tuple | None:
+def _prefilters(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: list, pade_order: int
+                ) -> tuple[tuple | None, list[str]]:
+    """A diagonal prefilter for the tracking specs on ``(i, i)``: each ``f_i`` by
+    :func:`qftopt.synthesize_prefilter` on the equivalent plant of loop ``i`` with every other loop closed
+    (there ``t_ii = L_i / (1 + L_i)`` exactly). Returns the prefilters (None without tracking specs; a
+    channel without one is None = 1) and the failure messages of the channels that found none."""
     from ..prefilter import PrefilterStructure, synthesize_prefilter
     from .loops import _loop_templates
 
     track = [s for s in specs if isinstance(s, Tracking)]
     if not track:
-        return None
-    out = []
+        return None, []
+    out, why = [], []
     for i in range(mt.n):
         mine = [s for s in track if s.element == (i + 1, i + 1)]
         if not mine:
@@ -215,28 +219,11 @@ def _prefilters(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: list,
             continue
         ts = _loop_templates(mt, controllers, i, pade_order)
         sp = Tracking(mine[0].lower, mine[0].upper, mine[0].omega)
-        pf = synthesize_prefilter(ts, controllers[i], sp, PrefilterStructure(0, 4), raise_on_failure=False,
-                                  options=options)
+        pf = synthesize_prefilter(ts, controllers[i], sp, PrefilterStructure(0, 4), raise_on_failure=False)
         out.append(pf.prefilter if pf.success else None)
-    return tuple(out)
-
-
-def _precompensated(mt: MatrixTemplateSet, specs: Sequence[Spec], pc: Any) -> MatrixTemplateSet:
-    """The templates of ``P Kp`` (same samples); P S / G S specs refused (they need the full controller)."""
-    from .loops import matrix_kind
-    from .precompensator import Precompensator
-
-    if not isinstance(pc, Precompensator):
-        raise InputError(f"precompensator must be a Precompensator (decoupling_precompensator), got {type(pc).__name__}")
-    for sp in specs:
-        if sp.element is not None and matrix_kind(sp) in ("PS", "GS"):
-            raise SpecError(f"{sp.describe()}: with a pre-compensator the loops are designed on P Kp, and "
-                            f"{'P S' if matrix_kind(sp) == 'PS' else 'G S'} of the real loop is not that of P Kp "
-                            "(it needs the full controller Kp diag(g)); only S, T and tracking specs are supported")
-    if mt.plant is None or mt.samples is None:
-        raise InputError("a pre-compensator needs the plant matrix (templates made by MatrixTemplateSet.from_plant)")
-    pp = pc.apply(mt.plant)
-    return MatrixTemplateSet(mt.omega, pp.frequency_response(mt.omega, mt.samples), mt.nominal_index, pp, mt.samples)
+        if not pf.success:
+            why.append(f"channel {i + 1}: {pf.message}")
+    return tuple(out), why
 
 
 def _hf_gain(g: Any) -> float:
@@ -454,10 +441,9 @@ def synthesize_mimo(plant: MatrixPlant | MatrixTemplateSet, specs: Sequence[Spec
     if n > 1 and passes > 0:
         ver = _improve(mt, specs, controllers, designs, loops_order, st, backend, options, pade_order, passes,
                        vkw, timings, say, ver)
-    prefilters = _prefilters(mt, specs, controllers, options, pade_order)
-    if prefilters is not None and any(f is None for i, f in enumerate(prefilters)
-                                      if any(isinstance(s, Tracking) and s.element == (i + 1, i + 1) for s in specs)):
-        return fail("not_verified", "a prefilter for the tracking specs was not found", ver, refinements)
+    prefilters, why = _prefilters(mt, specs, controllers, pade_order)
+    if why:
+        return fail("not_verified", "no prefilter for the tracking specs: " + "; ".join(why), ver, refinements)
     if prefilters is not None:
         ver = verify_mimo(mt.plant if mt.plant is not None else mt, specs, controllers, prefilters=prefilters, **vkw)
         if not ver.success:
