@@ -261,3 +261,29 @@ def test_tracking_per_channel_with_a_diagonal_prefilter():
     for i in range(2):
         m = np.abs(TF[:, :, i, i])
         assert np.all(m >= lo * (1 - 1e-6)) and np.all(m <= hi * (1 + 1e-6))
+
+
+@pytest.mark.slow
+def test_three_by_three_sequential_design_checked_by_numpy():
+    """A 3 x 3 plant: loop 1 on 1/(P^-1)_11 (covering), loop 2 on the plant with loop 1 closed (general covering
+    rows with delta), loop 3 exact; the design is checked by numpy inversion on 21 plants (~140 s)."""
+    from qftopt.mimo.equivalent import controller_values
+    from qftopt.mimo.sequential import synthesize_mimo
+
+    P = MatrixPlant.from_expressions([["k/(s+1)", "0.2/(s+1)", "0.1/(s+3)"], ["0.1/(s+2)", "2/(s+2)", "0.2/(s+1)"],
+                                      ["0.1/(s+1)", "0.1/(s+2)", "1.5/(s+k)"]], {"k": (1, 2)})
+    specs = [qft.Sensitivity(2.0, element=(i, i)) for i in (1, 2, 3)] + \
+            [qft.Sensitivity(0.1, [0.1], element=(i, i)) for i in (1, 2, 3)] + \
+            [qft.Sensitivity(0.05, [0.1], element=(i, j)) for i in (1, 2, 3) for j in (1, 2, 3) if i != j]
+    res = synthesize_mimo(P, specs, qft.ControllerStructure(1, 1, integrators=1), omega=[0.1, 1.0, 10.0],
+                          sampling={"points": 3})
+    assert res.success, res.message
+    assert [d.exact for d in res.loops[:3]] == [False, False, True]
+    w = np.concatenate([[0.1], np.logspace(-3, 3, 601)])
+    Pw = P.frequency_response(w, P.sample("grid", points=21))
+    g = controller_values(res.controllers, w)
+    S = np.abs(np.linalg.inv(np.eye(3) + Pw * g[:, None, None, :]))
+    assert S[:, :, [0, 1, 2], [0, 1, 2]].max() <= 2.0 * (1 + 1e-6)
+    at = S[0].max(axis=0)
+    assert np.all(np.diag(at) <= 0.1 * (1 + 1e-6))
+    assert np.all(at[~np.eye(3, dtype=bool)] <= 0.05 * (1 + 1e-6))
