@@ -226,6 +226,24 @@ def _prefilters(mt: MatrixTemplateSet, specs: Sequence[Spec], controllers: list,
     return tuple(out), why
 
 
+def _precompensated(mt: MatrixTemplateSet, specs: Sequence[Spec], pc: Any) -> MatrixTemplateSet:
+    """The templates of ``P Kp`` (same samples); P S / G S specs refused (they need the full controller)."""
+    from .loops import matrix_kind
+    from .precompensator import Precompensator
+
+    if not isinstance(pc, Precompensator):
+        raise InputError(f"precompensator must be a Precompensator (decoupling_precompensator), got {type(pc).__name__}")
+    for sp in specs:
+        if sp.element is not None and matrix_kind(sp) in ("PS", "GS"):
+            raise SpecError(f"{sp.describe()}: with a pre-compensator the loops are designed on P Kp, and "
+                            f"{'P S' if matrix_kind(sp) == 'PS' else 'G S'} of the real loop is not that of P Kp "
+                            "(it needs the full controller Kp diag(g)); only S, T and tracking specs are supported")
+    if mt.plant is None or mt.samples is None:
+        raise InputError("a pre-compensator needs the plant matrix (templates made by MatrixTemplateSet.from_plant)")
+    pp = pc.apply(mt.plant)
+    return MatrixTemplateSet(mt.omega, pp.frequency_response(mt.omega, mt.samples), mt.nominal_index, pp, mt.samples)
+
+
 def _hf_gain(g: Any) -> float:
     """``k_hf`` of a controller: the ratio of the leading coefficients."""
     num = np.trim_zeros(np.asarray(g.num[0][0], float), "f")
